@@ -1,0 +1,70 @@
+// common.glsl — the one home of every struct the host shares (mirrored in
+// src/gpu/shared.rs, checked by tests/layout.rs), the RNG and sampling helpers.
+//
+// Exactly one of FLOWMC_RQ / FLOWMC_BVH is defined by build.rs: the geometry
+// query backend (ray queries, or a compute-shader BVH traversal).
+#ifndef FLOWMC_COMMON_GLSL
+#define FLOWMC_COMMON_GLSL
+
+#if defined(FLOWMC_RQ) == defined(FLOWMC_BVH)
+#error "build.rs defines exactly one of FLOWMC_RQ and FLOWMC_BVH"
+#endif
+
+#extension GL_EXT_scalar_block_layout : require
+
+// ---- shared structs (std430 / scalar layout; no bare vec3) -----------------
+
+// resolve.comp: accumulated (sum.rgb, sample count) per pixel -> mean * scale.
+struct ResolveParams {
+    uint width;
+    uint height;
+    float scale;       // multiplies the mean (exposure); 1 for plain averages
+    uint flags;        // RESOLVE_FLAG_*
+};
+const uint RESOLVE_FLAG_CLAMP = 1u;   // clamp the result to [0, 1]
+
+// rng_test.comp: writes rand_u32 for a block of (pixel, sample, dim).
+struct RngTestParams {
+    uint seed;
+    uint pixel_count;
+    uint samples;
+    uint dims;
+};
+
+// ---- dispatch ------------------------------------------------------------------
+// 1D index of a dispatch folded into y past 65535 groups (gpu::groups_1d).
+uint linear_invocation(uint local_size) {
+    return gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * local_size;
+}
+
+// ---- random numbers ----------------------------------------------------------
+// Counter-based: every number is a hash of (seed, pixel, sample index,
+// dimension), never state carried between batches, so a render split into
+// batches, resumed or sharded gives the same image bit for bit (DESIGN.md).
+// pcg4d: Jarzynski & Olano, "Hash Functions for GPU Rendering", JCGT 2020.
+// Mirrored exactly by src/rng.rs.
+uvec4 pcg4d(uvec4 v) {
+    v = v * 1664525u + 1013904223u;
+    v.x += v.y * v.w; v.y += v.z * v.x; v.z += v.x * v.y; v.w += v.y * v.z;
+    v ^= v >> 16u;
+    v.x += v.y * v.w; v.y += v.z * v.x; v.z += v.x * v.y; v.w += v.y * v.z;
+    return v;
+}
+
+// Four independent 32-bit words for dimensions 4*block .. 4*block+3.
+uvec4 rand_u32x4(uint seed, uint pixel, uint sample_index, uint block) {
+    // Fold the seed into the block word first so that seeds never alias
+    // (pixel, sample) pairs of another seed.
+    uvec4 key = uvec4(pixel, sample_index, block, seed);
+    return pcg4d(pcg4d(key) ^ uvec4(seed, block, 0x9e3779b9u, 0x85ebca6bu));
+}
+
+// Uniform float in [0, 1) with 24 bits of randomness.
+float u32_to_unit(uint x) { return float(x >> 8u) * (1.0 / 16777216.0); }
+
+vec4 rand4(uint seed, uint pixel, uint sample_index, uint block) {
+    uvec4 r = rand_u32x4(seed, pixel, sample_index, block);
+    return vec4(u32_to_unit(r.x), u32_to_unit(r.y), u32_to_unit(r.z), u32_to_unit(r.w));
+}
+
+#endif

@@ -1,0 +1,18 @@
+//! flowmc: Monte Carlo 2D flow visualization (Tian & Günther, "Monte Carlo
+//! Methods for 2D Flow Visualization"): diffusion-curve images by
+//! Walk-on-Spheres, path-traced streamline strips, and the LIC and
+//! evenly-spaced-lines baselines, on the GPU through Vulkan.
+//!
+//! The pipeline (DESIGN.md): scene -> field -> topology -> streamlines ->
+//! geometry -> gpu -> pass -> accumulate -> post -> output. Everything before
+//! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
+
+pub mod error;
+pub mod gpu;
+pub mod info;
+pub mod output;
+pub mod raster;
+pub mod render;
+pub mod rng;
+
+pub use error::Error;

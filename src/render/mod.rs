@@ -1,0 +1,5 @@
+//! The render passes (wos, pt, lic, lines) and the stages they share:
+//! progressive accumulation and its resolve. Records through the safe API of
+//! `gpu::command`; no `unsafe` here.
+
+pub mod accumulate;
