@@ -8,11 +8,16 @@
 //! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
 
 pub mod error;
+pub mod field;
 pub mod gpu;
 pub mod info;
+pub mod integrate;
+pub mod job;
 pub mod output;
 pub mod raster;
 pub mod render;
 pub mod rng;
+pub mod scene;
+pub mod streamlines;
 
 pub use error::Error;

@@ -3,12 +3,14 @@
 //! (`flowmc: error: ...`) with exit code 2 for bad input, 1 for device or
 //! internal failures.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
 use flowmc::Error;
 use flowmc::gpu::{BackendRequest, ContextOptions};
+use flowmc::scene::{Method, Overrides, RenderJob};
 
 /// Monte Carlo 2D flow visualization (Tian & Günther): Walk-on-Spheres
 /// diffusion curves and path-traced streamline strips, on Vulkan.
@@ -41,8 +43,84 @@ struct GpuArgs {
     timeout: f64,
 }
 
+#[derive(Args)]
+struct JobArgs {
+    /// A scene file (.toml) or a field file (.vtk, .vti, .am, .npy, .nrrd, .nhdr).
+    input: PathBuf,
+    /// Render method (default: the scene's, else lines).
+    #[arg(long, value_enum)]
+    method: Option<Method>,
+    /// Image size in pixels, WIDTHxHEIGHT; a 0 keeps the domain's aspect ratio.
+    #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+    size: Option<[u32; 2]>,
+    /// Samples per pixel (Monte Carlo methods).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Seed of every random choice (line grays and heights, samples).
+    #[arg(long)]
+    seed: Option<u32>,
+    /// Render these streamlines (a `flowmc streamlines` JSON file) instead of placing new ones.
+    #[arg(long, value_name = "FILE")]
+    lines: Option<PathBuf>,
+    /// Streamline separation, as a fraction of the domain width.
+    #[arg(long, value_name = "FRACTION")]
+    d_sep: Option<f64>,
+    /// Line width in pixels (lines method).
+    #[arg(long, value_name = "PX")]
+    line_width: Option<f64>,
+    /// Write 16-bit PNG.
+    #[arg(long)]
+    png16: bool,
+    /// Write raw (linear) values to PNG, without sRGB encoding.
+    #[arg(long)]
+    linear: bool,
+}
+
+impl JobArgs {
+    fn job(&self, output: Option<PathBuf>) -> Result<RenderJob, Error> {
+        let o = Overrides {
+            method: self.method,
+            size: self.size,
+            spp: self.spp,
+            seed: self.seed,
+            output,
+            lines: self.lines.clone(),
+            d_sep: self.d_sep,
+            line_width: self.line_width,
+            png_bits: self.png16.then_some(16),
+            linear: self.linear,
+        };
+        let is_scene = self.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+        let job = if is_scene {
+            flowmc::scene::load_scene(&self.input, &o)
+        } else {
+            flowmc::scene::job_for_field_file(&self.input, &o).map_err(|m| format!("{}: {m}", self.input.display()))
+        };
+        job.map_err(Error::Input)
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
+    /// Render a scene or a field file to PNG or EXR.
+    Render {
+        #[command(flatten)]
+        job: JobArgs,
+        /// Output file (.png or .exr); default: next to the input, named after it and the method.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Print a JSON report instead of a line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Place the streamlines of a scene or field file and write them as JSON.
+    Streamlines {
+        #[command(flatten)]
+        job: JobArgs,
+        /// Output JSON file.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// List Vulkan devices, their ray-query support and limits, and the device
     /// and backend `render` would use.
     Info {
@@ -69,6 +147,31 @@ impl GpuArgs {
 fn run(cli: Cli) -> Result<(), Error> {
     let options = cli.gpu.options()?;
     match cli.command {
+        Command::Render { job, output, json } => {
+            let job = job.job(output)?;
+            let report = flowmc::job::render(&job)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+            } else {
+                println!(
+                    "{}: {} {}x{}, {} lines (placement {:.2} s, render {:.2} s)",
+                    report.output,
+                    report.method.name(),
+                    report.size[0],
+                    report.size[1],
+                    report.lines,
+                    report.streamlines_s,
+                    report.render_s
+                );
+            }
+            Ok(())
+        }
+        Command::Streamlines { job, output } => {
+            let job = job.job(None)?;
+            let n = flowmc::job::write_streamlines(&job, &output)?;
+            println!("{}: {n} lines", output.display());
+            Ok(())
+        }
         Command::Info { json } => {
             let (report, instance) = flowmc::info::gather(&options)?;
             if json {

@@ -1,0 +1,92 @@
+//! Vector fields over a rectangular domain: the model every later stage
+//! samples ([`VectorField`]), analytic fields by name, user expressions, and
+//! grids loaded from files (VTK, AmiraMesh, NumPy, NRRD), sliced from 3D.
+
+pub mod analytic;
+pub mod grid;
+pub mod loaders;
+
+use glam::DVec2;
+
+pub use analytic::{Analytic, Expr};
+pub use grid::{Grid, RawGrid, SliceAxis};
+
+/// An axis-aligned rectangle `[xmin, xmax] × [ymin, ymax]`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Domain {
+    pub xmin: f64,
+    pub ymin: f64,
+    pub xmax: f64,
+    pub ymax: f64,
+}
+
+impl Domain {
+    pub fn new(xmin: f64, ymin: f64, xmax: f64, ymax: f64) -> Domain {
+        Domain { xmin, ymin, xmax, ymax }
+    }
+    pub fn width(&self) -> f64 {
+        self.xmax - self.xmin
+    }
+    pub fn height(&self) -> f64 {
+        self.ymax - self.ymin
+    }
+    pub fn min(&self) -> DVec2 {
+        DVec2::new(self.xmin, self.ymin)
+    }
+    pub fn max(&self) -> DVec2 {
+        DVec2::new(self.xmax, self.ymax)
+    }
+    pub fn contains(&self, p: DVec2) -> bool {
+        p.x >= self.xmin && p.x <= self.xmax && p.y >= self.ymin && p.y <= self.ymax
+    }
+    /// Checks the bounds are finite and the extent positive.
+    pub fn check(&self) -> Result<(), String> {
+        let v = [self.xmin, self.ymin, self.xmax, self.ymax];
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(format!("domain {v:?} is not finite"));
+        }
+        if !(self.xmax > self.xmin && self.ymax > self.ymin) {
+            return Err(format!("domain {v:?} must have xmin < xmax and ymin < ymax"));
+        }
+        Ok(())
+    }
+    /// Distance from `p` (inside) to the nearest domain edge.
+    pub fn distance_to_border(&self, p: DVec2) -> f64 {
+        (p.x - self.xmin).min(self.xmax - p.x).min(p.y - self.ymin).min(self.ymax - p.y)
+    }
+}
+
+/// A steady 2D vector field.
+pub trait VectorField: Send + Sync {
+    /// The rectangle the field is defined over.
+    fn domain(&self) -> Domain;
+    /// The vector at `p`; `None` outside the domain or where undefined.
+    fn sample(&self, p: DVec2) -> Option<DVec2>;
+    /// Grid resolution (nodes in x, y) for grid fields.
+    fn resolution(&self) -> Option<[usize; 2]> {
+        None
+    }
+    /// Cells to search for critical points: the grid's own cells for grid fields
+    /// (the field is bilinear there); analytic fields use a fine regular grid.
+    fn topology_cells(&self) -> [usize; 2] {
+        match self.resolution() {
+            Some([nx, ny]) => [nx.saturating_sub(1).max(1), ny.saturating_sub(1).max(1)],
+            None => [256, 256],
+        }
+    }
+}
+
+/// Errors of loading or building a field: each names the file (or key) and the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum FieldError {
+    #[error("{path}: {message}")]
+    File { path: String, message: String },
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl FieldError {
+    pub fn file(path: &std::path::Path, message: impl Into<String>) -> FieldError {
+        FieldError::File { path: path.display().to_string(), message: message.into() }
+    }
+}

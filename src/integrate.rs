@@ -1,0 +1,218 @@
+//! RK4 tracing of one streamline of the *normalized* field (paper eq. 1), so
+//! the parameter is arclength and a step of `h` advances `h` along the line.
+//! Used by topology (separatrices) and placement (every streamline).
+//!
+//! A trace stops at the domain border (the last segment clipped exactly onto
+//! the border, so the line ends there and is not faded), near critical points
+//! (|v| below `min_speed`), when a closed orbit returns to its seed (closed
+//! exactly by repeating the seed point: no gap, no seam), at `max_length`, or
+//! when the caller's `stop` test says so (placement: too close to another line).
+
+use glam::DVec2;
+
+use crate::field::{Domain, VectorField};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TraceParams {
+    /// RK4 step (arclength).
+    pub step: f64,
+    /// Longest line in one direction.
+    pub max_length: f64,
+    /// Stop where |v| falls below this (critical points).
+    pub min_speed: f64,
+    /// Detect closed orbits (the trace returns within `step` of its seed).
+    pub detect_loops: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stop {
+    /// Reached the domain border (the last point lies on it).
+    Border,
+    /// The field (nearly) vanished or is undefined.
+    CriticalPoint,
+    /// Returned to the seed: the last point equals the first.
+    Closed,
+    MaxLength,
+    /// The caller's test stopped it (the rejected point is not included).
+    Blocked,
+}
+
+/// The unit field direction at `p` (times `dir` = ±1), or `None` where the
+/// field is undefined or slower than `min_speed`.
+pub fn direction(field: &dyn VectorField, p: DVec2, dir: f64, min_speed: f64) -> Option<DVec2> {
+    let v = field.sample(p)?;
+    let len = v.length();
+    (len.is_finite() && len >= min_speed && len > 0.0).then(|| v * (dir / len))
+}
+
+/// One classic RK4 step of length `h` of the normalized field.
+pub fn rk4_step(field: &dyn VectorField, p: DVec2, h: f64, dir: f64, min_speed: f64) -> Option<DVec2> {
+    let k1 = direction(field, p, dir, min_speed)?;
+    let k2 = direction(field, p + k1 * (h / 2.0), dir, min_speed)?;
+    let k3 = direction(field, p + k2 * (h / 2.0), dir, min_speed)?;
+    let k4 = direction(field, p + k3 * h, dir, min_speed)?;
+    Some(p + (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (h / 6.0))
+}
+
+/// Where the segment from `a` (inside) towards `b` first crosses the border of `d`.
+pub fn clip_to_border(d: &Domain, a: DVec2, b: DVec2) -> DVec2 {
+    let mut t: f64 = 1.0;
+    let delta = b - a;
+    for (pa, pd, lo, hi) in [(a.x, delta.x, d.xmin, d.xmax), (a.y, delta.y, d.ymin, d.ymax)] {
+        if pa + pd * t > hi && pd > 0.0 {
+            t = t.min((hi - pa) / pd);
+        }
+        if pa + pd * t < lo && pd < 0.0 {
+            t = t.min((lo - pa) / pd);
+        }
+    }
+    let p = a + delta * t.clamp(0.0, 1.0);
+    DVec2::new(p.x.clamp(d.xmin, d.xmax), p.y.clamp(d.ymin, d.ymax))
+}
+
+/// Traces from `seed` in direction `dir` (+1 forward, -1 backward). `stop(p)`
+/// is asked before each new point is accepted. Returns the points (the seed
+/// first) and why the trace ended.
+pub fn trace(
+    field: &dyn VectorField,
+    seed: DVec2,
+    dir: f64,
+    params: &TraceParams,
+    mut stop: impl FnMut(DVec2) -> bool,
+) -> (Vec<DVec2>, Stop) {
+    let domain = field.domain();
+    let mut pts = vec![seed];
+    let mut length = 0.0;
+    let h = params.step;
+    let mut p = seed;
+    loop {
+        if length >= params.max_length {
+            return (pts, Stop::MaxLength);
+        }
+        let next = match rk4_step(field, p, h, dir, params.min_speed) {
+            Some(q) if domain.contains(q) => q,
+            Some(q) => {
+                // Left the domain: end exactly on the border.
+                let b = clip_to_border(&domain, p, q);
+                if (b - p).length() > 1e-12 * domain.width() && !stop(b) {
+                    pts.push(b);
+                }
+                return (pts, Stop::Border);
+            }
+            None => {
+                // Undefined or slow on the way: either the border (grids) or a critical point.
+                let k = direction(field, p, dir, params.min_speed);
+                if let Some(k) = k {
+                    let probe = p + k * h;
+                    if !domain.contains(probe) {
+                        let b = clip_to_border(&domain, p, probe);
+                        if (b - p).length() > 1e-12 * domain.width() && !stop(b) {
+                            pts.push(b);
+                        }
+                        return (pts, Stop::Border);
+                    }
+                }
+                return (pts, Stop::CriticalPoint);
+            }
+        };
+        if params.detect_loops && length > 4.0 * h {
+            // Back at the seed when it lies on this step (within half a step):
+            // end at the seed itself, so the loop closes with no gap or seam.
+            let d = next - p;
+            let t = (seed - p).dot(d) / d.length_squared();
+            if (0.0..=1.0).contains(&t) && (p + d * t - seed).length() < 0.5 * h {
+                pts.push(seed);
+                return (pts, Stop::Closed);
+            }
+        }
+        if stop(next) {
+            return (pts, Stop::Blocked);
+        }
+        length += (next - p).length();
+        pts.push(next);
+        p = next;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::Domain;
+
+    /// Rigid rotation v = (-y, x): circles around the origin.
+    struct Rotation;
+    impl VectorField for Rotation {
+        fn domain(&self) -> Domain {
+            Domain::new(-1.0, -1.0, 1.0, 1.0)
+        }
+        fn sample(&self, p: DVec2) -> Option<DVec2> {
+            self.domain().contains(p).then(|| DVec2::new(-p.y, p.x))
+        }
+    }
+
+    /// Uniform flow to +x.
+    struct Uniform;
+    impl VectorField for Uniform {
+        fn domain(&self) -> Domain {
+            Domain::new(0.0, 0.0, 1.0, 1.0)
+        }
+        fn sample(&self, p: DVec2) -> Option<DVec2> {
+            self.domain().contains(p).then_some(DVec2::new(2.0, 0.0))
+        }
+    }
+
+    #[test]
+    fn rk4_is_fourth_order_on_a_circle() {
+        // Error after a quarter turn of radius 0.5, for halving steps: ratio ~16.
+        let exact = DVec2::new(0.0, 0.5);
+        let err = |n: usize| {
+            let h = std::f64::consts::FRAC_PI_2 * 0.5 / n as f64;
+            let mut p = DVec2::new(0.5, 0.0);
+            for _ in 0..n {
+                p = rk4_step(&Rotation, p, h, 1.0, 0.0).unwrap();
+            }
+            (p - exact).length()
+        };
+        let (e1, e2, e3) = (err(8), err(16), err(32));
+        let (r1, r2) = (e1 / e2, e2 / e3);
+        assert!(r1 > 14.0 && r1 < 18.5 && r2 > 14.0 && r2 < 18.5, "ratios {r1} {r2} (errors {e1:e} {e2:e} {e3:e})");
+    }
+
+    #[test]
+    fn closed_orbits_close_exactly() {
+        let params = TraceParams { step: 0.01, max_length: 100.0, min_speed: 1e-9, detect_loops: true };
+        let seed = DVec2::new(0.4, 0.0);
+        let (pts, stop) = trace(&Rotation, seed, 1.0, &params, |_| false);
+        assert_eq!(stop, Stop::Closed);
+        assert_eq!(*pts.last().unwrap(), seed);
+        let len: f64 = pts.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+        assert!((len - 2.0 * std::f64::consts::PI * 0.4).abs() < 0.011, "{len}");
+        // No step is longer than h or much shorter (no seam).
+        let last = (pts[pts.len() - 1] - pts[pts.len() - 2]).length();
+        assert!(last <= 0.0101 && last > 1e-4, "{last}");
+    }
+
+    #[test]
+    fn traces_end_exactly_on_the_border() {
+        let params = TraceParams { step: 0.03, max_length: 10.0, min_speed: 1e-9, detect_loops: false };
+        let (pts, stop) = trace(&Uniform, DVec2::new(0.5, 0.5), 1.0, &params, |_| false);
+        assert_eq!(stop, Stop::Border);
+        assert_eq!(*pts.last().unwrap(), DVec2::new(1.0, 0.5));
+        let (pts, stop) = trace(&Uniform, DVec2::new(0.5, 0.5), -1.0, &params, |_| false);
+        assert_eq!(stop, Stop::Border);
+        assert_eq!(*pts.last().unwrap(), DVec2::new(0.0, 0.5));
+    }
+
+    #[test]
+    fn traces_stop_at_critical_points_and_when_blocked() {
+        let params = TraceParams { step: 0.01, max_length: 10.0, min_speed: 0.05, detect_loops: false };
+        // Towards the centre of a sink-free rotation there is no stop, but a
+        // seed at the centre has |v| = 0.
+        let (pts, stop) = trace(&Rotation, DVec2::ZERO, 1.0, &params, |_| false);
+        assert_eq!((pts.len(), stop), (1, Stop::CriticalPoint));
+        let (pts, stop) = trace(&Uniform, DVec2::new(0.1, 0.5), 1.0, &params, |p| p.x > 0.5);
+        assert_eq!(stop, Stop::Blocked);
+        assert!(pts.last().unwrap().x <= 0.5);
+    }
+}

@@ -1,0 +1,490 @@
+//! The scene file (TOML) and its validation into a [`RenderJob`]. Every key is
+//! documented once, in docs/scene.md; unknown keys are errors, as are NaN,
+//! out-of-range and absurd values, each named by file, line and key.
+//!
+//! `[field]` is read as a table by hand rather than by serde, since an
+//! analytic field's parameters are keys of their own (`t = 0.25`) whose names
+//! depend on the field: each is checked against that field's parameter list.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::field::{Domain, SliceAxis};
+use crate::streamlines::StreamlineParams;
+
+/// The render methods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Diffusion curves solved by Walk-on-Spheres.
+    Wos,
+    /// Path-traced streamline strips.
+    Pt,
+    /// Line integral convolution (baseline).
+    Lic,
+    /// Evenly-spaced anti-aliased lines (baseline).
+    Lines,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Wos => "wos",
+            Method::Pt => "pt",
+            Method::Lic => "lic",
+            Method::Lines => "lines",
+        }
+    }
+}
+
+/// Where the field comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FieldSpec {
+    Analytic { name: String, params: BTreeMap<String, f64>, domain: Option<Domain> },
+    Expr { u: String, v: String, domain: Domain },
+    File { path: PathBuf, slice: Option<(SliceAxis, f64)>, time: usize, domain: Option<Domain> },
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    lines: Option<String>,
+    field: Option<toml::Table>,
+    #[serde(default)]
+    streamlines: StreamlinesSection,
+    #[serde(default)]
+    render: RenderSection,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct StreamlinesSection {
+    d_sep: Option<f64>,
+    d_test: Option<f64>,
+    fade: Option<f64>,
+    separatrices: Option<bool>,
+    gap_fill: Option<f64>,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RenderSection {
+    method: Option<Method>,
+    size: Option<[i64; 2]>,
+    spp: Option<i64>,
+    seed: Option<i64>,
+    output: Option<String>,
+    line_width: Option<f64>,
+    png_bits: Option<i64>,
+    linear: Option<bool>,
+}
+
+/// Command-line overrides (the same meaning as the scene keys).
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    pub method: Option<Method>,
+    pub size: Option<[u32; 2]>,
+    pub spp: Option<u32>,
+    pub seed: Option<u32>,
+    pub output: Option<PathBuf>,
+    pub lines: Option<PathBuf>,
+    pub d_sep: Option<f64>,
+    pub line_width: Option<f64>,
+    pub png_bits: Option<u8>,
+    pub linear: bool,
+}
+
+/// A validated render: everything checked, paths resolved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderJob {
+    /// The scene or field file the job came from.
+    pub source: PathBuf,
+    pub field: Option<FieldSpec>,
+    pub lines: Option<PathBuf>,
+    pub streamlines: StreamlineParams,
+    pub method: Method,
+    /// Requested size; a 0 is filled from the domain's aspect ratio.
+    pub size: [u32; 2],
+    pub spp: u32,
+    pub seed: u32,
+    pub output: PathBuf,
+    pub line_width_px: f64,
+    pub png_bits: u8,
+    pub linear: bool,
+}
+
+/// The largest image side accepted.
+pub const MAX_SIDE_PX: u32 = 16384;
+/// The most samples per pixel accepted.
+pub const MAX_SPP: u32 = 1 << 20;
+
+/// One line: `file: line N: message` from a TOML error.
+fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            format!("{}: line {line}: {msg}", path.display())
+        }
+        None => format!("{}: {msg}", path.display()),
+    }
+}
+
+fn as_f64(path: &Path, key: &str, v: &toml::Value) -> Result<f64, String> {
+    let x = match v {
+        toml::Value::Float(f) => *f,
+        toml::Value::Integer(i) => *i as f64,
+        other => return Err(format!("{}: [field] {key}: expected a number, got {}", path.display(), other.type_str())),
+    };
+    if !x.is_finite() {
+        return Err(format!("{}: [field] {key} = {x}: must be finite", path.display()));
+    }
+    Ok(x)
+}
+
+fn parse_domain(path: &Path, v: &toml::Value) -> Result<Domain, String> {
+    let arr = v
+        .as_array()
+        .filter(|a| a.len() == 4)
+        .ok_or_else(|| format!("{}: [field] domain: expected [xmin, ymin, xmax, ymax]", path.display()))?;
+    let mut d = [0.0; 4];
+    for (i, x) in arr.iter().enumerate() {
+        d[i] = as_f64(path, "domain", x)?;
+    }
+    let dom = Domain::new(d[0], d[1], d[2], d[3]);
+    dom.check().map_err(|e| format!("{}: [field] {e}", path.display()))?;
+    Ok(dom)
+}
+
+fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, String> {
+    let e = |m: String| format!("{}: [field] {m}", path.display());
+    let sources: Vec<&str> = ["analytic", "file", "expr"].into_iter().filter(|k| t.contains_key(*k)).collect();
+    if sources.len() != 1 {
+        return Err(e(format!(
+            "give exactly one of analytic, file, expr (found {})",
+            if sources.is_empty() { "none".into() } else { sources.join(", ") }
+        )));
+    }
+    let domain = t.get("domain").map(|v| parse_domain(path, v)).transpose()?;
+    let mut rest: Vec<(&String, &toml::Value)> =
+        t.iter().filter(|(k, _)| !matches!(k.as_str(), "analytic" | "file" | "expr" | "domain")).collect();
+    match sources[0] {
+        "analytic" => {
+            let name = t["analytic"].as_str().ok_or_else(|| e("analytic: expected a field name string".into()))?;
+            let mut params = BTreeMap::new();
+            for (k, v) in rest.drain(..) {
+                if matches!(k.as_str(), "slice" | "time") {
+                    return Err(e(format!("{k}: only for file fields")));
+                }
+                params.insert(k.clone(), as_f64(path, k, v)?);
+            }
+            // Names are checked against the field's own list when it is built.
+            Ok(FieldSpec::Analytic { name: name.to_owned(), params, domain })
+        }
+        "expr" => {
+            let arr = t["expr"]
+                .as_array()
+                .filter(|a| a.len() == 2)
+                .ok_or_else(|| e("expr: expected [\"u(x, y)\", \"v(x, y)\"]".into()))?;
+            let (Some(u), Some(v)) = (arr[0].as_str(), arr[1].as_str()) else {
+                return Err(e("expr: both entries must be strings".into()));
+            };
+            if let Some((k, _)) = rest.first() {
+                return Err(e(format!("unknown key '{k}' for an expr field")));
+            }
+            let domain = domain.ok_or_else(|| e("expr fields need domain = [xmin, ymin, xmax, ymax]".into()))?;
+            Ok(FieldSpec::Expr { u: u.to_owned(), v: v.to_owned(), domain })
+        }
+        _ => {
+            let file = t["file"].as_str().ok_or_else(|| e("file: expected a path string".into()))?;
+            let mut slice = None;
+            let mut time = 0usize;
+            for (k, v) in rest {
+                match k.as_str() {
+                    "slice" => {
+                        let s = v
+                            .as_table()
+                            .ok_or_else(|| e("slice: expected { axis = \"x\"|\"y\"|\"z\", at = 0..1 }".into()))?;
+                        for key in s.keys() {
+                            if key != "axis" && key != "at" {
+                                return Err(e(format!("slice: unknown key '{key}' (axis, at)")));
+                            }
+                        }
+                        let axis = match s.get("axis").and_then(|a| a.as_str()) {
+                            Some("x") => SliceAxis::X,
+                            Some("y") => SliceAxis::Y,
+                            Some("z") => SliceAxis::Z,
+                            _ => return Err(e("slice.axis: expected \"x\", \"y\" or \"z\"".into())),
+                        };
+                        let at = s.get("at").map(|a| as_f64(path, "slice.at", a)).transpose()?.unwrap_or(0.5);
+                        if !(0.0..=1.0).contains(&at) {
+                            return Err(e(format!("slice.at = {at}: a fraction of the axis extent in [0, 1]")));
+                        }
+                        slice = Some((axis, at));
+                    }
+                    "time" => {
+                        time = v
+                            .as_integer()
+                            .filter(|i| *i >= 0)
+                            .ok_or_else(|| e("time: expected a time step index >= 0".into()))?
+                            as usize;
+                    }
+                    other => {
+                        return Err(e(format!("unknown key '{other}' for a file field (file, domain, slice, time)")));
+                    }
+                }
+            }
+            Ok(FieldSpec::File { path: base.join(file), slice, time, domain })
+        }
+    }
+}
+
+fn check_count(path: &Path, key: &str, v: i64, lo: i64, hi: i64) -> Result<u32, String> {
+    if v < lo || v > hi {
+        return Err(format!("{}: {key} = {v}: must be in [{lo}, {hi}]", path.display()));
+    }
+    Ok(v as u32)
+}
+
+/// Reads and validates a scene file, then applies the overrides.
+pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let scene: SceneFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let field = scene.field.as_ref().map(|t| parse_field(path, &base, t)).transpose()?;
+    let lines = scene.lines.as_ref().map(|l| base.join(l));
+    let r = &scene.render;
+    let s = &scene.streamlines;
+    let mut job = RenderJob {
+        source: path.to_owned(),
+        field,
+        lines,
+        streamlines: StreamlineParams::default(),
+        method: r.method.unwrap_or(Method::Lines),
+        size: [512, 512],
+        spp: 64,
+        seed: 1,
+        output: PathBuf::new(),
+        line_width_px: r.line_width.unwrap_or(1.5),
+        png_bits: 8,
+        linear: r.linear.unwrap_or(false),
+    };
+    let sp = &mut job.streamlines;
+    sp.d_sep = s.d_sep.unwrap_or(sp.d_sep);
+    sp.d_test = s.d_test.unwrap_or(sp.d_test);
+    sp.fade = s.fade.unwrap_or(5.0 * sp.d_sep);
+    sp.separatrices = s.separatrices.unwrap_or(true);
+    sp.gap_fill = s.gap_fill.unwrap_or(sp.gap_fill);
+    if let Some([w, h]) = r.size {
+        job.size = [
+            check_count(path, "[render] size[0]", w, 0, MAX_SIDE_PX as i64)?,
+            check_count(path, "[render] size[1]", h, 0, MAX_SIDE_PX as i64)?,
+        ];
+    }
+    if let Some(v) = r.spp {
+        job.spp = check_count(path, "[render] spp", v, 1, MAX_SPP as i64)?;
+    }
+    if let Some(v) = r.seed {
+        job.seed = check_count(path, "[render] seed", v, 0, u32::MAX as i64)?;
+    }
+    if let Some(v) = r.png_bits {
+        job.png_bits = check_count(path, "[render] png_bits", v, 8, 16)? as u8;
+    }
+    if let Some(o) = &r.output {
+        job.output = base.join(o);
+    }
+    apply(job, overrides, s.fade.is_none()).map_err(|m| format!("{}: {m}", path.display()))
+}
+
+/// A job for a field file given directly (`flowmc render data.vtk`): defaults
+/// for everything else.
+pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
+    let sp = StreamlineParams { fade: 5.0 * StreamlineParams::default().d_sep, ..StreamlineParams::default() };
+    let job = RenderJob {
+        source: path.to_owned(),
+        field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None }),
+        lines: None,
+        streamlines: sp,
+        method: Method::Lines,
+        size: [512, 512],
+        spp: 64,
+        seed: 1,
+        output: PathBuf::new(),
+        line_width_px: 1.5,
+        png_bits: 8,
+        linear: false,
+    };
+    apply(job, overrides, true)
+}
+
+/// Applies command-line overrides and the final checks.
+fn apply(mut job: RenderJob, o: &Overrides, fade_from_d_sep: bool) -> Result<RenderJob, String> {
+    if let Some(m) = o.method {
+        job.method = m;
+    }
+    if let Some(s) = o.size {
+        job.size = s;
+    }
+    if let Some(v) = o.spp {
+        job.spp = v;
+    }
+    if let Some(v) = o.seed {
+        job.seed = v;
+    }
+    if let Some(v) = o.d_sep {
+        job.streamlines.d_sep = v;
+        if fade_from_d_sep {
+            job.streamlines.fade = 5.0 * v;
+        }
+    }
+    if let Some(v) = o.line_width {
+        job.line_width_px = v;
+    }
+    if let Some(v) = o.png_bits {
+        job.png_bits = v;
+    }
+    job.linear |= o.linear;
+    if let Some(l) = &o.lines {
+        job.lines = Some(l.clone());
+    }
+    job.streamlines.seed = job.seed;
+    job.streamlines.check().map_err(|m| format!("[streamlines] {m}"))?;
+    if job.size.iter().any(|&s| s > MAX_SIDE_PX) || job.size == [0, 0] {
+        return Err(format!(
+            "size {}x{}: each side must be at most {MAX_SIDE_PX} px, and not both 0",
+            job.size[0], job.size[1]
+        ));
+    }
+    if !(1..=MAX_SPP).contains(&job.spp) {
+        return Err(format!("spp = {}: must be in [1, {MAX_SPP}]", job.spp));
+    }
+    if !(job.line_width_px.is_finite() && job.line_width_px > 0.0 && job.line_width_px <= 64.0) {
+        return Err(format!("line_width = {}: must be in (0, 64] pixels", job.line_width_px));
+    }
+    if !matches!(job.png_bits, 8 | 16) {
+        return Err(format!("png_bits = {}: must be 8 or 16", job.png_bits));
+    }
+    if job.field.is_none() && job.lines.is_none() {
+        return Err("the scene needs a [field] or lines = \"file.json\"".into());
+    }
+    if job.output.as_os_str().is_empty() {
+        let stem = job.source.file_stem().and_then(|s| s.to_str()).unwrap_or("flowmc");
+        let dir = job.source.parent().map(Path::to_path_buf).unwrap_or_default();
+        job.output = dir.join(format!("{stem}.{}.png", job.method.name()));
+    }
+    if let Some(o) = &o.output {
+        job.output = o.clone();
+    }
+    crate::output::format_of(&job.output).map_err(|e| e.to_string())?;
+    Ok(job)
+}
+
+/// Parses `WxH` (either may be 0 to keep the domain's aspect ratio).
+pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("{s:?}: expected WIDTHxHEIGHT, e.g. 512x512"))?;
+    let p = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("{s:?}: expected WIDTHxHEIGHT, e.g. 512x512"));
+    let size = [p(w)?, p(h)?];
+    if size.iter().any(|&v| v > MAX_SIDE_PX) || size == [0, 0] {
+        return Err(format!("{s:?}: each side must be at most {MAX_SIDE_PX} px, and not both 0"));
+    }
+    Ok(size)
+}
+
+/// The pixel size for `domain`: a 0 side follows the aspect ratio.
+pub fn resolve_size(size: [u32; 2], domain: &Domain) -> [u32; 2] {
+    let aspect = domain.width() / domain.height();
+    match size {
+        [0, h] => [((h as f64 * aspect).round() as u32).clamp(1, MAX_SIDE_PX), h],
+        [w, 0] => [w, ((w as f64 / aspect).round() as u32).clamp(1, MAX_SIDE_PX)],
+        s => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scene(text: &str) -> Result<RenderJob, String> {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, text).unwrap();
+        load_scene(&p, &Overrides::default()).map_err(|e| e.replace(&dir.path().display().to_string(), "DIR"))
+    }
+
+    #[test]
+    fn full_scene_parses() {
+        let j = scene(
+            r#"
+[field]
+analytic = "double_gyre"
+t = 0.25
+domain = [0.0, 0.0, 2.0, 1.0]
+[streamlines]
+d_sep = 0.03
+d_test = 0.6
+fade = 0.1
+separatrices = false
+[render]
+method = "lines"
+size = [256, 0]
+spp = 16
+seed = 9
+output = "out.png"
+"#,
+        )
+        .unwrap();
+        assert_eq!(j.method, Method::Lines);
+        assert_eq!(j.size, [256, 0]);
+        assert_eq!((j.spp, j.seed), (16, 9));
+        assert_eq!(j.streamlines.d_sep, 0.03);
+        assert!(!j.streamlines.separatrices);
+        assert_eq!(j.output.file_name().unwrap(), "out.png");
+        match j.field.unwrap() {
+            FieldSpec::Analytic { name, params, domain } => {
+                assert_eq!(name, "double_gyre");
+                assert_eq!(params["t"], 0.25);
+                assert_eq!(domain, Some(Domain::new(0.0, 0.0, 2.0, 1.0)));
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(resolve_size([256, 0], &Domain::new(0.0, 0.0, 2.0, 1.0)), [256, 128]);
+    }
+
+    #[test]
+    fn bad_scenes_name_file_line_and_key() {
+        for (text, needle) in [
+            ("[render]\nmethod = \"lines\"\nsizes = [1, 2]\n", "DIR/s.toml: line 3: unknown field `sizes`"),
+            ("[field]\nanalytic = \"x\"\n[render]\nspp = 0\n", "spp = 0"),
+            ("[field]\nanalytic = \"x\"\n[render]\nsize = [100000, 4]\n", "size[0] = 100000"),
+            ("[field]\nanalytic = \"four_centers\"\nfile = \"a.vtk\"\n", "exactly one of analytic, file, expr"),
+            ("[field]\nexpr = [\"x\", \"y\"]\n", "expr fields need domain"),
+            ("[field]\nfile = \"a.vtk\"\nt = 1\n", "unknown key 't' for a file field"),
+            ("[field]\nanalytic = \"four_centers\"\ndomain = [0, 0, 0, 1]\n", "xmin < xmax"),
+            ("[field]\nanalytic = \"four_centers\"\n[streamlines]\nd_sep = nan\n", "d_sep = NaN"),
+            ("[field]\nanalytic = \"four_centers\"\n[render]\noutput = \"a.jpg\"\n", "unsupported output format"),
+            ("[render]\nmethod = \"lines\"\n", "needs a [field] or lines"),
+            ("[render]\nmethod = \"splat\"\n", "unknown variant `splat`"),
+            ("[field\n", "line 1"),
+        ] {
+            let e = scene(text).unwrap_err();
+            assert!(e.contains(needle), "{needle:?} not in {e:?}");
+            assert!(e.starts_with("DIR/s.toml: "), "{e}");
+            assert!(!e.contains('\n'), "one line: {e}");
+        }
+    }
+
+    #[test]
+    fn overrides_win_and_sizes_parse() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, "[field]\nanalytic = \"four_centers\"\n[render]\nspp = 4\n").unwrap();
+        let o = Overrides { spp: Some(8), size: Some([64, 32]), d_sep: Some(0.05), ..Default::default() };
+        let j = load_scene(&p, &o).unwrap();
+        assert_eq!((j.spp, j.size, j.streamlines.d_sep, j.streamlines.fade), (8, [64, 32], 0.05, 0.25));
+        assert_eq!(j.output, dir.path().join("s.lines.png"));
+        assert_eq!(parse_size("640x480"), Ok([640, 480]));
+        assert!(parse_size("640").is_err() && parse_size("0x0").is_err() && parse_size("99999x2").is_err());
+    }
+}

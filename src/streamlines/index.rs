@@ -1,0 +1,201 @@
+//! A uniform bucket grid over the domain holding streamline segments, for the
+//! fixed-radius distance queries of evenly-spaced placement ("is any line
+//! closer than d_test / d_sep to this point?").
+//!
+//! Written by hand rather than using a kd-tree crate (kiddo was the
+//! candidate): every query has the same radius scale (d_sep), so buckets of
+//! that size answer each in O(1) cells; segments are stored (not points), so
+//! distances are exact rather than off by up to half an RK4 step; segments of
+//! a rejected line are dropped without rebuilding; and kiddo's float trees
+//! fail when more items than a bucket share one coordinate, which straight
+//! streamlines (all points at one y) produce.
+
+use glam::DVec2;
+
+use crate::field::Domain;
+
+/// One stored segment: endpoints, owning line, and the arclength of `a`
+/// along that line (for the self-distance test of the line being traced).
+#[derive(Clone, Copy, Debug)]
+pub struct Segment {
+    pub a: DVec2,
+    pub b: DVec2,
+    pub line: u32,
+    pub s: f64,
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let d = b - a;
+    let l2 = d.length_squared();
+    let t = if l2 > 0.0 { ((p - a).dot(d) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (a + d * t - p).length()
+}
+
+pub struct SegmentIndex {
+    origin: DVec2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    cells: Vec<Vec<u32>>,
+    segments: Vec<Segment>,
+    dead: Vec<bool>,
+}
+
+impl SegmentIndex {
+    /// An empty index over `domain` with buckets of about `cell` (at most
+    /// 2048² buckets).
+    pub fn new(domain: Domain, cell: f64) -> SegmentIndex {
+        let cell = cell.max(domain.width().max(domain.height()) / 2048.0);
+        let nx = ((domain.width() / cell).ceil() as usize).max(1);
+        let ny = ((domain.height() / cell).ceil() as usize).max(1);
+        SegmentIndex {
+            origin: domain.min(),
+            cell,
+            nx,
+            ny,
+            cells: vec![Vec::new(); nx * ny],
+            segments: Vec::new(),
+            dead: Vec::new(),
+        }
+    }
+
+    fn cell_of(&self, p: DVec2) -> (isize, isize) {
+        let q = (p - self.origin) / self.cell;
+        (q.x.floor() as isize, q.y.floor() as isize)
+    }
+
+    fn clamp(&self, (i, j): (isize, isize)) -> (usize, usize) {
+        (i.clamp(0, self.nx as isize - 1) as usize, j.clamp(0, self.ny as isize - 1) as usize)
+    }
+
+    /// Adds a segment; returns its id.
+    pub fn insert(&mut self, seg: Segment) -> u32 {
+        let id = self.segments.len() as u32;
+        let (i0, j0) = self.clamp(self.cell_of(seg.a.min(seg.b)));
+        let (i1, j1) = self.clamp(self.cell_of(seg.a.max(seg.b)));
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                self.cells[j * self.nx + i].push(id);
+            }
+        }
+        self.segments.push(seg);
+        self.dead.push(false);
+        id
+    }
+
+    /// Drops every segment of `line` (a rejected line).
+    pub fn remove_line(&mut self, line: u32) {
+        for (k, s) in self.segments.iter().enumerate() {
+            if s.line == line {
+                self.dead[k] = true;
+            }
+        }
+    }
+
+    /// The smallest distance from `p` to a live segment accepted by `keep`,
+    /// if one is closer than `r`.
+    pub fn nearest_within(&self, p: DVec2, r: f64, mut keep: impl FnMut(&Segment) -> bool) -> Option<f64> {
+        let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
+        let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
+        let mut best = r;
+        let mut found = false;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                for &id in &self.cells[j * self.nx + i] {
+                    if self.dead[id as usize] {
+                        continue;
+                    }
+                    let s = &self.segments[id as usize];
+                    let d = point_segment_distance(p, s.a, s.b);
+                    if d < best && keep(s) {
+                        best = d;
+                        found = true;
+                    }
+                }
+            }
+        }
+        found.then_some(best)
+    }
+
+    /// Distance from `p` to the nearest live segment, searching outwards ring
+    /// by ring (unbounded; `None` if the index is empty).
+    pub fn nearest(&self, p: DVec2) -> Option<f64> {
+        let mut r = self.cell;
+        let max = self.cell * (self.nx.max(self.ny) as f64 + 2.0) * 1.5;
+        while r <= max * 2.0 {
+            if let Some(d) = self.nearest_within(p, r, |_| true) {
+                return Some(d);
+            }
+            r *= 2.0;
+        }
+        None
+    }
+
+    pub fn len(&self) -> usize {
+        self.segments.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.segments.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_brute_force_on_random_segments() {
+        let dom = Domain::new(-1.0, -2.0, 3.0, 1.0);
+        let mut idx = SegmentIndex::new(dom, 0.05);
+        let mut segs = Vec::new();
+        let rnd = |i: u32, k: u32| crate::rng::rand4(9, i, k, 0);
+        for i in 0..3000u32 {
+            let r = rnd(i, 0);
+            let a = DVec2::new(-1.0 + 4.0 * r[0] as f64, -2.0 + 3.0 * r[1] as f64);
+            let b = a + DVec2::new(r[2] as f64 - 0.5, r[3] as f64 - 0.5) * 0.02;
+            let seg = Segment { a, b, line: i % 50, s: 0.0 };
+            idx.insert(seg);
+            segs.push(seg);
+        }
+        // Straight lines with identical coordinates too (what breaks kd-trees).
+        for k in 0..400 {
+            let a = DVec2::new(-1.0 + k as f64 * 0.01, 0.25);
+            let seg = Segment { a, b: a + DVec2::X * 0.01, line: 99, s: k as f64 * 0.01 };
+            idx.insert(seg);
+            segs.push(seg);
+        }
+        idx.remove_line(7);
+        for q in 0..2000u32 {
+            let r = rnd(q, 1);
+            let p = DVec2::new(-1.2 + 4.4 * r[0] as f64, -2.2 + 3.4 * r[1] as f64);
+            let radius = 0.01 + 0.1 * r[2] as f64;
+            let brute = segs
+                .iter()
+                .filter(|s| s.line != 7 && s.line != 3)
+                .map(|s| point_segment_distance(p, s.a, s.b))
+                .fold(f64::INFINITY, f64::min);
+            let got = idx.nearest_within(p, radius, |s| s.line != 3);
+            match got {
+                Some(d) => assert!((d - brute).abs() < 1e-12, "{p}: {d} vs {brute}"),
+                None => assert!(brute >= radius, "{p}: missed {brute} < {radius}"),
+            }
+            let all = segs
+                .iter()
+                .filter(|s| s.line != 7)
+                .map(|s| point_segment_distance(p, s.a, s.b))
+                .fold(f64::INFINITY, f64::min);
+            assert!((idx.nearest(p).unwrap() - all).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn segment_distance() {
+        let (a, b) = (DVec2::ZERO, DVec2::new(2.0, 0.0));
+        assert_eq!(point_segment_distance(DVec2::new(1.0, 1.0), a, b), 1.0);
+        assert_eq!(point_segment_distance(DVec2::new(3.0, 0.0), a, b), 1.0);
+        assert_eq!(point_segment_distance(DVec2::new(-3.0, 4.0), a, b), 5.0);
+        assert_eq!(point_segment_distance(DVec2::new(1.0, 1.0), a, a), 2f64.sqrt());
+    }
+}

@@ -1,0 +1,174 @@
+//! Streamlines: the common input of every method. Separatrices first, then
+//! Jobard–Lefer evenly-spaced placement (placement.rs), fading at the ends
+//! (fading.rs, eq. 2), and the per-line attributes later passes use: a random
+//! gray for each side (WoS) and a random height (strips), drawn from the seed
+//! with the counter-based hash of `rng`, so they do not depend on the order
+//! lines were found in any other run.
+//!
+//! The interchange format (`flowmc streamlines -o lines.json`, and `lines =`
+//! in a scene) is json.rs.
+
+pub mod fading;
+pub mod index;
+pub mod json;
+pub mod placement;
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::field::{Domain, VectorField};
+pub use placement::{PlacedLine, PlacementParams};
+
+/// Dimension block of `rng` used for line attributes (other stages use others).
+const ATTRIBUTE_BLOCK: u32 = 0x4c49_4e45; // "LINE"
+/// Strip heights are U[0, MAX_HEIGHT] (paper: heights in [0, 0.1] on [-1,1]²).
+pub const MAX_HEIGHT: f64 = 0.1;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineKind {
+    Streamline,
+    Separatrix,
+}
+
+/// One streamline with everything the render passes need.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Streamline {
+    pub points: Vec<DVec2>,
+    /// Fade f per point, in [0, 1].
+    pub fade: Vec<f64>,
+    pub g_left: f64,
+    pub g_right: f64,
+    pub height: f64,
+    pub kind: LineKind,
+}
+
+impl Streamline {
+    pub fn length(&self) -> f64 {
+        self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum()
+    }
+}
+
+/// User-facing streamline parameters (scene `[streamlines]`), in fractions.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct StreamlineParams {
+    /// Separation, as a fraction of the domain width.
+    pub d_sep: f64,
+    /// Stopping distance, as a fraction of d_sep.
+    pub d_test: f64,
+    /// Fade distance F, as a fraction of the domain width.
+    pub fade: f64,
+    pub separatrices: bool,
+    /// Gap-filling threshold as a fraction of d_sep (0: off).
+    pub gap_fill: f64,
+    pub seed: u32,
+}
+
+impl Default for StreamlineParams {
+    fn default() -> Self {
+        StreamlineParams { d_sep: 0.02, d_test: 0.5, fade: 0.1, separatrices: true, gap_fill: 0.7, seed: 1 }
+    }
+}
+
+impl StreamlineParams {
+    /// Checks ranges; names the key at fault.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.d_sep.is_finite() && self.d_sep >= 1e-4 && self.d_sep <= 0.5) {
+            return Err(format!("d_sep = {}: must be in [0.0001, 0.5] (a fraction of the domain width)", self.d_sep));
+        }
+        if !(self.d_test.is_finite() && self.d_test > 0.0 && self.d_test <= 1.0) {
+            return Err(format!("d_test = {}: must be in (0, 1] (a fraction of d_sep)", self.d_test));
+        }
+        if !(self.fade.is_finite() && self.fade >= 0.0 && self.fade <= 10.0) {
+            return Err(format!("fade = {}: must be in [0, 10] (a fraction of the domain width)", self.fade));
+        }
+        if !(self.gap_fill.is_finite() && (self.gap_fill == 0.0 || (0.3..=1.0).contains(&self.gap_fill))) {
+            return Err(format!("gap_fill = {}: must be 0 (off) or in [0.3, 1]", self.gap_fill));
+        }
+        Ok(())
+    }
+
+    /// The placement parameters in domain units for `field`.
+    pub fn placement(&self, field: &dyn VectorField) -> PlacementParams {
+        let d = field.domain();
+        let d_sep = self.d_sep * d.width();
+        PlacementParams {
+            d_sep,
+            d_test: self.d_test * d_sep,
+            step: d_sep / 5.0,
+            min_length: d_sep,
+            max_length: 50.0 * (d.width() + d.height()),
+            gap_fill: self.gap_fill,
+            min_speed: min_speed(field),
+        }
+    }
+}
+
+/// |v| below which a point counts as critical: 1e-4 of the median speed on a
+/// 64² probe grid (the field's own scale, whatever its units).
+pub fn min_speed(field: &dyn VectorField) -> f64 {
+    let d = field.domain();
+    let mut speeds: Vec<f64> = (0..64 * 64)
+        .filter_map(|k| {
+            let (i, j) = (k % 64, k / 64);
+            let q = d.min() + DVec2::new(d.width() * (i as f64 + 0.5) / 64.0, d.height() * (j as f64 + 0.5) / 64.0);
+            field.sample(q).map(|v| v.length())
+        })
+        .filter(|s| s.is_finite())
+        .collect();
+    if speeds.is_empty() {
+        return f64::MIN_POSITIVE;
+    }
+    speeds.sort_by(f64::total_cmp);
+    (speeds[speeds.len() / 2] * 1e-4).max(f64::MIN_POSITIVE)
+}
+
+/// A placed set of streamlines over a domain.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Streamlines {
+    pub domain: Domain,
+    pub lines: Vec<Streamline>,
+}
+
+/// The attributes (g_left, g_right, height) of line `index` under `seed`.
+pub fn attributes(seed: u32, index: usize) -> (f64, f64, f64) {
+    let r = crate::rng::rand4(seed, index as u32, 0, ATTRIBUTE_BLOCK);
+    (r[0] as f64, r[1] as f64, r[2] as f64 * MAX_HEIGHT)
+}
+
+/// Fades and attributes for placed lines.
+pub fn finish(domain: Domain, placed: Vec<PlacedLine>, fade_len: f64, d_sep: f64, seed: u32) -> Streamlines {
+    let refs: Vec<(&[DVec2], bool)> = placed.iter().map(|l| (l.points.as_slice(), l.closed)).collect();
+    let ends = fading::end_fade_lengths(&domain, &refs, fade_len, d_sep);
+    let lines = placed
+        .into_iter()
+        .zip(ends)
+        .enumerate()
+        .map(|(i, (l, ends))| {
+            let fade = if fade_len > 0.0 { fading::fade_values(&l.points, ends) } else { vec![1.0; l.points.len()] };
+            let (g_left, g_right, height) = attributes(seed, i);
+            Streamline {
+                points: l.points,
+                fade,
+                g_left,
+                g_right,
+                height,
+                kind: if l.separatrix { LineKind::Separatrix } else { LineKind::Streamline },
+            }
+        })
+        .collect();
+    Streamlines { domain, lines }
+}
+
+/// Separatrices (when asked for), evenly-spaced placement, fading, attributes.
+pub fn compute(field: &dyn VectorField, params: &StreamlineParams) -> Streamlines {
+    let p = params.placement(field);
+    let seps = if params.separatrices { separatrix_curves(field, &p) } else { Vec::new() };
+    let placed = placement::place(field, &p, &seps);
+    finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed)
+}
+
+/// The saddle separatrices of `field`, traced with the placement's step.
+pub fn separatrix_curves(_field: &dyn VectorField, _p: &PlacementParams) -> Vec<Vec<DVec2>> {
+    Vec::new()
+}

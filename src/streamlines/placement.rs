@@ -1,0 +1,275 @@
+//! Jobard–Lefer evenly-spaced streamline placement ("Creating evenly-spaced
+//! streamlines of arbitrary density", 1997), the paper's section 3.1:
+//! separatrices go in first; every accepted line proposes seeds at ±d_sep
+//! along its normal; a seed is used if no line is within d_sep; a line is
+//! traced (RK4, integrate.rs) both ways until it comes within d_test of
+//! another line (or of itself, away from its own recent points), leaves the
+//! domain, reaches a critical point or closes.
+//!
+//! A final gap-filling sweep probes the domain on a grid of spacing d_sep/4
+//! and seeds a new line wherever the nearest line is farther than
+//! `gap_fill`·d_sep (the new line's own normals then seed again), so no hole
+//! much larger than that stays empty. Everything is deterministic.
+
+use std::collections::VecDeque;
+
+use glam::DVec2;
+
+use super::index::{Segment, SegmentIndex};
+use crate::field::VectorField;
+use crate::integrate::{self, Stop, TraceParams};
+
+/// Placement parameters in domain units.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PlacementParams {
+    pub d_sep: f64,
+    pub d_test: f64,
+    /// RK4 step.
+    pub step: f64,
+    /// Lines shorter than this are dropped (separatrices never are).
+    pub min_length: f64,
+    /// Longest line (both directions together).
+    pub max_length: f64,
+    /// Holes whose nearest line is farther than `gap_fill · d_sep` get a seed
+    /// in the final sweep; 0 turns the sweep off.
+    pub gap_fill: f64,
+    /// |v| below this counts as a critical point.
+    pub min_speed: f64,
+}
+
+/// One placed line before fading and attributes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlacedLine {
+    pub points: Vec<DVec2>,
+    pub separatrix: bool,
+    pub closed: bool,
+    /// Why each end stopped: [start (backward), end (forward)].
+    pub stops: [Stop; 2],
+}
+
+struct Placer<'a> {
+    field: &'a dyn VectorField,
+    p: PlacementParams,
+    index: SegmentIndex,
+    lines: Vec<PlacedLine>,
+}
+
+impl Placer<'_> {
+    fn add_segments(&mut self, line: u32, pts: &[DVec2], s0: f64, backwards: bool) {
+        let mut s = s0;
+        for w in pts.windows(2) {
+            let len = (w[1] - w[0]).length();
+            let s_here = if backwards { -s - len } else { s };
+            self.index.insert(Segment { a: w[0], b: w[1], line, s: s_here });
+            s += len;
+        }
+    }
+
+    fn seed_ok(&self, q: DVec2, clearance: f64) -> bool {
+        self.field.domain().contains(q)
+            && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
+            && self.index.nearest_within(q, clearance, |_| true).is_none()
+    }
+
+    /// Traces one direction from `seed`, adding its segments to the index
+    /// (with `line` as owner) as it goes, so the line avoids itself.
+    fn trace_half(&mut self, line: u32, seed: DVec2, dir: f64, max_length: f64) -> (Vec<DVec2>, Stop) {
+        let params =
+            TraceParams { step: self.p.step, max_length, min_speed: self.p.min_speed, detect_loops: dir > 0.0 };
+        let d_test = self.p.d_test;
+        // Own segments within this arclength of the current point are its
+        // neighbours along the curve, not an approach.
+        let window = 3.0 * d_test;
+        let mut last = seed;
+        let mut s_cur = 0.0;
+        let field = self.field;
+        let index = &mut self.index;
+        let (pts, stop) = integrate::trace(field, seed, dir, &params, |q| {
+            let s_next = s_cur + (q - last).length();
+            let signed = if dir > 0.0 { s_next } else { -s_next };
+            let blocked = index
+                .nearest_within(q, d_test, |seg| {
+                    if seg.line != line {
+                        return true;
+                    }
+                    let mid = seg.s;
+                    // A loop returning to its own seed region is closed by
+                    // `trace`, not blocked.
+                    let near_seed = dir > 0.0 && mid.abs() < 2.0 * d_test && s_next > 4.0 * d_test;
+                    (mid - signed).abs() > window && !near_seed
+                })
+                .is_some();
+            if !blocked {
+                let len = (q - last).length();
+                let s_here = if dir > 0.0 { s_cur } else { -s_cur - len };
+                index.insert(Segment { a: last, b: q, line, s: s_here });
+                s_cur = s_next;
+                last = q;
+            }
+            blocked
+        });
+        // A closed loop's final point (the seed itself) was added without the
+        // stop test: add its segment too.
+        if stop == Stop::Closed && pts.len() >= 2 {
+            let n = pts.len();
+            self.index.insert(Segment { a: pts[n - 2], b: pts[n - 1], line, s: s_cur });
+        }
+        (pts, stop)
+    }
+
+    /// Traces a full line from `seed`; keeps it if long enough.
+    fn trace_line(&mut self, seed: DVec2) -> Option<usize> {
+        let id = self.lines.len() as u32;
+        let (fwd, fstop) = self.trace_half(id, seed, 1.0, self.p.max_length / 2.0);
+        let (mut pts, bstop) = if fstop == Stop::Closed {
+            (fwd, Stop::Closed)
+        } else {
+            let (bwd, bstop) = self.trace_half(id, seed, -1.0, self.p.max_length / 2.0);
+            let mut pts: Vec<DVec2> = bwd.into_iter().rev().collect();
+            pts.extend_from_slice(&fwd[1..]);
+            (pts, bstop)
+        };
+        pts.dedup();
+        let length: f64 = pts.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+        if pts.len() < 2 || length < self.p.min_length {
+            self.index.remove_line(id);
+            return None;
+        }
+        let closed = fstop == Stop::Closed;
+        self.lines.push(PlacedLine { points: pts, separatrix: false, closed, stops: [bstop, fstop] });
+        Some(id as usize)
+    }
+
+    /// Seeds along line `li` at ±d_sep on its normal, every d_sep/2 of arclength.
+    fn seeds_of(&self, li: usize) -> Vec<DVec2> {
+        let pts = &self.lines[li].points;
+        let mut out = Vec::new();
+        let spacing = self.p.d_sep * 0.5;
+        let mut next_s = 0.0;
+        let mut s = 0.0;
+        for w in pts.windows(2) {
+            let d = w[1] - w[0];
+            let len = d.length();
+            if len <= 0.0 {
+                continue;
+            }
+            let n = d.perp() / len;
+            while next_s <= s + len {
+                let p = w[0] + d * ((next_s - s) / len);
+                out.push(p + n * self.p.d_sep);
+                out.push(p - n * self.p.d_sep);
+                next_s += spacing;
+            }
+            s += len;
+        }
+        out
+    }
+
+    fn run_queue(&mut self, queue: &mut VecDeque<usize>) {
+        while let Some(li) = queue.pop_front() {
+            for seed in self.seeds_of(li) {
+                if self.seed_ok(seed, self.p.d_sep * 0.999)
+                    && let Some(new) = self.trace_line(seed)
+                {
+                    queue.push_back(new);
+                }
+            }
+        }
+    }
+}
+
+/// Places evenly-spaced streamlines in `field`; `separatrices` (already
+/// traced curves) go in first, unchanged.
+pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[Vec<DVec2>]) -> Vec<PlacedLine> {
+    let domain = field.domain();
+    let mut placer = Placer { field, p: *params, index: SegmentIndex::new(domain, params.d_sep), lines: Vec::new() };
+    let mut queue = VecDeque::new();
+    for sep in separatrices {
+        if sep.len() < 2 {
+            continue;
+        }
+        let id = placer.lines.len() as u32;
+        placer.add_segments(id, sep, 0.0, false);
+        placer.lines.push(PlacedLine {
+            points: sep.clone(),
+            separatrix: true,
+            closed: false,
+            stops: [Stop::CriticalPoint; 2],
+        });
+        queue.push_back(id as usize);
+    }
+    if placer.lines.is_empty() {
+        // First seed: the domain centre, else the first usable point of a coarse grid.
+        let c = (domain.min() + domain.max()) * 0.5;
+        let mut candidates = vec![c];
+        for j in 1..16 {
+            for i in 1..16 {
+                candidates.push(
+                    domain.min() + DVec2::new(domain.width() * i as f64 / 16.0, domain.height() * j as f64 / 16.0),
+                );
+            }
+        }
+        for seed in candidates {
+            if placer.seed_ok(seed, 0.0)
+                && let Some(id) = placer.trace_line(seed)
+            {
+                queue.push_back(id);
+                break;
+            }
+        }
+    }
+    placer.run_queue(&mut queue);
+
+    if params.gap_fill > 0.0 {
+        let threshold = params.gap_fill * params.d_sep;
+        let spacing = params.d_sep / 4.0;
+        let nx = (domain.width() / spacing).ceil() as usize;
+        let ny = (domain.height() / spacing).ceil() as usize;
+        for j in 0..ny {
+            for i in 0..nx {
+                let q = domain.min() + DVec2::new((i as f64 + 0.5) * spacing, (j as f64 + 0.5) * spacing);
+                if placer.seed_ok(q, threshold)
+                    && let Some(id) = placer.trace_line(q)
+                {
+                    queue.push_back(id);
+                    placer.run_queue(&mut queue);
+                }
+            }
+        }
+    }
+    placer.lines
+}
+
+/// Evenness of a set of lines: the distance from each point of a probe grid
+/// (spacing `spacing`, cell centres) to the nearest line, as (mean, std, max).
+pub fn gap_stats(
+    domain: &crate::field::Domain,
+    lines: &[Vec<DVec2>],
+    spacing: f64,
+    skip: impl Fn(DVec2) -> bool,
+) -> (f64, f64, f64) {
+    let mut index = SegmentIndex::new(*domain, spacing.max(domain.width() / 1024.0) * 4.0);
+    for (li, l) in lines.iter().enumerate() {
+        for w in l.windows(2) {
+            index.insert(Segment { a: w[0], b: w[1], line: li as u32, s: 0.0 });
+        }
+    }
+    let nx = (domain.width() / spacing).floor() as usize;
+    let ny = (domain.height() / spacing).floor() as usize;
+    let (mut n, mut sum, mut sum2, mut max) = (0usize, 0.0, 0.0, 0.0f64);
+    for j in 0..ny {
+        for i in 0..nx {
+            let q = domain.min() + DVec2::new((i as f64 + 0.5) * spacing, (j as f64 + 0.5) * spacing);
+            if skip(q) {
+                continue;
+            }
+            let d = index.nearest(q).unwrap_or(f64::INFINITY);
+            n += 1;
+            sum += d;
+            sum2 += d * d;
+            max = max.max(d);
+        }
+    }
+    let mean = sum / n.max(1) as f64;
+    (mean, (sum2 / n.max(1) as f64 - mean * mean).max(0.0).sqrt(), max)
+}
