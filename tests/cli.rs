@@ -122,3 +122,92 @@ fn bad_flags_exit_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("invalid value 'cuda'"));
 }
+
+fn workdir() -> tempfile::TempDir {
+    tempfile::tempdir().expect("tempdir")
+}
+
+fn scene_path() -> String {
+    format!("{}/scenes/default.toml", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn render_default_scene_writes_a_png() {
+    let dir = workdir();
+    let out = dir.path().join("d.png");
+    let o = flowmc(&["render", &scene_path(), "--size", "96x96", "--d-sep", "0.05", "-o", out.to_str().unwrap()], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height, img.channels), (96, 96, 1));
+    let dark = img.data.iter().filter(|v| **v < 0.5).count();
+    assert!(dark > 96 * 96 / 20 && dark < 96 * 96 / 2, "{dark} dark pixels");
+    let msg = String::from_utf8(o.stdout).unwrap();
+    assert!(msg.contains("lines 96x96") && msg.contains("lines (placement"), "{msg}");
+}
+
+#[test]
+fn streamlines_json_renders_back_to_the_same_image() {
+    let dir = workdir();
+    let json = dir.path().join("l.json");
+    let o = flowmc(&["streamlines", &scene_path(), "--d-sep", "0.05", "-o", json.to_str().unwrap()], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["domain"], serde_json::json!([-1.0, -1.0, 1.0, 1.0]));
+    let line = &v["lines"][0];
+    for key in ["points", "fade", "g_left", "g_right", "height", "kind"] {
+        assert!(!line[key].is_null(), "{key}");
+    }
+    assert_eq!(v["params"]["d_sep"], 0.05);
+    let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
+    let o = flowmc(&["render", &scene_path(), "--d-sep", "0.05", "--size", "64x64", "-o", a.to_str().unwrap()], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = flowmc(
+        &["render", &scene_path(), "--lines", json.to_str().unwrap(), "--size", "64x64", "-o", b.to_str().unwrap()],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
+    let dir = workdir();
+    let d = dir.path();
+    std::fs::write(d.join("badkey.toml"), "[field]\nanalytic = \"four_centers\"\n[render]\nspp = 4\ncolour = 1\n")
+        .unwrap();
+    std::fs::write(d.join("nan.toml"), "[field]\nanalytic = \"four_centers\"\n[streamlines]\nd_sep = nan\n").unwrap();
+    std::fs::write(d.join("zero.toml"), "[field]\nexpr = [\"0\", \"0\"]\ndomain = [0, 0, 1, 1]\n").unwrap();
+    std::fs::write(d.join("param.toml"), "[field]\nanalytic = \"double_gyre\"\nomega2 = 1\n").unwrap();
+    std::fs::write(d.join("lines.json"), "{\"domain\": [0, 0, 1, 1], \"lines\": [{\"points\": [[0, 0]]}]}").unwrap();
+    let out = d.join("out.png");
+    let o = out.to_str().unwrap();
+    let s = |name: &str| d.join(name).to_str().unwrap().to_owned();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["render".into(), s("missing.toml"), "-o".into(), o.into()], "missing.toml: cannot read"),
+        (vec!["render".into(), s("badkey.toml"), "-o".into(), o.into()], "badkey.toml: line 5: unknown field `colour`"),
+        (vec!["render".into(), s("nan.toml"), "-o".into(), o.into()], "d_sep = NaN"),
+        (vec!["render".into(), s("zero.toml"), "-o".into(), o.into()], "zero or undefined everywhere"),
+        (vec!["render".into(), s("param.toml"), "-o".into(), o.into()], "unknown key 'omega2'"),
+        (vec!["render".into(), scene_path(), "--size".into(), "99999x10".into(), "-o".into(), o.into()], "--size"),
+        (vec!["render".into(), scene_path(), "--spp".into(), "0".into(), "-o".into(), o.into()], "spp = 0"),
+        (
+            vec!["render".into(), scene_path(), "--lines".into(), s("lines.json"), "-o".into(), o.into()],
+            "lines.json: lines[0]: 1 points",
+        ),
+        (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
+        (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
+        (
+            vec!["render".into(), scene_path(), "--method".into(), "wos".into(), "-o".into(), o.into()],
+            "method 'wos' is not available",
+        ),
+        (vec!["render".into(), s("field.xyz"), "-o".into(), o.into()], "field.xyz"),
+    ];
+    for (args, needle) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let r = flowmc(&args, &[]);
+        assert_error(&r, 2, needle);
+        assert!(!out.exists(), "{args:?} left an output file");
+    }
+    let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names.len(), 5, "no temporary files left: {names:?}");
+}
