@@ -19,5 +19,6 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod streamlines;
+pub mod topology;
 
 pub use error::Error;

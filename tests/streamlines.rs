@@ -116,8 +116,14 @@ fn ends_fade_except_on_the_border_and_attributes_are_in_range() {
         for (k, p) in [(0, l.points[0]), (l.points.len() - 1, *l.points.last().unwrap())] {
             if d.distance_to_border(p) < 1e-9 {
                 assert_eq!(l.fade[k], 1.0, "border ends are not faded");
-            } else if l.points.first() != l.points.last() {
-                assert_eq!(l.fade[k], 0.0, "inner ends fade to 0");
+            } else if l.points.first() != l.points.last()
+                && !s
+                    .lines
+                    .iter()
+                    .filter(|o| !std::ptr::eq(*o, l))
+                    .any(|o| (o.points[0] - p).length() < 1e-9 || (*o.points.last().unwrap() - p).length() < 1e-9)
+            {
+                assert_eq!(l.fade[k], 0.0, "inner ends fade to 0 unless another line continues them");
             }
         }
         assert!((0.0..=1.0).contains(&l.g_left) && (0.0..=1.0).contains(&l.g_right));

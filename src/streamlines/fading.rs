@@ -4,6 +4,8 @@
 //! Rules beyond the paper's formula:
 //! - an end lying on the domain border is not faded (its term is dropped);
 //! - a closed orbit is not faded at all;
+//! - an end that meets the end of another line (separatrices meeting at their
+//!   saddle) is not faded: the lines continue each other there;
 //! - where line ends cluster (at sinks, sources and saddles, where many lines
 //!   stop because they converge), the fade distance of each clustered end is
 //!   reduced to `max(F / 4, d_sep)`, so those regions keep visible lines
@@ -85,6 +87,16 @@ pub fn end_fade_lengths(
         }
         n >= CLUSTER_ENDS
     };
+    let joined = |i: usize| {
+        let (kx, ky) = key(ends[i]);
+        let eps = 1e-9 * domain.width().max(domain.height());
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                grid.get(&(kx + dx, ky + dy))
+                    .is_some_and(|v| v.iter().any(|&j| j / 2 != i / 2 && (ends[j] - ends[i]).length() <= eps))
+            })
+        })
+    };
     let reduced = (fade_len / 4.0).max(d_sep).min(fade_len);
     lines
         .iter()
@@ -94,7 +106,7 @@ pub fn end_fade_lengths(
                 return [None, None];
             }
             let one = |k: usize, p: DVec2| {
-                if on_border(domain, p) {
+                if on_border(domain, p) || joined(2 * li + k) {
                     None
                 } else if clustered(2 * li + k) {
                     Some(reduced)
@@ -137,8 +149,9 @@ mod tests {
         let lens = end_fade_lengths(&d, &[(&pts, false)], 0.2, 0.02);
         assert_eq!(lens[0], [None, None], "both ends lie on x = 0 and x = 1");
         let inner: Vec<DVec2> = pts[10..90].to_vec();
+        let shifted: Vec<DVec2> = inner.iter().map(|p| *p + DVec2::new(0.0, 0.25)).collect();
         assert_eq!(
-            end_fade_lengths(&d, &[(&inner, false), (&inner, true)], 0.2, 0.02),
+            end_fade_lengths(&d, &[(&inner, false), (&shifted, true)], 0.2, 0.02),
             [[Some(0.2), Some(0.2)], [None, None]]
         );
     }
@@ -155,11 +168,16 @@ mod tests {
             })
             .collect();
         lines.push(vec![DVec2::new(0.5, 0.9), DVec2::new(0.6, 0.9)]);
+        // Two lines meeting end to end (separatrices at their saddle).
+        lines.push(vec![DVec2::new(-0.5, 0.5), DVec2::new(-0.4, 0.5)]);
+        lines.push(vec![DVec2::new(-0.4, 0.5), DVec2::new(-0.4, 0.7)]);
         let refs: Vec<(&[DVec2], bool)> = lines.iter().map(|l| (l.as_slice(), false)).collect();
         let lens = end_fade_lengths(&d, &refs, 0.2, 0.02);
         for l in &lens[..8] {
             assert_eq!(*l, [Some(0.2), Some(0.05)]);
         }
         assert_eq!(lens[8], [Some(0.2), Some(0.2)]);
+        assert_eq!(lens[9], [Some(0.2), None]);
+        assert_eq!(lens[10], [None, Some(0.2)]);
     }
 }

@@ -168,7 +168,50 @@ pub fn compute(field: &dyn VectorField, params: &StreamlineParams) -> Streamline
     finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed)
 }
 
-/// The saddle separatrices of `field`, traced with the placement's step.
-pub fn separatrix_curves(_field: &dyn VectorField, _p: &PlacementParams) -> Vec<Vec<DVec2>> {
-    Vec::new()
+/// The saddle separatrices of `field` (topology.rs), traced finely and then
+/// thinned to about the placement's step, so they weigh like other lines.
+pub fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) -> Vec<Vec<DVec2>> {
+    let points = crate::topology::critical_points(field);
+    let mut sp = crate::topology::SeparatrixParams::for_domain(&field.domain());
+    sp.max_length = sp.max_length.min(p.max_length);
+    let curves: Vec<Vec<DVec2>> = crate::topology::separatrices(field, &points, &sp)
+        .into_iter()
+        .map(|s| thin(&s.points, p.step))
+        .filter(|s| s.len() >= 2)
+        .collect();
+    // A homoclinic (or heteroclinic) orbit is traced twice, once as an
+    // unstable and once as a stable separatrix: keep one copy.
+    let tol = 0.25 * p.d_test;
+    let mut index = index::SegmentIndex::new(field.domain(), p.d_sep);
+    let mut kept = Vec::new();
+    for (k, c) in curves.into_iter().enumerate() {
+        let covered = c.iter().filter(|q| index.nearest_within(**q, tol, |_| true).is_some()).count();
+        if covered * 10 >= c.len() * 9 {
+            continue;
+        }
+        for w in c.windows(2) {
+            index.insert(index::Segment { a: w[0], b: w[1], line: k as u32, s: 0.0 });
+        }
+        kept.push(c);
+    }
+    kept
+}
+
+/// Keeps the first and last point and those at least `spacing` of arclength apart.
+fn thin(points: &[DVec2], spacing: f64) -> Vec<DVec2> {
+    let mut out: Vec<DVec2> = Vec::with_capacity(points.len());
+    let mut acc = 0.0;
+    for (i, p) in points.iter().enumerate() {
+        if i > 0 {
+            acc += (*p - points[i - 1]).length();
+        }
+        if i == 0 || acc >= spacing || i == points.len() - 1 {
+            if i == points.len() - 1 && acc < 0.5 * spacing && out.len() > 1 {
+                out.pop();
+            }
+            out.push(*p);
+            acc = 0.0;
+        }
+    }
+    out
 }
