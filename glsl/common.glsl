@@ -31,6 +31,48 @@ struct RngTestParams {
     uint dims;
 };
 
+// Streamline segment for WoS distance queries (gpu::shared::Segment).
+struct Segment {
+    float ax;
+    float ay;
+    float bx;
+    float by;
+    float fade_a;      // fade f at a and b, linear in between
+    float fade_b;
+    uint line;         // streamline index
+    uint _pad0;
+};
+
+// Flattened BVH node (gpu::shared::BvhNode, pbrt's layout): interior nodes
+// (count == 0) have their first child next and their second at `first`;
+// leaves hold prim_index[first .. first + count].
+struct BvhNode {
+    float lo_x;
+    float lo_y;
+    float lo_z;
+    uint first;
+    float hi_x;
+    float hi_y;
+    float hi_z;
+    uint count;
+};
+
+// query_segments.comp / query_triangles.comp (tests and `flowmc bench queries`).
+struct SegmentQueryParams {
+    uint count;        // number of queries
+    float cap;         // ball radius R; 0 = uncapped (bvh only)
+    uint mirrored;     // 1: Neumann image borders (distance to mirrored boundary too)
+    uint _pad0;
+    vec4 domain;       // xmin, ymin, xmax, ymax (mirrored queries)
+};
+
+struct TriangleQueryParams {
+    uint count;
+    uint shadow;       // 1: any-hit (visibility) instead of closest hit
+    uint _pad0;
+    uint _pad1;
+};
+
 // ---- dispatch ------------------------------------------------------------------
 // 1D index of a dispatch folded into y past 65535 groups (gpu::groups_1d).
 uint linear_invocation(uint local_size) {

@@ -88,8 +88,12 @@ pub fn render(job: &RenderJob) -> Result<RenderReport, Error> {
 }
 
 /// Writes the job's streamlines as an interchange file (atomically).
-pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<usize, Error> {
+/// Returns the line count and the seconds spent building the field and
+/// placing the lines (not writing them).
+pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, f64), Error> {
+    let t = Instant::now();
     let lines = streamlines_for(job)?;
+    let seconds = t.elapsed().as_secs_f64();
     let params = serde_json::json!({
         "d_sep": job.streamlines.d_sep,
         "d_test": job.streamlines.d_test,
@@ -104,5 +108,5 @@ pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<usize, Error> {
         use std::io::Write;
         f.write_all(text.as_bytes()).map_err(|e| ("JSON", e.to_string()))
     })?;
-    Ok(lines.lines.len())
+    Ok((lines.lines.len(), seconds))
 }

@@ -15,6 +15,7 @@ pub mod integrate;
 pub mod job;
 pub mod output;
 pub mod raster;
+pub mod reference;
 pub mod render;
 pub mod rng;
 pub mod scene;

@@ -168,8 +168,8 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Streamlines { job, output } => {
             let job = job.job(None)?;
-            let n = flowmc::job::write_streamlines(&job, &output)?;
-            println!("{}: {n} lines", output.display());
+            let (n, seconds) = flowmc::job::write_streamlines(&job, &output)?;
+            println!("{}: {n} lines (field and placement {seconds:.3} s)", output.display());
             Ok(())
         }
         Command::Info { json } => {

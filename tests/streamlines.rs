@@ -94,7 +94,7 @@ fn placement_is_even_on_fields_with_known_topology() {
             max / d_sep,
             sep / d_sep
         );
-        assert!(max <= d_sep, "{name}: gap {max:.4} > d_sep {d_sep:.4}");
+        assert!(max <= 0.8 * d_sep, "{name}: gap {max:.4} > 0.8 d_sep ({d_sep:.4})");
     }
 }
 

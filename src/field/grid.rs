@@ -174,8 +174,9 @@ impl VectorField for Grid {
         let d = &self.domain;
         let fx = (p.x - d.xmin) / d.width() * (self.nx - 1) as f64;
         let fy = (p.y - d.ymin) / d.height() * (self.ny - 1) as f64;
-        let i = (fx.floor() as usize).min(self.nx - 2);
-        let j = (fy.floor() as usize).min(self.ny - 2);
+        // fx, fy >= 0 inside the domain, so truncation is floor.
+        let i = (fx as usize).min(self.nx - 2);
+        let j = (fy as usize).min(self.ny - 2);
         let (tx, ty) = (fx - i as f64, fy - j as f64);
         let a = self.node(i, j).lerp(self.node(i + 1, j), tx);
         let b = self.node(i, j + 1).lerp(self.node(i + 1, j + 1), tx);

@@ -48,8 +48,8 @@ pub struct SubmitReport {
 }
 
 pub struct Recorder<'c> {
-    ctx: &'c Context,
-    cmd: vk::CommandBuffer,
+    pub(crate) ctx: &'c Context,
+    pub(crate) cmd: vk::CommandBuffer,
     pools: Vec<vk::DescriptorPool>,
     sets_left: u32,
     queries: Option<vk::QueryPool>,
@@ -58,7 +58,8 @@ pub struct Recorder<'c> {
 }
 
 impl Recorder<'_> {
-    fn barrier(&mut self) {
+    /// A full memory barrier before every command but the first.
+    pub(crate) fn barrier(&mut self) {
         if self.commands > 0 {
             let barrier = [vk::MemoryBarrier::default()
                 .src_access_mask(vk::AccessFlags::MEMORY_WRITE)

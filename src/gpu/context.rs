@@ -299,6 +299,8 @@ pub struct Context {
     pub(crate) allocator: ManuallyDrop<Mutex<Allocator>>,
     pub(crate) debug_device: Option<ash::ext::debug_utils::Device>,
     pub(crate) accel: Option<ash::khr::acceleration_structure::Device>,
+    /// minAccelerationStructureScratchOffsetAlignment (rq backend).
+    pub(crate) scratch_alignment: u64,
     pub(crate) submit_timeout: Duration,
     /// Set when a submission timed out: the device may still be busy, so Drop
     /// must not wait for it (or free what it may still use).
@@ -366,6 +368,14 @@ impl Context {
         };
         let debug_device = instance.has_debug_utils.then(|| ash::ext::debug_utils::Device::new(&instance.raw, &device));
         let accel = rq.then(|| ash::khr::acceleration_structure::Device::new(&instance.raw, &device));
+        let mut scratch_alignment = 256;
+        if rq {
+            let mut asp = vk::PhysicalDeviceAccelerationStructurePropertiesKHR::default();
+            let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut asp);
+            // SAFETY: `physical` belongs to `instance`; the chain outlives the call.
+            unsafe { instance.raw.get_physical_device_properties2(physical, &mut p2) };
+            scratch_alignment = u64::from(asp.min_acceleration_structure_scratch_offset_alignment.max(1));
+        }
         log::info!(
             "device {} '{}' ({}), backend {} ({})",
             info.index,
@@ -381,6 +391,7 @@ impl Context {
             allocator: ManuallyDrop::new(Mutex::new(allocator)),
             debug_device,
             accel,
+            scratch_alignment,
             submit_timeout: options.submit_timeout,
             lost: AtomicBool::new(false),
             info,

@@ -2,12 +2,15 @@
 //! buffers, compute pipelines, command submission. `unsafe` lives here only,
 //! each block with a `// SAFETY:` line.
 
+pub mod accel;
 pub mod buffer;
+pub mod bvh;
 pub mod command;
 pub mod context;
 pub mod device;
 pub mod error;
 pub mod pipeline;
+pub mod queries;
 pub mod shaders;
 pub mod shared;
 

@@ -54,5 +54,70 @@ gpu_struct! {
     size = 16;
 }
 
+gpu_struct! {
+    /// One streamline segment for WoS distance queries (queries.glsl): the
+    /// fade f at both ends (linear in between; the segment exists at walk
+    /// height h where f > h), and the streamline it belongs to. Its left side
+    /// is to the left of a -> b.
+    pub struct Segment {
+        pub ax: f32,
+        pub ay: f32,
+        pub bx: f32,
+        pub by: f32,
+        pub fade_a: f32,
+        pub fade_b: f32,
+        pub line: u32,
+        pub _pad0: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
+    /// A flattened BVH node (pbrt's layout): an interior node's first child
+    /// follows it, `first` is its second child; a leaf (`count` > 0) holds
+    /// primitives `prim_index[first .. first + count]`. 2D boxes have z = 0.
+    pub struct BvhNode {
+        pub lo_x: f32,
+        pub lo_y: f32,
+        pub lo_z: f32,
+        pub first: u32,
+        pub hi_x: f32,
+        pub hi_y: f32,
+        pub hi_z: f32,
+        pub count: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
+    /// query_segments.comp: a batch of segment queries.
+    pub struct SegmentQueryParams {
+        pub count: u32,
+        pub cap: f32,
+        pub mirrored: u32,
+        pub _pad0: u32,
+        pub domain: [f32; 4],
+    }
+    size = 32;
+}
+
+gpu_struct! {
+    /// query_triangles.comp: a batch of rays.
+    pub struct TriangleQueryParams {
+        pub count: u32,
+        pub shadow: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 16;
+}
+
 /// Every shared struct, for tests/layout.rs.
-pub const ALL: &[StructLayout] = &[ResolveParams::LAYOUT, RngTestParams::LAYOUT];
+pub const ALL: &[StructLayout] = &[
+    ResolveParams::LAYOUT,
+    RngTestParams::LAYOUT,
+    Segment::LAYOUT,
+    BvhNode::LAYOUT,
+    SegmentQueryParams::LAYOUT,
+    TriangleQueryParams::LAYOUT,
+];

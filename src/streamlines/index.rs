@@ -62,7 +62,9 @@ impl SegmentIndex {
 
     fn cell_of(&self, p: DVec2) -> (isize, isize) {
         let q = (p - self.origin) / self.cell;
-        (q.x.floor() as isize, q.y.floor() as isize)
+        // Truncation, not floor: the two differ only below 0, which `clamp`
+        // maps to cell 0 either way (and floor is a libm call here).
+        (q.x as isize, q.y as isize)
     }
 
     fn clamp(&self, (i, j): (isize, isize)) -> (usize, usize) {
@@ -116,6 +118,31 @@ impl SegmentIndex {
             }
         }
         found.then_some(best)
+    }
+
+    /// Whether any live segment accepted by `keep` is closer than `r` to `p`
+    /// (stops at the first one: the placement's hot test).
+    pub fn any_within(&self, p: DVec2, r: f64, mut keep: impl FnMut(&Segment) -> bool) -> bool {
+        let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
+        let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
+        let r2 = r * r;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                for &id in &self.cells[j * self.nx + i] {
+                    if self.dead[id as usize] {
+                        continue;
+                    }
+                    let s = &self.segments[id as usize];
+                    let d = s.b - s.a;
+                    let l2 = d.length_squared();
+                    let t = if l2 > 0.0 { ((p - s.a).dot(d) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                    if (s.a + d * t - p).length_squared() < r2 && keep(s) {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// Distance from `p` to the nearest live segment, searching outwards ring
@@ -177,6 +204,7 @@ mod tests {
                 .map(|s| point_segment_distance(p, s.a, s.b))
                 .fold(f64::INFINITY, f64::min);
             let got = idx.nearest_within(p, radius, |s| s.line != 3);
+            assert_eq!(idx.any_within(p, radius, |s| s.line != 3), got.is_some(), "{p}");
             match got {
                 Some(d) => assert!((d - brute).abs() < 1e-12, "{p}: {d} vs {brute}"),
                 None => assert!(brute >= radius, "{p}: missed {brute} < {radius}"),

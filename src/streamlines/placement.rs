@@ -68,7 +68,7 @@ impl Placer<'_> {
     fn seed_ok(&self, q: DVec2, clearance: f64) -> bool {
         self.field.domain().contains(q)
             && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
-            && self.index.nearest_within(q, clearance, |_| true).is_none()
+            && !self.index.any_within(q, clearance, |_| true)
     }
 
     /// Traces one direction from `seed`, adding its segments to the index
@@ -87,18 +87,16 @@ impl Placer<'_> {
         let (pts, stop) = integrate::trace(field, seed, dir, &params, |q| {
             let s_next = s_cur + (q - last).length();
             let signed = if dir > 0.0 { s_next } else { -s_next };
-            let blocked = index
-                .nearest_within(q, d_test, |seg| {
-                    if seg.line != line {
-                        return true;
-                    }
-                    let mid = seg.s;
-                    // A loop returning to its own seed region is closed by
-                    // `trace`, not blocked.
-                    let near_seed = dir > 0.0 && mid.abs() < 2.0 * d_test && s_next > 4.0 * d_test;
-                    (mid - signed).abs() > window && !near_seed
-                })
-                .is_some();
+            let blocked = index.any_within(q, d_test, |seg| {
+                if seg.line != line {
+                    return true;
+                }
+                let mid = seg.s;
+                // A loop returning to its own seed region is closed by
+                // `trace`, not blocked.
+                let near_seed = dir > 0.0 && mid.abs() < 2.0 * d_test && s_next > 4.0 * d_test;
+                (mid - signed).abs() > window && !near_seed
+            });
             if !blocked {
                 let len = (q - last).length();
                 let s_here = if dir > 0.0 { s_cur } else { -s_cur - len };

@@ -1,0 +1,270 @@
+// queries.glsl — geometry queries with one interface and two backends:
+// FLOWMC_RQ (ray queries over acceleration structures) and FLOWMC_BVH (a
+// compute-shader traversal of a CPU-built flattened BVH). Mirrored by the
+// CPU references in src/reference/queries.rs.
+//
+// Segments (Walk-on-Spheres): the nearest *closed* boundary point from p at
+// walk height h. A segment exists at height h where its linearly
+// interpolated fade f > h (a sub-segment, possibly empty). With a cap R,
+// "nothing closer than R" (dist == R, seg == NO_HIT) is a valid answer: the
+// WoS ball of radius R is then free of boundary.
+//
+// Triangles (path tracing): closest hit (t, primitive, barycentrics) and
+// any-hit for shadow rays; the bvh backend uses the watertight test of Woop,
+// Benthin & Wald (JCGT 2013).
+//
+// Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING on:
+//   +0 primitives (Segment[] / vec4 vertices, 3 per triangle)
+//   +1 rq: the TLAS;  bvh: BvhNode[]
+//   +2 rq: unused;    bvh: uint prim_index[]
+#ifndef FLOWMC_QUERIES_GLSL
+#define FLOWMC_QUERIES_GLSL
+#include "common.glsl"
+
+#ifdef FLOWMC_RQ
+#extension GL_EXT_ray_query : require
+#endif
+
+const uint NO_HIT = 0xffffffffu;
+const uint BVH_STACK = 64u;
+
+// ---------------------------------------------------------------- segments
+#ifdef QUERY_SEGMENT_BINDING
+layout(std430, binding = QUERY_SEGMENT_BINDING) readonly buffer QuerySegments { Segment q_segments[]; };
+#ifdef FLOWMC_RQ
+layout(binding = QUERY_SEGMENT_BINDING + 1) uniform accelerationStructureEXT q_segment_tlas;
+#else
+layout(std430, binding = QUERY_SEGMENT_BINDING + 1) readonly buffer QuerySegmentNodes { BvhNode q_segment_nodes[]; };
+layout(std430, binding = QUERY_SEGMENT_BINDING + 2) readonly buffer QuerySegmentPrims { uint q_segment_prims[]; };
+#endif
+
+struct SegmentHit {
+    float dist;
+    uint seg;      // NO_HIT: nothing closer than the cap
+    bool left;     // p is left of a -> b
+};
+
+// The parameter range [t0, t1] of `s` that exists at height h (f > h).
+bool segment_closed_part(Segment s, float h, out float t0, out float t1) {
+    bool ca = s.fade_a > h, cb = s.fade_b > h;
+    t0 = 0.0;
+    t1 = 1.0;
+    if (ca && cb) return true;
+    if (!ca && !cb) return false;
+    float tc = clamp((h - s.fade_a) / (s.fade_b - s.fade_a), 0.0, 1.0);
+    if (ca) t1 = tc; else t0 = tc;
+    return true;
+}
+
+// Tests one segment against the best hit so far (ties keep the lower index).
+void segment_test(uint i, vec2 p, float h, inout SegmentHit best) {
+    Segment s = q_segments[i];
+    float t0, t1;
+    if (!segment_closed_part(s, h, t0, t1)) return;
+    vec2 a = vec2(s.ax, s.ay), b = vec2(s.bx, s.by);
+    vec2 a2 = mix(a, b, t0), b2 = mix(a, b, t1);
+    vec2 d = b2 - a2;
+    float l2 = dot(d, d);
+    float t = l2 > 0.0 ? clamp(dot(p - a2, d) / l2, 0.0, 1.0) : 0.0;
+    float dist = length(a2 + d * t - p);
+    if (dist < best.dist || (dist == best.dist && i < best.seg)) {
+        vec2 e = b - a;
+        best.dist = dist;
+        best.seg = i;
+        best.left = e.x * (p.y - a.y) - e.y * (p.x - a.x) > 0.0;
+    }
+}
+
+#ifdef FLOWMC_RQ
+// Every segment within the cap has p inside its inflated box: a vanishing
+// ray at p reports exactly those as AABB candidates; none is committed.
+SegmentHit nearest_segment(vec2 p, float h, float cap) {
+    SegmentHit best = SegmentHit(cap, NO_HIT, false);
+    rayQueryEXT rq;
+    rayQueryInitializeEXT(rq, q_segment_tlas, gl_RayFlagsNoneEXT, 0xffu, vec3(p, 0.0), 0.0, vec3(0.0, 0.0, 1.0), 1e-6);
+    while (rayQueryProceedEXT(rq)) {
+        if (rayQueryGetIntersectionTypeEXT(rq, false) == gl_RayQueryCandidateIntersectionAABBEXT) {
+            segment_test(uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, false)), p, h, best);
+        }
+    }
+    return best;
+}
+#else
+float box_distance_2d(BvhNode n, vec2 p) {
+    vec2 d = max(max(vec2(n.lo_x, n.lo_y) - p, p - vec2(n.hi_x, n.hi_y)), vec2(0.0));
+    return length(d);
+}
+
+// Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
+SegmentHit nearest_segment(vec2 p, float h, float cap) {
+    SegmentHit best = SegmentHit(cap > 0.0 ? cap : 3.0e38, NO_HIT, false);
+    if (q_segment_nodes.length() == 0) return best;
+    uint stack[BVH_STACK];
+    uint top = 0u;
+    uint node = 0u;
+    while (true) {
+        BvhNode n = q_segment_nodes[node];
+        if (box_distance_2d(n, p) <= best.dist) {
+            if (n.count > 0u) {
+                for (uint k = 0u; k < n.count; ++k) segment_test(q_segment_prims[n.first + k], p, h, best);
+            } else {
+                uint c0 = node + 1u, c1 = n.first;
+                float d0 = box_distance_2d(q_segment_nodes[c0], p);
+                float d1 = box_distance_2d(q_segment_nodes[c1], p);
+                uint near = d0 <= d1 ? c0 : c1, far = d0 <= d1 ? c1 : c0;
+                if (top < BVH_STACK) stack[top++] = far;
+                node = near;
+                continue;
+            }
+        }
+        if (top == 0u) break;
+        node = stack[--top];
+    }
+    return best;
+}
+#endif
+
+// Neumann image borders: the boundary mirrored across each border (and each
+// corner) counts too, measured as distance from the mirrored positions of p.
+// Assumes the boundary lies inside `domain` (streamlines are clipped to it).
+// A segment touching the border is as far from p as its mirror image there;
+// such ties keep the direct hit (and its side), as the reference does.
+const float MIRROR_TIE = 1.0 - 1e-5;
+SegmentHit nearest_segment_mirrored(vec2 p, float h, float cap, vec4 domain) {
+    SegmentHit best = nearest_segment(p, h, cap);
+    vec2 lo = domain.xy, hi = domain.zw;
+    float mx[2] = float[2](2.0 * lo.x - p.x, 2.0 * hi.x - p.x);
+    float my[2] = float[2](2.0 * lo.y - p.y, 2.0 * hi.y - p.y);
+    float dx[2] = float[2](p.x - lo.x, hi.x - p.x);
+    float dy[2] = float[2](p.y - lo.y, hi.y - p.y);
+    // Boundary lies inside the domain, so a mirror image of p is at least as
+    // far from it as p is from that border (both borders for a corner image):
+    // only nearer borders can matter.
+    for (int k = 0; k < 2; ++k) {
+        if (dx[k] < best.dist) {
+            SegmentHit m = nearest_segment(vec2(mx[k], p.y), h, best.dist);
+            if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
+        }
+        if (dy[k] < best.dist) {
+            SegmentHit m = nearest_segment(vec2(p.x, my[k]), h, best.dist);
+            if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
+        }
+        for (int l = 0; l < 2; ++l) {
+            if ((dx[k] < best.dist && dy[l] < best.dist) && dx[k] * dx[k] * float(dx[k] > 0.0) + dy[l] * dy[l] * float(dy[l] > 0.0) < best.dist * best.dist) {
+                SegmentHit m = nearest_segment(vec2(mx[k], my[l]), h, best.dist);
+                if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
+            }
+        }
+    }
+    return best;
+}
+#endif
+
+// ---------------------------------------------------------------- triangles
+#ifdef QUERY_TRIANGLE_BINDING
+layout(std430, binding = QUERY_TRIANGLE_BINDING) readonly buffer QueryVertices { vec4 q_vertices[]; };
+#ifdef FLOWMC_RQ
+layout(binding = QUERY_TRIANGLE_BINDING + 1) uniform accelerationStructureEXT q_triangle_tlas;
+#else
+layout(std430, binding = QUERY_TRIANGLE_BINDING + 1) readonly buffer QueryTriangleNodes { BvhNode q_triangle_nodes[]; };
+layout(std430, binding = QUERY_TRIANGLE_BINDING + 2) readonly buffer QueryTrianglePrims { uint q_triangle_prims[]; };
+#endif
+
+struct TriangleHit {
+    float t;       // tmax where nothing was hit
+    uint prim;     // NO_HIT: nothing
+    vec2 bary;     // weights of v1 and v2
+};
+
+#ifdef FLOWMC_RQ
+TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
+    TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
+    rayQueryEXT rq;
+    uint flags = gl_RayFlagsOpaqueEXT | (any_hit ? gl_RayFlagsTerminateOnFirstHitEXT : 0u);
+    rayQueryInitializeEXT(rq, q_triangle_tlas, flags, 0xffu, org, tmin, dir, tmax);
+    while (rayQueryProceedEXT(rq)) {
+    }
+    if (rayQueryGetIntersectionTypeEXT(rq, true) == gl_RayQueryCommittedIntersectionTriangleEXT) {
+        hit.t = rayQueryGetIntersectionTEXT(rq, true);
+        hit.prim = uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, true));
+        hit.bary = rayQueryGetIntersectionBarycentricsEXT(rq, true);
+    }
+    return hit;
+}
+#else
+// Watertight ray/triangle intersection (Woop, Benthin & Wald 2013), with the
+// ray's shear precomputed in (k, s).
+bool triangle_test(uint i, vec3 org, ivec3 k, vec3 s, float tmin, inout TriangleHit hit) {
+    vec3 A = q_vertices[3u * i].xyz - org;
+    vec3 B = q_vertices[3u * i + 1u].xyz - org;
+    vec3 C = q_vertices[3u * i + 2u].xyz - org;
+    float Ax = A[k.x] - s.x * A[k.z], Ay = A[k.y] - s.y * A[k.z];
+    float Bx = B[k.x] - s.x * B[k.z], By = B[k.y] - s.y * B[k.z];
+    float Cx = C[k.x] - s.x * C[k.z], Cy = C[k.y] - s.y * C[k.z];
+    float U = Cx * By - Cy * Bx;
+    float V = Ax * Cy - Ay * Cx;
+    float W = Bx * Ay - By * Ax;
+    if ((U < 0.0 || V < 0.0 || W < 0.0) && (U > 0.0 || V > 0.0 || W > 0.0)) return false;
+    float det = U + V + W;
+    if (det == 0.0) return false;
+    float T = U * (s.z * A[k.z]) + V * (s.z * B[k.z]) + W * (s.z * C[k.z]);
+    float t = T / det;
+    if (!(t > tmin && t < hit.t)) return false;
+    hit.t = t;
+    hit.prim = i;
+    hit.bary = vec2(V, W) / det;
+    return true;
+}
+
+// Slab test; returns the entry distance or +inf.
+float box_entry(BvhNode n, vec3 org, vec3 inv_dir, float tmin, float tmax) {
+    vec3 t0 = (vec3(n.lo_x, n.lo_y, n.lo_z) - org) * inv_dir;
+    vec3 t1 = (vec3(n.hi_x, n.hi_y, n.hi_z) - org) * inv_dir;
+    vec3 tn = min(t0, t1), tf = max(t0, t1);
+    float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
+    float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
+    // 1 + 2 gamma(3) keeps the slab test conservative (pbrt-v4).
+    return enter <= leave * 1.0000004 ? enter : 3.0e38;
+}
+
+TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
+    TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
+    if (q_triangle_nodes.length() == 0) return hit;
+    vec3 ad = abs(dir);
+    int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);
+    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
+    if (dir[kz] < 0.0) { int tmp = kx; kx = ky; ky = tmp; }
+    ivec3 k = ivec3(kx, ky, kz);
+    vec3 s = vec3(dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
+    vec3 inv_dir = 1.0 / dir;
+    uint stack[BVH_STACK];
+    uint top = 0u;
+    uint node = 0u;
+    while (true) {
+        BvhNode n = q_triangle_nodes[node];
+        if (box_entry(n, org, inv_dir, tmin, hit.t) < 3.0e38) {
+            if (n.count > 0u) {
+                for (uint j = 0u; j < n.count; ++j) {
+                    if (triangle_test(q_triangle_prims[n.first + j], org, k, s, tmin, hit) && any_hit) return hit;
+                }
+            } else {
+                uint c0 = node + 1u, c1 = n.first;
+                float e0 = box_entry(q_triangle_nodes[c0], org, inv_dir, tmin, hit.t);
+                float e1 = box_entry(q_triangle_nodes[c1], org, inv_dir, tmin, hit.t);
+                uint near = e0 <= e1 ? c0 : c1, far = e0 <= e1 ? c1 : c0;
+                if (min(e0, e1) < 3.0e38) {
+                    if (max(e0, e1) < 3.0e38 && top < BVH_STACK) stack[top++] = far;
+                    node = near;
+                    continue;
+                }
+            }
+        }
+        if (top == 0u) break;
+        node = stack[--top];
+    }
+    return hit;
+}
+#endif
+#endif
+
+#endif

@@ -1,0 +1,274 @@
+//! Geometry-query scenes on the GPU, one shape for both backends: the
+//! primitives plus, for `rq`, an acceleration structure, or for `bvh`, a
+//! CPU-built flattened BVH (bvh.rs). Shaders include glsl/queries.glsl and
+//! take the three bindings of [`SegmentScene::binds`] / [`TriangleScene::binds`].
+//!
+//! Also the batch query kernels (query_segments.comp, query_triangles.comp)
+//! that the tests check against src/reference/ and `flowmc bench queries` times.
+
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::accel::{Accel, Geometry};
+use super::buffer::{Buffer, MemoryKind};
+use super::command::{Bind, SubmitReport, groups_1d};
+use super::context::Context;
+use super::device::Backend;
+use super::error::{GpuError, GpuResult};
+use super::pipeline::{BindingKind, ComputePipeline};
+use super::shared::{Segment, SegmentQueryParams, TriangleQueryParams};
+
+/// Leaf size of the compute BVH.
+const MAX_LEAF: usize = 4;
+
+enum Backing {
+    Rq { accel: Accel, unused: Buffer },
+    Bvh { nodes: Buffer, prims: Buffer },
+}
+
+impl Backing {
+    fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        boxes: &[[f32; 6]],
+        geometry: Geometry<'_>,
+    ) -> GpuResult<(Backing, Option<f64>)> {
+        Ok(match ctx.backend() {
+            Backend::Rq => {
+                let accel = Accel::build(ctx, name, geometry)?;
+                let ms = accel.build_ms;
+                let unused =
+                    Buffer::new(ctx, &format!("{name}.unused"), 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+                (Backing::Rq { accel, unused }, ms)
+            }
+            Backend::Bvh => {
+                let t = std::time::Instant::now();
+                let bvh = super::bvh::build(boxes, MAX_LEAF);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                let nodes = Buffer::from_slice(
+                    ctx,
+                    &format!("{name}.bvh_nodes"),
+                    &bvh.nodes,
+                    MemoryKind::Device,
+                    vk::BufferUsageFlags::empty(),
+                )?;
+                let prims = Buffer::from_slice(
+                    ctx,
+                    &format!("{name}.bvh_prims"),
+                    &bvh.prim_index,
+                    MemoryKind::Device,
+                    vk::BufferUsageFlags::empty(),
+                )?;
+                (Backing::Bvh { nodes, prims }, Some(ms))
+            }
+        })
+    }
+
+    fn binds<'a>(&'a self, prims: &'a Buffer) -> [Bind<'a>; 3] {
+        match self {
+            Backing::Rq { accel, unused } => [Bind::Buffer(prims), Bind::Accel(accel.tlas()), Bind::Buffer(unused)],
+            Backing::Bvh { nodes, prims: index } => [Bind::Buffer(prims), Bind::Buffer(nodes), Bind::Buffer(index)],
+        }
+    }
+}
+
+/// The three binding kinds a query scene takes under `backend`.
+pub fn scene_binding_kinds(backend: Backend) -> [BindingKind; 3] {
+    match backend {
+        Backend::Rq => [BindingKind::StorageBuffer, BindingKind::AccelerationStructure, BindingKind::StorageBuffer],
+        Backend::Bvh => [BindingKind::StorageBuffer; 3],
+    }
+}
+
+/// Segments for distance queries.
+pub struct SegmentScene {
+    segments: Buffer,
+    backing: Backing,
+    /// The capsule radius R the rq structure was built with (queries must
+    /// use cap = R there); the bvh backend accepts any cap, or none.
+    pub radius: f32,
+    pub count: usize,
+    /// Build time: GPU ms (rq) or CPU ms (bvh).
+    pub build_ms: Option<f64>,
+}
+
+/// Checks segments for NaN/infinite values: an error naming the first.
+pub fn check_segments(segments: &[Segment]) -> GpuResult<()> {
+    for (i, s) in segments.iter().enumerate() {
+        let v = [s.ax, s.ay, s.bx, s.by, s.fade_a, s.fade_b];
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(GpuError::Limit(format!("segment {i} has a non-finite coordinate or fade: {v:?}")));
+        }
+    }
+    Ok(())
+}
+
+impl SegmentScene {
+    /// Uploads `segments` (in the order given: put them in Morton order for
+    /// lavapipe's builder) and builds the backend's structure; `radius` is
+    /// the capsule radius R of the rq backend (> 0).
+    pub fn new(ctx: &Arc<Context>, segments: &[Segment], radius: f32) -> GpuResult<SegmentScene> {
+        check_segments(segments)?;
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(GpuError::Limit(format!("capsule radius {radius}: must be > 0")));
+        }
+        let boxes = super::bvh::segment_boxes(segments, 0.0);
+        let capsules: Vec<[f32; 6]> = if ctx.backend() == Backend::Rq {
+            super::bvh::segment_boxes(segments, radius)
+                .into_iter()
+                .map(|b| [b[0], b[1], -radius, b[3], b[4], radius])
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (backing, build_ms) = Backing::new(ctx, "segments", &boxes, Geometry::Aabbs(&capsules))?;
+        let seg_buf = Buffer::from_slice(ctx, "segments", segments, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+        Ok(SegmentScene { segments: seg_buf, backing, radius, count: segments.len(), build_ms })
+    }
+
+    /// Bindings +0..+2 of queries.glsl's segment interface.
+    pub fn binds(&self) -> [Bind<'_>; 3] {
+        self.backing.binds(&self.segments)
+    }
+}
+
+/// A triangle mesh for ray queries.
+pub struct TriangleScene {
+    vertices: Buffer,
+    backing: Backing,
+    pub count: usize,
+    pub build_ms: Option<f64>,
+}
+
+impl TriangleScene {
+    /// `vertices`: 3 per triangle, xyz used.
+    pub fn new(ctx: &Arc<Context>, vertices: &[[f32; 4]]) -> GpuResult<TriangleScene> {
+        if vertices.len() % 3 != 0 {
+            return Err(GpuError::Limit(format!("{} vertices is not a whole number of triangles", vertices.len())));
+        }
+        if let Some(i) = vertices.iter().position(|v| v[..3].iter().any(|x| !x.is_finite())) {
+            return Err(GpuError::Limit(format!("vertex {i} has a non-finite coordinate")));
+        }
+        let boxes = super::bvh::triangle_boxes(vertices);
+        let (backing, build_ms) = Backing::new(ctx, "triangles", &boxes, Geometry::Triangles(vertices))?;
+        let vbuf =
+            Buffer::from_slice(ctx, "triangles.vertices", vertices, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+        Ok(TriangleScene { vertices: vbuf, backing, count: vertices.len() / 3, build_ms })
+    }
+
+    pub fn binds(&self) -> [Bind<'_>; 3] {
+        self.backing.binds(&self.vertices)
+    }
+}
+
+/// One answer of query_segments.comp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentAnswer {
+    pub distance: f32,
+    /// `None`: nothing closer than the cap.
+    pub segment: Option<u32>,
+    pub left: bool,
+}
+
+/// One answer of query_triangles.comp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleAnswer {
+    pub t: f32,
+    pub prim: Option<u32>,
+    pub bary: [f32; 2],
+}
+
+fn query_pipeline(ctx: &Arc<Context>, shader: &str, push: usize) -> GpuResult<ComputePipeline> {
+    let k = scene_binding_kinds(ctx.backend());
+    ComputePipeline::new(
+        ctx,
+        shader,
+        &[k[0], k[1], k[2], BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+        push as u32,
+    )
+}
+
+/// Runs nearest-closed-segment queries `(x, y, h)`; `cap` 0 = uncapped (bvh
+/// only); `mirrored` adds Neumann image borders over `domain`.
+pub fn query_segments(
+    ctx: &Arc<Context>,
+    scene: &SegmentScene,
+    queries: &[[f32; 3]],
+    cap: f32,
+    mirrored: Option<[f32; 4]>,
+) -> GpuResult<(Vec<SegmentAnswer>, SubmitReport)> {
+    if ctx.backend() == Backend::Rq && cap != scene.radius {
+        return Err(GpuError::Internal(format!(
+            "rq segment queries are capped at the build radius {} (got {cap})",
+            scene.radius
+        )));
+    }
+    let pipeline = query_pipeline(ctx, "query_segments", std::mem::size_of::<SegmentQueryParams>())?;
+    let q: Vec<[f32; 4]> = queries.iter().map(|q| [q[0], q[1], q[2], 0.0]).collect();
+    let qbuf = Buffer::from_slice(ctx, "queries", &q, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+    let out =
+        Buffer::new(ctx, "query_results", q.len() as u64 * 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+    let params = SegmentQueryParams {
+        count: q.len() as u32,
+        cap,
+        mirrored: u32::from(mirrored.is_some()),
+        _pad0: 0,
+        domain: mirrored.unwrap_or([0.0; 4]),
+    };
+    let b = scene.binds();
+    let report = ctx.submit("query_segments", |rec| {
+        rec.time("segment queries", |rec| {
+            rec.dispatch(
+                &pipeline,
+                &[b[0], b[1], b[2], Bind::Buffer(&qbuf), Bind::Buffer(&out)],
+                bytemuck::bytes_of(&params),
+                groups_1d(q.len() as u64, 64),
+            )
+        })
+    })?;
+    let raw: Vec<[f32; 4]> = out.read_as()?;
+    let answers = raw
+        .iter()
+        .map(|r| {
+            let seg = r[1].to_bits();
+            SegmentAnswer { distance: r[0], segment: (seg != u32::MAX).then_some(seg), left: r[2] > 0.5 }
+        })
+        .collect();
+    Ok((answers, report))
+}
+
+/// Runs rays `(origin, tmin, direction, tmax)`: closest hits, or any-hit
+/// visibility with `shadow` (then only `prim.is_some()` is meaningful).
+pub fn query_triangles(
+    ctx: &Arc<Context>,
+    scene: &TriangleScene,
+    rays: &[[f32; 8]],
+    shadow: bool,
+) -> GpuResult<(Vec<TriangleAnswer>, SubmitReport)> {
+    let pipeline = query_pipeline(ctx, "query_triangles", std::mem::size_of::<TriangleQueryParams>())?;
+    let rbuf = Buffer::from_slice(ctx, "rays", rays, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+    let out = Buffer::new(ctx, "hits", rays.len() as u64 * 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+    let params = TriangleQueryParams { count: rays.len() as u32, shadow: u32::from(shadow), _pad0: 0, _pad1: 0 };
+    let b = scene.binds();
+    let report = ctx.submit("query_triangles", |rec| {
+        rec.time(if shadow { "shadow rays" } else { "closest-hit rays" }, |rec| {
+            rec.dispatch(
+                &pipeline,
+                &[b[0], b[1], b[2], Bind::Buffer(&rbuf), Bind::Buffer(&out)],
+                bytemuck::bytes_of(&params),
+                groups_1d(rays.len() as u64, 64),
+            )
+        })
+    })?;
+    let raw: Vec<[f32; 4]> = out.read_as()?;
+    Ok((
+        raw.iter()
+            .map(|r| {
+                let p = r[1].to_bits();
+                TriangleAnswer { t: r[0], prim: (p != u32::MAX).then_some(p), bary: [r[2], r[3]] }
+            })
+            .collect(),
+        report,
+    ))
+}

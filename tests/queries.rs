@@ -1,0 +1,290 @@
+//! GPU geometry queries (glsl/queries.glsl) on both backends against the CPU
+//! references of src/reference/queries.rs: nearest closed segment at a walk
+//! height (capped and uncapped, plain and with mirrored image borders),
+//! closest-hit and any-hit triangle rays; the height semantics; degenerate
+//! input. All with the validation layer on (tests/common).
+
+mod common;
+
+use common::Gpu;
+use flowmc::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};
+use flowmc::gpu::shared::Segment;
+use flowmc::gpu::{Backend, BackendRequest};
+use flowmc::reference::queries as reference;
+use flowmc::rng::rand4;
+
+fn soup(n: usize, seed: u32) -> Vec<Segment> {
+    (0..n as u32)
+        .map(|i| {
+            let r = rand4(seed, i, 0, 0);
+            let s = rand4(seed, i, 1, 0);
+            let (ax, ay) = (r[0], r[1]);
+            let len = 0.02 * s[2];
+            let ang = s[3] * std::f32::consts::TAU;
+            // Every 50th segment has zero length; fades: a quarter fully closed.
+            let len = if i % 50 == 0 { 0.0 } else { len };
+            let (fa, fb) = if i % 4 == 0 { (1.0, 1.0) } else { (r[2], r[3]) };
+            // Inside the unit square, as streamlines are inside their domain.
+            let (bx, by) = ((ax + len * ang.cos()).clamp(0.0, 1.0), (ay + len * ang.sin()).clamp(0.0, 1.0));
+            Segment { ax, ay, bx, by, fade_a: fa, fade_b: fb, line: i / 10, _pad0: 0 }
+        })
+        .collect()
+}
+
+fn points(n: usize, seed: u32) -> Vec<[f32; 3]> {
+    (0..n as u32)
+        .map(|i| {
+            let r = rand4(seed, i, 7, 0);
+            [-0.05 + 1.1 * r[0], -0.05 + 1.1 * r[1], r[2]]
+        })
+        .collect()
+}
+
+/// Compares GPU answers with the reference; returns the fraction that agree
+/// on the segment (ties, equal distance to two segments, count as agreeing).
+fn check_segments(
+    segs: &[Segment],
+    qs: &[[f32; 3]],
+    cap: Option<f64>,
+    gpu: &[flowmc::gpu::queries::SegmentAnswer],
+    what: &str,
+    mirrored: Option<[f64; 4]>,
+) {
+    let mut mismatched = 0;
+    for (k, (q, g)) in qs.iter().zip(gpu).enumerate() {
+        let p = [q[0] as f64, q[1] as f64];
+        let want = match mirrored {
+            Some(d) => reference::nearest_segment_mirrored(segs, p, q[2], cap, d),
+            None => reference::nearest_segment(segs, p, q[2], cap),
+        };
+        match (want, g.segment) {
+            (None, None) => {}
+            (Some(w), Some(s)) => {
+                let tol = 1e-5 * w.distance.max(1e-2);
+                assert!(
+                    (g.distance as f64 - w.distance).abs() <= tol,
+                    "{what}: query {k} at {p:?} h {}: gpu {} ref {}",
+                    q[2],
+                    g.distance,
+                    w.distance
+                );
+                if s != w.segment {
+                    // A tie: the GPU's segment must be as close.
+                    let d =
+                        reference::segment_distance(&segs[s as usize], p, q[2]).map(|x| x.0).unwrap_or(f64::INFINITY);
+                    if (d - w.distance).abs() > tol {
+                        mismatched += 1;
+                    }
+                } else if w.distance > 1e-4
+                    // Outside the domain a segment on the border is as far from p as from
+                    // its mirror image, seen from opposite sides: a tie with no right side.
+                    && mirrored.is_none_or(|d| p[0] > d[0] && p[0] < d[2] && p[1] > d[1] && p[1] < d[3])
+                {
+                    assert_eq!(
+                        g.left,
+                        w.left,
+                        "{what}: query {k} side at {p:?} h {} dist {} seg {s} plain {:?}",
+                        q[2],
+                        w.distance,
+                        reference::nearest_segment(segs, p, q[2], cap)
+                    );
+                }
+            }
+            (Some(w), None) => {
+                // Only allowed at the cap boundary itself.
+                assert!(
+                    cap.is_some_and(|c| (w.distance - c).abs() < 1e-5),
+                    "{what}: query {k} missed a hit at {}",
+                    w.distance
+                );
+            }
+            (None, Some(s)) => {
+                assert!(
+                    cap.is_some_and(|c| (g.distance as f64 - c).abs() < 1e-5),
+                    "{what}: query {k} found {s} where the reference found none"
+                );
+            }
+        }
+    }
+    assert!(mismatched * 10_000 <= qs.len(), "{what}: {mismatched} of {} disagree", qs.len());
+}
+
+#[test]
+fn segment_queries_match_brute_force_on_both_backends() {
+    for (req, backend) in [(BackendRequest::Bvh, Backend::Bvh), (BackendRequest::Rq, Backend::Rq)] {
+        let gpu = Gpu::new(req);
+        let ctx = gpu.ctx();
+        for n in [1_000usize, 10_000] {
+            let segs = soup(n, n as u32);
+            let qs = points(4_000, 3);
+            let cap = 0.05f32;
+            let scene = SegmentScene::new(ctx, &segs, cap).unwrap();
+            let (got, _) = query_segments(ctx, &scene, &qs, cap, None).unwrap();
+            check_segments(&segs, &qs, Some(cap as f64), &got, &format!("{backend} n={n} capped"), None);
+            let domain = [0.0f32, 0.0, 1.0, 1.0];
+            let (got, _) = query_segments(ctx, &scene, &qs, cap, Some(domain)).unwrap();
+            check_segments(
+                &segs,
+                &qs,
+                Some(cap as f64),
+                &got,
+                &format!("{backend} n={n} mirrored"),
+                Some([0.0, 0.0, 1.0, 1.0]),
+            );
+            if backend == Backend::Bvh {
+                let (got, _) = query_segments(ctx, &scene, &qs, 0.0, None).unwrap();
+                check_segments(&segs, &qs, None, &got, &format!("bvh n={n} uncapped"), None);
+            }
+        }
+    }
+}
+
+#[test]
+fn large_soup_matches_the_cpu_bvh_reference() {
+    // 100k segments: brute force is too slow here, so the reference is the CPU
+    // traversal (itself tested against brute force in src/reference).
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let segs = soup(100_000, 11);
+    let qs = points(5_000, 5);
+    let scene = SegmentScene::new(gpu.ctx(), &segs, 0.05).unwrap();
+    let (got, _) = query_segments(gpu.ctx(), &scene, &qs, 0.0, None).unwrap();
+    let boxes = flowmc::gpu::bvh::segment_boxes(&segs, 0.0);
+    let bvh = flowmc::gpu::bvh::build(&boxes, 4);
+    for (k, (q, g)) in qs.iter().zip(&got).enumerate() {
+        let w = reference::bvh_nearest_segment(&bvh, &segs, [q[0] as f64, q[1] as f64], q[2], None)
+            .expect("some segment is closed");
+        assert!(
+            (g.distance as f64 - w.distance).abs() <= 1e-5 * w.distance.max(1e-2),
+            "query {k}: {} vs {}",
+            g.distance,
+            w.distance
+        );
+    }
+}
+
+#[test]
+fn height_semantics_open_and_close_the_right_sub_segment() {
+    // One segment along y = 0.5 from x = 0.2 to 0.8 whose fade ramps 0 -> 1:
+    // at height h it exists for x in [0.2 + 0.6 h, 0.8].
+    let seg = Segment { ax: 0.2, ay: 0.5, bx: 0.8, by: 0.5, fade_a: 0.0, fade_b: 1.0, line: 0, _pad0: 0 };
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let scene = SegmentScene::new(gpu.ctx(), &[seg], 0.5).unwrap();
+        let qs = [[0.3, 0.6, 0.5], [0.3, 0.6, 0.0], [0.6, 0.4, 0.25], [0.5, 0.7, 1.0], [0.79, 0.5, 0.999]];
+        let (got, _) = query_segments(gpu.ctx(), &scene, &qs, 0.5, None).unwrap();
+        let close = |a: f32, b: f64| (a as f64 - b).abs() < 1e-6;
+        // h = 0.5: the closed part starts at x = 0.5.
+        assert!(close(got[0].distance, (0.04f64 + 0.01).sqrt()) && got[0].left, "{:?}", got[0]);
+        // h = 0: f > 0 everywhere except the very start.
+        assert!(close(got[1].distance, 0.1), "{:?}", got[1]);
+        // Below the line, right side.
+        assert!(close(got[2].distance, 0.1) && !got[2].left, "{:?}", got[2]);
+        // h = 1: invisible.
+        assert_eq!(got[3].segment, None);
+        // h just below 1: only the tip x in [0.7994, 0.8] exists.
+        assert!(close(got[4].distance, (0.2 + 0.6 * 0.999) - 0.79), "{:?}", got[4]);
+    }
+}
+
+#[test]
+fn degenerate_segment_input_is_handled() {
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let ctx = gpu.ctx();
+        // Empty set: nothing is found.
+        let empty = SegmentScene::new(ctx, &[], 0.1).unwrap();
+        let (got, _) = query_segments(ctx, &empty, &[[0.5, 0.5, 0.0]], 0.1, None).unwrap();
+        assert_eq!(got[0].segment, None);
+        // Collinear, overlapping and zero-length segments.
+        let s = |ax, bx| Segment { ax, ay: 0.5, bx, by: 0.5, fade_a: 1.0, fade_b: 1.0, line: 0, _pad0: 0 };
+        let segs = [s(0.1, 0.3), s(0.2, 0.4), s(0.4, 0.4), s(0.3, 0.3)];
+        let scene = SegmentScene::new(ctx, &segs, 0.2).unwrap();
+        let (got, _) = query_segments(ctx, &scene, &[[0.4, 0.6, 0.0], [0.25, 0.5, 0.0]], 0.2, None).unwrap();
+        assert!((got[0].distance - 0.1).abs() < 1e-6);
+        assert!(got[1].distance.abs() < 1e-6, "a point on a segment is at distance 0");
+        // NaN coordinates are refused before anything reaches the GPU.
+        let bad = [Segment { ax: f32::NAN, ..segs[0] }];
+        let e = SegmentScene::new(ctx, &bad, 0.1).err().expect("refused").to_string();
+        assert!(e.contains("segment 0"), "{e}");
+    }
+}
+
+fn triangles(n: usize, seed: u32) -> Vec<[f32; 4]> {
+    let mut v = Vec::with_capacity(3 * n);
+    for i in 0..n as u32 {
+        let c = rand4(seed, i, 0, 0);
+        for k in 0..3 {
+            let d = rand4(seed, i, 1 + k, 0);
+            v.push([c[0] + 0.05 * (d[0] - 0.5), c[1] + 0.05 * (d[1] - 0.5), c[2] + 0.05 * (d[2] - 0.5), 1.0]);
+        }
+    }
+    v
+}
+
+fn rays(n: usize, seed: u32) -> Vec<[f32; 8]> {
+    (0..n as u32)
+        .map(|i| {
+            let a = rand4(seed, i, 0, 9);
+            let b = rand4(seed, i, 1, 9);
+            let o = [a[0], a[1], -0.5];
+            let target = [b[0], b[1], b[2]];
+            let d = [target[0] - o[0], target[1] - o[1], target[2] - o[2]];
+            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            [o[0], o[1], o[2], 0.0, d[0] / l, d[1] / l, d[2] / l, 10.0]
+        })
+        .collect()
+}
+
+#[test]
+fn triangle_rays_match_brute_force_on_both_backends() {
+    let verts = triangles(3_000, 2);
+    let rs = rays(5_000, 4);
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let scene = TriangleScene::new(gpu.ctx(), &verts).unwrap();
+        let (hits, _) = query_triangles(gpu.ctx(), &scene, &rs, false).unwrap();
+        let (shadow, _) = query_triangles(gpu.ctx(), &scene, &rs, true).unwrap();
+        let mut disagree = 0;
+        let mut hits_seen = 0;
+        for (k, r) in rs.iter().enumerate() {
+            let o = [r[0] as f64, r[1] as f64, r[2] as f64];
+            let d = [r[4] as f64, r[5] as f64, r[6] as f64];
+            let want = reference::closest_hit(&verts, o, d, r[3] as f64, r[7] as f64);
+            let any = reference::any_hit(&verts, o, d, r[3] as f64, r[7] as f64);
+            let g = hits[k];
+            match (want, g.prim) {
+                (Some(w), Some(p)) => {
+                    hits_seen += 1;
+                    if p != w.prim || (g.t as f64 - w.t).abs() > 1e-4 * w.t.max(1.0) {
+                        disagree += 1;
+                    } else {
+                        assert!(
+                            (g.bary[0] as f64 - w.u).abs() < 1e-3 && (g.bary[1] as f64 - w.v).abs() < 1e-3,
+                            "ray {k} barycentrics"
+                        );
+                    }
+                }
+                (None, None) => {}
+                _ => disagree += 1,
+            }
+            if shadow[k].prim.is_some() != any {
+                disagree += 1;
+            }
+        }
+        assert!(hits_seen > 1000, "the test rays hit something: {hits_seen}");
+        // >= 99.99% agree (edge ties allowed): at most 1 of 10 000 answers.
+        assert!(disagree * 10_000 <= 2 * rs.len(), "{req:?}: {disagree} of {} rays disagree", rs.len());
+    }
+}
+
+#[test]
+fn empty_and_bad_meshes() {
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let empty = TriangleScene::new(gpu.ctx(), &[]).unwrap();
+        let (h, _) = query_triangles(gpu.ctx(), &empty, &rays(10, 1), false).unwrap();
+        assert!(h.iter().all(|h| h.prim.is_none()));
+        assert!(TriangleScene::new(gpu.ctx(), &[[0.0; 4]; 2]).is_err());
+        assert!(TriangleScene::new(gpu.ctx(), &[[f32::NAN, 0.0, 0.0, 1.0], [0.0; 4], [1.0; 4]]).is_err());
+    }
+}
