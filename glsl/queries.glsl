@@ -96,29 +96,47 @@ float box_distance_2d(BvhNode n, vec2 p) {
 }
 
 // Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
+// Each stack entry keeps its box distance, so pruned entries are dropped
+// without loading their node, and the near child is entered without
+// re-testing the box just measured.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
     SegmentHit best = SegmentHit(cap > 0.0 ? cap : 3.0e38, NO_HIT, false);
     if (q_segment_nodes.length() == 0) return best;
     uint stack[BVH_STACK];
+    float stack_d[BVH_STACK];
     uint top = 0u;
     uint node = 0u;
+    float node_d = box_distance_2d(q_segment_nodes[0], p);
     while (true) {
-        BvhNode n = q_segment_nodes[node];
-        if (box_distance_2d(n, p) <= best.dist) {
+        if (node_d <= best.dist) {
+            BvhNode n = q_segment_nodes[node];
             if (n.count > 0u) {
                 for (uint k = 0u; k < n.count; ++k) segment_test(q_segment_prims[n.first + k], p, h, best);
             } else {
                 uint c0 = node + 1u, c1 = n.first;
                 float d0 = box_distance_2d(q_segment_nodes[c0], p);
                 float d1 = box_distance_2d(q_segment_nodes[c1], p);
-                uint near = d0 <= d1 ? c0 : c1, far = d0 <= d1 ? c1 : c0;
-                if (top < BVH_STACK) stack[top++] = far;
-                node = near;
+                bool first_near = d0 <= d1;
+                float far_d = first_near ? d1 : d0;
+                if (far_d <= best.dist && top < BVH_STACK) {
+                    stack[top] = first_near ? c1 : c0;
+                    stack_d[top] = far_d;
+                    ++top;
+                }
+                node = first_near ? c0 : c1;
+                node_d = first_near ? d0 : d1;
                 continue;
             }
         }
-        if (top == 0u) break;
-        node = stack[--top];
+        // Pop the next entry that can still beat the best hit.
+        bool found = false;
+        while (top > 0u && !found) {
+            --top;
+            node = stack[top];
+            node_d = stack_d[top];
+            found = node_d <= best.dist;
+        }
+        if (!found) break;
     }
     return best;
 }
@@ -237,12 +255,15 @@ TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any
     ivec3 k = ivec3(kx, ky, kz);
     vec3 s = vec3(dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
     vec3 inv_dir = 1.0 / dir;
+    // As for segments: entries keep their entry distance.
     uint stack[BVH_STACK];
+    float stack_t[BVH_STACK];
     uint top = 0u;
     uint node = 0u;
+    float node_t = box_entry(q_triangle_nodes[0], org, inv_dir, tmin, hit.t);
     while (true) {
-        BvhNode n = q_triangle_nodes[node];
-        if (box_entry(n, org, inv_dir, tmin, hit.t) < 3.0e38) {
+        if (node_t <= hit.t) {
+            BvhNode n = q_triangle_nodes[node];
             if (n.count > 0u) {
                 for (uint j = 0u; j < n.count; ++j) {
                     if (triangle_test(q_triangle_prims[n.first + j], org, k, s, tmin, hit) && any_hit) return hit;
@@ -251,16 +272,26 @@ TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any
                 uint c0 = node + 1u, c1 = n.first;
                 float e0 = box_entry(q_triangle_nodes[c0], org, inv_dir, tmin, hit.t);
                 float e1 = box_entry(q_triangle_nodes[c1], org, inv_dir, tmin, hit.t);
-                uint near = e0 <= e1 ? c0 : c1, far = e0 <= e1 ? c1 : c0;
-                if (min(e0, e1) < 3.0e38) {
-                    if (max(e0, e1) < 3.0e38 && top < BVH_STACK) stack[top++] = far;
-                    node = near;
-                    continue;
+                bool first_near = e0 <= e1;
+                float far_t = first_near ? e1 : e0;
+                if (far_t < 3.0e38 && top < BVH_STACK) {
+                    stack[top] = first_near ? c1 : c0;
+                    stack_t[top] = far_t;
+                    ++top;
                 }
+                node = first_near ? c0 : c1;
+                node_t = first_near ? e0 : e1;
+                continue;
             }
         }
-        if (top == 0u) break;
-        node = stack[--top];
+        bool found = false;
+        while (top > 0u && !found) {
+            --top;
+            node = stack[top];
+            node_t = stack_t[top];
+            found = node_t <= hit.t;
+        }
+        if (!found) break;
     }
     return hit;
 }

@@ -7,6 +7,7 @@
 //! geometry -> gpu -> pass -> accumulate -> post -> output. Everything before
 //! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
 
+pub mod bench;
 pub mod error;
 pub mod field;
 pub mod gpu;

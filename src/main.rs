@@ -121,10 +121,35 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Benchmarks, printed as figures (never asserted).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// List Vulkan devices, their ray-query support and limits, and the device
     /// and backend `render` would use.
     Info {
         /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Geometry-query throughput per backend: segment distance queries (WoS),
+    /// closest-hit and shadow rays (path tracing), build times.
+    Queries {
+        /// Number of segments.
+        #[arg(long, default_value_t = 100_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
+        segments: u32,
+        /// Number of triangles.
+        #[arg(long, default_value_t = 300_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
+        triangles: u32,
+        /// Queries (and rays) per measurement.
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(1..=50_000_000))]
+        queries: u32,
+        /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
     },
@@ -170,6 +195,20 @@ fn run(cli: Cli) -> Result<(), Error> {
             let job = job.job(None)?;
             let (n, seconds) = flowmc::job::write_streamlines(&job, &output)?;
             println!("{}: {n} lines (field and placement {seconds:.3} s)", output.display());
+            Ok(())
+        }
+        Command::Bench { what: BenchWhat::Queries { segments, triangles, queries, json } } => {
+            let o = flowmc::bench::QueryBenchOptions {
+                segments: segments as usize,
+                triangles: triangles as usize,
+                queries: queries as usize,
+            };
+            let report = flowmc::bench::queries(&options, &o)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+            } else {
+                print!("{}", report.to_text());
+            }
             Ok(())
         }
         Command::Info { json } => {

@@ -211,3 +211,21 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
     let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names.len(), 5, "no temporary files left: {names:?}");
 }
+
+#[test]
+fn bench_queries_prints_figures_for_each_backend() {
+    let o =
+        flowmc(&["bench", "queries", "--segments", "500", "--triangles", "500", "--queries", "2000", "--json"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let results = v["results"].as_array().unwrap();
+    assert!(!results.is_empty());
+    assert_eq!(results[0]["backend"], "bvh");
+    for r in results {
+        assert!(r["capped_hit_fraction"].as_f64().unwrap() > 0.0);
+        if !r["segment_capped_mqps"].is_null() {
+            assert!(r["segment_capped_mqps"].as_f64().unwrap() > 0.0);
+        }
+    }
+    assert_error(&flowmc(&["bench", "queries", "--segments", "0"], &[]), 2, "--segments");
+}

@@ -180,3 +180,17 @@ fn misuse_is_an_error_not_a_fault() {
         Err(GpuError::Limit(_))
     ));
 }
+
+#[test]
+fn leaked_objects_are_reported_at_device_destruction() {
+    // The same check every GPU test runs when its context is dropped: here an
+    // object is leaked on purpose and the layer must say so.
+    let options = flowmc::gpu::ContextOptions { validation: true, ..Default::default() };
+    let ctx = flowmc::gpu::Context::new(&options).unwrap();
+    let log = ctx.validation().clone();
+    ctx.leak_buffer_for_test();
+    assert_eq!(log.errors(), 0);
+    drop(ctx);
+    assert!(log.errors() >= 1, "no leak report: {:?}", log.messages());
+    assert!(log.messages().iter().any(|m| m.contains("VkBuffer")), "{:?}", log.messages());
+}

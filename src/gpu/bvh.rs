@@ -6,7 +6,10 @@
 //! The tree is built with binned SAH (Wald, "On fast construction of
 //! SAH-based bounding volume hierarchies", 2007; pbrt-v4 §7.3): 16 bins on
 //! the longest axis of the centroid bounds, cost = `TRAVERSAL_COST` +
-//! Σ (count · area(child)) / area(node), measured in primitive tests. It is
+//! Σ (count · area(child)) / area(node), measured in primitive tests (areas
+//! are half surface areas, so a 2D tree with z = 0 uses plain areas). A node
+//! that fits a leaf is still split where that is cheaper, so most leaves of
+//! small, scattered primitives hold 1–2; `max_leaf` is a cap. It is
 //! flattened depth-first into pbrt's layout (see [`BvhNode`]): an interior
 //! node's first child is the next node, its `first` is the index of its
 //! second child and its `count` is 0; a leaf has `count` > 0 and holds the
@@ -27,13 +30,15 @@
 //!   children); it is the exact f32 union, never rounded inwards;
 //! - the depth (edges from the root to the deepest leaf) is at most
 //!   [`MAX_DEPTH`], so a traversal stack of `MAX_DEPTH` entries never
-//!   overflows: below depth 32 splits stop being SAH and become median
-//!   splits, which halve the count, and 32 halvings reach one primitive from
-//!   up to 2^32.
+//!   overflows: from depth 32 on, splits are median splits, which halve the
+//!   count, and 32 halvings reach one primitive from up to 2^32. (Random
+//!   input gives depth 20 for 100k and 24 for 1M primitives.)
 //!
 //! The build is iterative (an explicit task stack), so 1M primitives need no
-//! deep recursion; input with NaN or infinite coordinates builds without
-//! panicking (NaN coordinates are ignored by the box unions).
+//! deep recursion; SAH partitions copy between two item buffers without
+//! branches (about 0.5 s for 1M boxes in release on one loaded core). Input
+//! with NaN or infinite coordinates builds without panicking (NaN
+//! coordinates are ignored by the box unions).
 
 use crate::gpu::shared::{BvhNode, Segment};
 
@@ -50,8 +55,11 @@ const SAH_DEPTH: usize = 32;
 /// SAH bins on the longest centroid axis.
 const BINS: usize = 16;
 
-/// Cost of visiting a node relative to one primitive test (pbrt-v4's 1/2).
-const TRAVERSAL_COST: f64 = 0.5;
+/// Cost of visiting a node relative to one primitive test. pbrt-v4 uses 1/2;
+/// on lavapipe a node visit (three node loads) costs far more than a
+/// segment test, and 4 (leaves of ~4 primitives) measured 1.27x the query
+/// throughput of 1/2 (`flowmc bench queries`, 100k segments: 1.50 vs 1.18 Mq/s).
+const TRAVERSAL_COST: f64 = 4.0;
 
 /// A flattened tree and the primitive order its leaves refer to.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -207,12 +215,8 @@ impl Aabb {
     /// NaN never enters a box (and this compiles to plain minss/maxss).
     fn grow(&mut self, o: &Aabb) {
         for k in 0..3 {
-            if o.lo[k] < self.lo[k] {
-                self.lo[k] = o.lo[k];
-            }
-            if o.hi[k] > self.hi[k] {
-                self.hi[k] = o.hi[k];
-            }
+            self.lo[k] = if o.lo[k] < self.lo[k] { o.lo[k] } else { self.lo[k] };
+            self.hi[k] = if o.hi[k] > self.hi[k] { o.hi[k] } else { self.hi[k] };
         }
     }
 
@@ -267,12 +271,23 @@ impl Aabb {
     }
 }
 
-/// A primitive during the build: its box, centroid and input index.
+/// A primitive during the build: its box and input index (28 bytes; the
+/// centroid is recomputed where needed, which is cheaper than moving it).
 #[derive(Clone, Copy)]
 struct Item {
     b: Aabb,
-    c: [f32; 3],
     prim: u32,
+}
+
+impl Item {
+    /// Centroid coordinate k (halves first, so huge boxes do not overflow).
+    fn c(&self, k: usize) -> f32 {
+        0.5 * self.b.lo[k] + 0.5 * self.b.hi[k]
+    }
+
+    fn centroid(&self) -> [f32; 3] {
+        std::array::from_fn(|k| self.c(k))
+    }
 }
 
 /// The box and centroid box of a range of items.
@@ -289,7 +304,7 @@ impl Bounds {
         let mut r = Bounds::EMPTY;
         for it in items {
             r.b.grow(&it.b);
-            r.c.grow_point(it.c);
+            r.c.grow_point(it.centroid());
         }
         r
     }
@@ -300,21 +315,25 @@ impl Bounds {
     }
 }
 
-/// A node still to emit: its item range, depth, the node whose `first` must
-/// point at it (second children only), and its bounds.
+/// A node still to emit: its item range, which of the two item buffers holds
+/// that range, depth, the node whose `first` must point at it (second
+/// children only), and its bounds.
 struct Task {
     start: usize,
     end: usize,
+    buf: usize,
     depth: usize,
     parent: Option<usize>,
     bounds: Bounds,
 }
 
-/// How a node's items were split: `mid` is relative to the node's range.
+/// How a node's items were split: `mid` is relative to the node's range;
+/// `moved`: the children's items are in the other buffer.
 struct Children {
     mid: usize,
     left: Bounds,
     right: Bounds,
+    moved: bool,
 }
 
 fn build_with(boxes: &[[f32; 6]], max_leaf: usize, split: Split) -> Bvh {
@@ -322,45 +341,54 @@ fn build_with(boxes: &[[f32; 6]], max_leaf: usize, split: Split) -> Bvh {
     if boxes.is_empty() {
         return Bvh::default();
     }
-    let mut items: Vec<Item> = boxes
+    let items: Vec<Item> = boxes
         .iter()
         .enumerate()
-        .map(|(i, b)| {
-            let b = Aabb { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]] };
-            let c = std::array::from_fn(|k| 0.5 * b.lo[k] + 0.5 * b.hi[k]);
-            Item { b, c, prim: i as u32 }
-        })
+        .map(|(i, b)| Item { b: Aabb { lo: [b[0], b[1], b[2]], hi: [b[3], b[4], b[5]] }, prim: i as u32 })
         .collect();
-    let mut nodes: Vec<BvhNode> = Vec::with_capacity(2 * items.len().div_ceil(max_leaf));
+    let n_all = items.len();
+    let root = Task { start: 0, end: n_all, buf: 0, depth: 0, parent: None, bounds: Bounds::of(&items) };
+    // SAH partitions copy from one buffer into the other (branch-free), so a
+    // range lives in either; leaves copy their primitives out.
+    let mut bufs = [items.clone(), items];
+    let mut prim_index = vec![0u32; n_all];
+    let mut nodes: Vec<BvhNode> = Vec::with_capacity(2 * n_all.div_ceil(max_leaf));
     // Popping the first child before the second emits depth-first preorder:
     // the first child lands right after its parent, as the layout needs.
-    let mut tasks = vec![Task { start: 0, end: items.len(), depth: 0, parent: None, bounds: Bounds::of(&items) }];
+    let mut tasks = vec![root];
     while let Some(t) = tasks.pop() {
         let idx = nodes.len();
         if let Some(p) = t.parent {
             nodes[p].first = idx as u32;
         }
-        let range = &mut items[t.start..t.end];
-        let n = range.len();
+        let [b0, b1] = &mut bufs;
+        let (src, dst) = if t.buf == 0 { (b0, b1) } else { (b1, b0) };
+        let (src, dst) = (&mut src[t.start..t.end], &mut dst[t.start..t.end]);
+        let n = src.len();
         let children = if n <= 1 {
             None
         } else if split == Split::Median || t.depth >= SAH_DEPTH {
-            (n > max_leaf).then(|| median_split(range, &t.bounds))
+            (n > max_leaf).then(|| median_split(src, &t.bounds))
         } else {
-            sah_split(range, &t.bounds, max_leaf)
+            sah_split(src, dst, &t.bounds, max_leaf)
         };
         match children {
-            None => nodes.push(t.bounds.b.to_node(t.start as u32, n as u32)),
+            None => {
+                nodes.push(t.bounds.b.to_node(t.start as u32, n as u32));
+                for (p, it) in prim_index[t.start..t.end].iter_mut().zip(src.iter()) {
+                    *p = it.prim;
+                }
+            }
             Some(ch) => {
                 nodes.push(t.bounds.b.to_node(0, 0));
                 let mid = t.start + ch.mid;
-                let depth = t.depth + 1;
-                tasks.push(Task { start: mid, end: t.end, depth, parent: Some(idx), bounds: ch.right });
-                tasks.push(Task { start: t.start, end: mid, depth, parent: None, bounds: ch.left });
+                let (depth, buf) = (t.depth + 1, t.buf ^ ch.moved as usize);
+                tasks.push(Task { start: mid, end: t.end, buf, depth, parent: Some(idx), bounds: ch.right });
+                tasks.push(Task { start: t.start, end: mid, buf, depth, parent: None, bounds: ch.left });
             }
         }
     }
-    Bvh { nodes, prim_index: items.iter().map(|it| it.prim).collect() }
+    Bvh { nodes, prim_index }
 }
 
 /// The bin of centroid coordinate `c` among `nb` bins, `scale` = nb / extent.
@@ -372,26 +400,26 @@ fn bin_of(c: f32, cmin: f32, scale: f32, nb: usize) -> usize {
     (((c - cmin) * scale) as usize).min(nb - 1)
 }
 
-/// Binned SAH split of `items` (`BINS` bins, or one per item for small
-/// nodes), or `None` for a leaf (only when the node fits a leaf and a leaf is
-/// no costlier). Falls back to a median split where no
+/// Binned SAH split of `src` (`BINS` bins, or one per item for small nodes)
+/// into `dst`, or `None` for a leaf (only when the node fits a leaf and a
+/// leaf is no costlier). Falls back to a median split (in place) where no
 /// bin boundary separates the centroids (identical centres, infinite
 /// extents) or the costs overflow.
-fn sah_split(items: &mut [Item], bounds: &Bounds, max_leaf: usize) -> Option<Children> {
-    let n = items.len();
+fn sah_split(src: &mut [Item], dst: &mut [Item], bounds: &Bounds, max_leaf: usize) -> Option<Children> {
+    let n = src.len();
     let (axis, extent) = bounds.c.longest();
     if !(extent > 0.0 && extent.is_finite()) {
-        return (n > max_leaf).then(|| median_split(items, bounds));
+        return (n > max_leaf).then(|| median_split(src, bounds));
     }
     let cmin = bounds.c.lo[axis];
     let nb = n.min(BINS);
     let scale = nb as f32 / extent;
     let mut bins = [(0usize, Bounds::EMPTY); BINS];
-    for it in items.iter() {
-        let bin = &mut bins[bin_of(it.c[axis], cmin, scale, nb)];
+    for it in src.iter() {
+        let bin = &mut bins[bin_of(it.c(axis), cmin, scale, nb)];
         bin.0 += 1;
         bin.1.b.grow(&it.b);
-        bin.1.c.grow_point(it.c);
+        bin.1.c.grow_point(it.centroid());
     }
     let use_area = bounds.b.half_area() > 0.0;
     // right[i]: count and measure of bins i+1.. (the right side of a split
@@ -417,38 +445,38 @@ fn sah_split(items: &mut [Item], bounds: &Bounds, max_leaf: usize) -> Option<Chi
         }
     }
     let Some((split, cost)) = best.filter(|(_, c)| c.is_finite()) else {
-        return (n > max_leaf).then(|| median_split(items, bounds));
+        return (n > max_leaf).then(|| median_split(src, bounds));
     };
     let split_cost = TRAVERSAL_COST + cost / bounds.b.metric(use_area);
     if n <= max_leaf && n as f64 <= split_cost {
         return None;
     }
-    // Partition in place: bins 0..=split to the front.
-    let (mut i, mut j) = (0, n);
-    while i < j {
-        if bin_of(items[i].c[axis], cmin, scale, nb) <= split {
-            i += 1;
-        } else {
-            j -= 1;
-            items.swap(i, j);
-        }
+    // Bins 0..=split to the front of dst, the rest to its back (reversed):
+    // one store per item at a selected index, no unpredictable branch.
+    let (mut l, mut r) = (0, n);
+    for it in src.iter() {
+        let left = bin_of(it.c(axis), cmin, scale, nb) <= split;
+        let k = if left { l } else { r - 1 };
+        dst[k] = *it;
+        l += left as usize;
+        r -= !left as usize;
     }
     let (mut left, mut right) = (Bounds::EMPTY, Bounds::EMPTY);
     for (k, (_, b)) in bins[..nb].iter().enumerate() {
         if k <= split { left.grow(b) } else { right.grow(b) }
     }
-    Some(Children { mid: i, left, right })
+    Some(Children { mid: l, left, right, moved: true })
 }
 
-/// Halves `items`: the object median on the longest centroid axis, or split
-/// by index when all centroids coincide.
+/// Halves `items` in place: the object median on the longest centroid axis,
+/// or split by index when all centroids coincide.
 fn median_split(items: &mut [Item], bounds: &Bounds) -> Children {
     let mid = items.len() / 2;
     let (axis, extent) = bounds.c.longest();
     if extent > 0.0 {
-        items.select_nth_unstable_by(mid, |a, b| a.c[axis].total_cmp(&b.c[axis]));
+        items.select_nth_unstable_by(mid, |a, b| a.c(axis).total_cmp(&b.c(axis)));
     }
-    Children { mid, left: Bounds::of(&items[..mid]), right: Bounds::of(&items[mid..]) }
+    Children { mid, left: Bounds::of(&items[..mid]), right: Bounds::of(&items[mid..]), moved: false }
 }
 
 #[cfg(test)]

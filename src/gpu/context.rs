@@ -449,6 +449,17 @@ impl Context {
     }
 }
 
+impl Context {
+    /// Creates a buffer and never destroys it, so a test can show that the
+    /// validation layer reports leaked objects when the device is destroyed.
+    #[doc(hidden)]
+    pub fn leak_buffer_for_test(&self) {
+        let info = vk::BufferCreateInfo::default().size(16).usage(vk::BufferUsageFlags::STORAGE_BUFFER);
+        // SAFETY: a valid create info; the handle is dropped on purpose.
+        let _ = unsafe { self.device.create_buffer(&info, None) };
+    }
+}
+
 impl Drop for Context {
     fn drop(&mut self) {
         if self.lost.load(Ordering::SeqCst) {

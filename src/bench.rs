@@ -1,0 +1,183 @@
+//! `flowmc bench queries`: throughput of the geometry queries per backend —
+//! nearest-closed-segment queries (capped at the capsule radius R, and
+//! uncapped on bvh), closest-hit and shadow rays against triangles — from GPU
+//! timestamps, plus build times. Figures are printed, never asserted.
+//!
+//! The inputs are synthetic and Morton-ordered (lavapipe's BVH builder does
+//! not sort, VULKAN_NOTES.md): N short segments uniformly in the unit square
+//! with random fades, and N small triangles in the unit cube; queries are
+//! uniform points with random walk heights, rays cross the cube.
+
+use serde::Serialize;
+
+use crate::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};
+use crate::gpu::shared::Segment;
+use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
+use crate::rng::rand4;
+
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct QueryBenchOptions {
+    pub segments: usize,
+    pub triangles: usize,
+    pub queries: usize,
+}
+
+#[derive(Debug, Serialize)]
+pub struct BackendFigures {
+    pub backend: Backend,
+    pub device: String,
+    pub segment_build_ms: Option<f64>,
+    /// Build time of the triangle structure: GPU ms (rq) or CPU ms (bvh).
+    pub triangle_build_ms: Option<f64>,
+    pub capsule_radius: f32,
+    pub segment_capped_mqps: Option<f64>,
+    pub segment_uncapped_mqps: Option<f64>,
+    pub closest_hit_mrays: Option<f64>,
+    pub shadow_mrays: Option<f64>,
+    /// Fraction of capped queries that found a segment (sanity of R).
+    pub capped_hit_fraction: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct QueryBench {
+    pub options: QueryBenchOptions,
+    pub results: Vec<BackendFigures>,
+    /// rq / bvh throughput for each figure both have.
+    pub rq_over_bvh: Option<serde_json::Value>,
+}
+
+/// N random segments in Morton order.
+pub fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
+    let len = 0.5 / (n as f32).sqrt().max(1.0);
+    let segs: Vec<Segment> = (0..n as u32)
+        .map(|i| {
+            let r = rand4(seed, i, 0, 0);
+            let s = rand4(seed, i, 1, 0);
+            let ang = s[0] * std::f32::consts::TAU;
+            let (bx, by) = ((r[0] + len * ang.cos()).clamp(0.0, 1.0), (r[1] + len * ang.sin()).clamp(0.0, 1.0));
+            Segment { ax: r[0], ay: r[1], bx, by, fade_a: r[2], fade_b: r[3], line: i, _pad0: 0 }
+        })
+        .collect();
+    let centers: Vec<[f32; 3]> = segs.iter().map(|s| [(s.ax + s.bx) / 2.0, (s.ay + s.by) / 2.0, 0.0]).collect();
+    crate::gpu::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0]).into_iter().map(|i| segs[i as usize]).collect()
+}
+
+/// N random small triangles in the unit cube, in Morton order.
+pub fn triangle_soup(n: usize, seed: u32) -> Vec<[f32; 4]> {
+    let size = 1.5 / (n as f32).cbrt().max(1.0);
+    let tris: Vec<[[f32; 4]; 3]> = (0..n as u32)
+        .map(|i| {
+            let c = rand4(seed, i, 0, 1);
+            std::array::from_fn(|k| {
+                let d = rand4(seed, i, 1 + k as u32, 1);
+                [c[0] + size * (d[0] - 0.5), c[1] + size * (d[1] - 0.5), c[2] + size * (d[2] - 0.5), 1.0]
+            })
+        })
+        .collect();
+    let centers: Vec<[f32; 3]> =
+        tris.iter().map(|t| std::array::from_fn(|k| (t[0][k] + t[1][k] + t[2][k]) / 3.0)).collect();
+    let order = crate::gpu::bvh::morton_order(&centers, [-0.1; 3], [1.1; 3]);
+    order.into_iter().flat_map(|i| tris[i as usize]).collect()
+}
+
+fn mq(count: usize, report: &crate::gpu::SubmitReport) -> Option<f64> {
+    report.timings.first().filter(|t| t.gpu_ms > 0.0).map(|t| count as f64 / (t.gpu_ms * 1e-3) / 1e6)
+}
+
+fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOptions) -> GpuResult<BackendFigures> {
+    let ctx = Context::new(&ContextOptions { backend, ..base.clone() })?;
+    let segs = segment_soup(o.segments, 1);
+    let radius = 2.0 / (o.segments as f32).sqrt().max(1.0);
+    let scene = SegmentScene::new(&ctx, &segs, radius)?;
+    // Queries in Morton order: neighbouring invocations ask about nearby
+    // points, as walks started from neighbouring pixels do.
+    let queries: Vec<[f32; 3]> = (0..o.queries as u32)
+        .map(|i| {
+            let r = rand4(2, i, 0, 0);
+            [r[0], r[1], r[2]]
+        })
+        .collect();
+    let centers: Vec<[f32; 3]> = queries.iter().map(|q| [q[0], q[1], 0.0]).collect();
+    let queries: Vec<[f32; 3]> = crate::gpu::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0])
+        .into_iter()
+        .map(|i| queries[i as usize])
+        .collect();
+    let (answers, capped) = query_segments(&ctx, &scene, &queries, radius, None)?;
+    let hit_fraction = answers.iter().filter(|a| a.segment.is_some()).count() as f64 / answers.len().max(1) as f64;
+    let uncapped =
+        if ctx.backend() == Backend::Bvh { Some(query_segments(&ctx, &scene, &queries, 0.0, None)?.1) } else { None };
+    let verts = triangle_soup(o.triangles, 3);
+    let tris = TriangleScene::new(&ctx, &verts)?;
+    let rays: Vec<[f32; 8]> = (0..o.queries as u32)
+        .map(|i| {
+            let a = rand4(4, i, 0, 0);
+            let b = rand4(4, i, 1, 0);
+            let org = [a[0], a[1], -0.2];
+            let d = [b[0] - a[0], b[1] - a[1], 1.2];
+            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            [org[0], org[1], org[2], 0.0, d[0] / l, d[1] / l, d[2] / l, 10.0]
+        })
+        .collect();
+    let (_, closest) = query_triangles(&ctx, &tris, &rays, false)?;
+    let (_, shadow) = query_triangles(&ctx, &tris, &rays, true)?;
+    Ok(BackendFigures {
+        backend: ctx.backend(),
+        device: ctx.info().name.clone(),
+        segment_build_ms: scene.build_ms,
+        triangle_build_ms: tris.build_ms,
+        capsule_radius: radius,
+        segment_capped_mqps: mq(o.queries, &capped),
+        segment_uncapped_mqps: uncapped.as_ref().and_then(|r| mq(o.queries, r)),
+        closest_hit_mrays: mq(o.queries, &closest),
+        shadow_mrays: mq(o.queries, &shadow),
+        capped_hit_fraction: hit_fraction,
+    })
+}
+
+/// Runs the query bench on bvh and, where the device has ray queries, rq.
+pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> GpuResult<QueryBench> {
+    let mut results = vec![run_backend(base, BackendRequest::Bvh, o)?];
+    match run_backend(base, BackendRequest::Rq, o) {
+        Ok(r) => results.push(r),
+        Err(e) if e.is_user_error() => log::warn!("rq backend skipped: {e}"),
+        Err(e) => return Err(e),
+    }
+    let rq_over_bvh = (results.len() == 2).then(|| {
+        let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
+        serde_json::json!({
+            "segment_capped": ratio(results[1].segment_capped_mqps, results[0].segment_capped_mqps),
+            "closest_hit": ratio(results[1].closest_hit_mrays, results[0].closest_hit_mrays),
+            "shadow": ratio(results[1].shadow_mrays, results[0].shadow_mrays),
+        })
+    });
+    Ok(QueryBench { options: *o, results, rq_over_bvh })
+}
+
+impl QueryBench {
+    pub fn to_text(&self) -> String {
+        let f = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.2}"));
+        let mut s = format!(
+            "geometry queries: {} segments, {} triangles, {} queries each (GPU timestamps)\n",
+            self.options.segments, self.options.triangles, self.options.queries
+        );
+        s += "backend  seg build ms  tri build ms  seg capped Mq/s  seg uncapped Mq/s  closest Mrays/s  shadow Mrays/s  capped hits\n";
+        for r in &self.results {
+            s += &format!(
+                "{:<8} {:>12} {:>13} {:>16} {:>18} {:>16} {:>15} {:>11.3}\n",
+                r.backend.to_string(),
+                f(r.segment_build_ms),
+                f(r.triangle_build_ms),
+                f(r.segment_capped_mqps),
+                f(r.segment_uncapped_mqps),
+                f(r.closest_hit_mrays),
+                f(r.shadow_mrays),
+                r.capped_hit_fraction
+            );
+        }
+        if let Some(r) = &self.rq_over_bvh {
+            s += &format!("rq / bvh: {r}\n");
+        }
+        s += &format!("device: {}\n", self.results.first().map_or("", |r| r.device.as_str()));
+        s
+    }
+}
