@@ -480,7 +480,7 @@ def main():
     print(f"VTK rows ran with SeparatingDistance = d_sep·(1−1e-9) (see NUDGE in the script); "
           f"the note gives the run with d_sep exactly.")
     print(f"VTK {vtk.vtkVersion.GetVTKVersion()}, numpy {np.__version__}, {os.cpu_count()} CPUs, "
-          f"{N}x{N} grids, best of {args.repeats}; total {total:.0f} s. flowmc time: the whole process; "
+          f"{N}x{N} grids, best of {args.repeats}; total {total:.0f} s. flowmc time: field load + placement as it reports (no process start, no JSON writing); "
           f"VTK time: Update() only. Lines: flowmc's JSON lines; VTK's seeds (it emits one polyline per "
           f"direction). Length in world units; d_sep as a fraction of the width (world units in brackets); "
           f"gaps: nearest-line distance ÷ d_sep over probes of spacing d_sep/8, 1.5·d_sep clear of "
