@@ -15,8 +15,9 @@ are then scored with the same code:
   * the distance to the nearest line, divided by d_sep, is reported as
     mean / std / max ("gap"), with the line count and total line length.
 
-Timings: flowmc is the field load + placement time that
-`flowmc streamlines SCENE.toml -o out.json` prints, VTK is `Update()` alone;
+Timings: flowmc is the placement time that `flowmc streamlines SCENE.toml
+-o out.json` prints (its grid already loaded), VTK is `Update()` alone (its
+vtkImageData already in memory);
 best of --repeats (3) each.
 
 Rows:
@@ -150,9 +151,9 @@ def evenness(lines, domain, d_sep, critical):
 
 
 def flowmc_run(binary, workdir, name, frac, separatrices=False, gap_fill=None, repeats=3):
-    """Best-of-`repeats` time flowmc reports for loading the field and placing
-    the lines ("field and placement X s": process start and JSON writing
-    excluded, as VTK's side times Update() alone), and its lines."""
+    """Best-of-`repeats` placement time flowmc reports ("placement X s": the
+    grid already loaded, as VTK's Update() gets its vtkImageData in memory;
+    process start, file loading and JSON writing excluded), and its lines."""
     spec = FIELDS[name]
     tag = f"{name}_{frac:g}" + ("_sep" if separatrices else "") + ("" if gap_fill is None else f"_gap{gap_fill:g}")
     scene = workdir / f"{tag}.toml"
@@ -170,7 +171,7 @@ def flowmc_run(binary, workdir, name, frac, separatrices=False, gap_fill=None, r
         t = time.perf_counter() - t0
         if p.returncode != 0:
             raise RuntimeError(f"flowmc failed (exit {p.returncode}): {' '.join(cmd)}\n{p.stderr.strip()}")
-        m = re.search(r"field and placement ([0-9.]+) s", p.stdout)
+        m = re.search(r"placement ([0-9.]+) s", p.stdout)
         best = min(best, float(m.group(1)) if m else t)
     data = json.loads(out.read_text())
     lines = [l["points"] for l in data["lines"]]
@@ -480,7 +481,7 @@ def main():
     print(f"VTK rows ran with SeparatingDistance = d_sep·(1−1e-9) (see NUDGE in the script); "
           f"the note gives the run with d_sep exactly.")
     print(f"VTK {vtk.vtkVersion.GetVTKVersion()}, numpy {np.__version__}, {os.cpu_count()} CPUs, "
-          f"{N}x{N} grids, best of {args.repeats}; total {total:.0f} s. flowmc time: field load + placement as it reports (no process start, no JSON writing); "
+          f"{N}x{N} grids, best of {args.repeats}; total {total:.0f} s. flowmc time: placement as it reports (grid already in memory, like VTK's input); "
           f"VTK time: Update() only. Lines: flowmc's JSON lines; VTK's seeds (it emits one polyline per "
           f"direction). Length in world units; d_sep as a fraction of the width (world units in brackets); "
           f"gaps: nearest-line distance ÷ d_sep over probes of spacing d_sep/8, 1.5·d_sep clear of "

@@ -5,8 +5,10 @@
 //!
 //! The inputs are synthetic and Morton-ordered (lavapipe's BVH builder does
 //! not sort, VULKAN_NOTES.md): N short segments uniformly in the unit square
-//! with random fades, and N small triangles in the unit cube; queries are
-//! uniform points with random walk heights, rays cross the cube.
+//! with random fades, queried at uniform points (in Morton order, as walks of
+//! neighbouring pixels are) with random walk heights; and a height-field mesh
+//! of N triangles (the path tracer's view of strips on a ground plane) hit by
+//! camera rays straight down and shadow rays from just above it to a light.
 
 use serde::Serialize;
 
@@ -62,22 +64,23 @@ pub fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
     crate::gpu::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0]).into_iter().map(|i| segs[i as usize]).collect()
 }
 
-/// N random small triangles in the unit cube, in Morton order.
-pub fn triangle_soup(n: usize, seed: u32) -> Vec<[f32; 4]> {
-    let size = 1.5 / (n as f32).cbrt().max(1.0);
-    let tris: Vec<[[f32; 4]; 3]> = (0..n as u32)
-        .map(|i| {
-            let c = rand4(seed, i, 0, 1);
-            std::array::from_fn(|k| {
-                let d = rand4(seed, i, 1 + k as u32, 1);
-                [c[0] + size * (d[0] - 0.5), c[1] + size * (d[1] - 0.5), c[2] + size * (d[2] - 0.5), 1.0]
-            })
-        })
-        .collect();
-    let centers: Vec<[f32; 3]> =
-        tris.iter().map(|t| std::array::from_fn(|k| (t[0][k] + t[1][k] + t[2][k]) / 3.0)).collect();
-    let order = crate::gpu::bvh::morton_order(&centers, [-0.1; 3], [1.1; 3]);
-    order.into_iter().flat_map(|i| tris[i as usize]).collect()
+/// About `n` triangles of a height field over the unit square (z within
+/// ±0.05, like the strip scene's relief), row by row, so already coherent.
+pub fn terrain(n: usize) -> Vec<[f32; 4]> {
+    let k = ((n as f64 / 2.0).sqrt().ceil() as usize).max(1);
+    let z = |i: usize, j: usize| {
+        let (x, y) = (i as f32 / k as f32, j as f32 / k as f32);
+        let r = rand4(5, (j * (k + 1) + i) as u32, 0, 2);
+        0.03 * (13.0 * x).sin() * (11.0 * y).cos() + 0.02 * (r[0] - 0.5)
+    };
+    let p = |i: usize, j: usize| [i as f32 / k as f32, j as f32 / k as f32, z(i, j), 1.0];
+    let mut v = Vec::with_capacity(6 * k * k);
+    for j in 0..k {
+        for i in 0..k {
+            v.extend([p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+        }
+    }
+    v
 }
 
 fn mq(count: usize, report: &crate::gpu::SubmitReport) -> Option<f64> {
@@ -106,20 +109,41 @@ fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOpt
     let hit_fraction = answers.iter().filter(|a| a.segment.is_some()).count() as f64 / answers.len().max(1) as f64;
     let uncapped =
         if ctx.backend() == Backend::Bvh { Some(query_segments(&ctx, &scene, &queries, 0.0, None)?.1) } else { None };
-    let verts = triangle_soup(o.triangles, 3);
+    let verts = terrain(o.triangles);
     let tris = TriangleScene::new(&ctx, &verts)?;
-    let rays: Vec<[f32; 8]> = (0..o.queries as u32)
+    // Camera rays straight down from above (the orthographic top view) and
+    // shadow rays from the surface towards an area light above, both in
+    // Morton order of their start, as neighbouring pixels are.
+    let starts: Vec<[f32; 3]> = (0..o.queries as u32)
         .map(|i| {
             let a = rand4(4, i, 0, 0);
-            let b = rand4(4, i, 1, 0);
-            let org = [a[0], a[1], -0.2];
-            let d = [b[0] - a[0], b[1] - a[1], 1.2];
-            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            [org[0], org[1], org[2], 0.0, d[0] / l, d[1] / l, d[2] / l, 10.0]
+            [a[0], a[1], 0.0]
         })
         .collect();
-    let (_, closest) = query_triangles(&ctx, &tris, &rays, false)?;
-    let (_, shadow) = query_triangles(&ctx, &tris, &rays, true)?;
+    let order = crate::gpu::bvh::morton_order(&starts, [0.0; 3], [1.0, 1.0, 0.0]);
+    let rays: Vec<[f32; 8]> = order
+        .iter()
+        .map(|&i| {
+            let a = starts[i as usize];
+            [a[0], a[1], 1.0, 0.0, 0.0, 0.0, -1.0, 10.0]
+        })
+        .collect();
+    let (hits, closest) = query_triangles(&ctx, &tris, &rays, false)?;
+    // Shadow rays start where the camera rays hit (just above the surface).
+    let shadow_rays: Vec<[f32; 8]> = rays
+        .iter()
+        .zip(&hits)
+        .enumerate()
+        .map(|(n, (r, h))| {
+            let z = 1.0 - if h.prim.is_some() { h.t } else { 1.0 } + 1e-3;
+            let b = rand4(4, n as u32, 1, 0);
+            let light = [-0.15 + 1.3 * b[0], -0.15 + 1.3 * b[1], 1.0];
+            let d = [light[0] - r[0], light[1] - r[1], light[2] - z];
+            let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            [r[0], r[1], z, 1e-4, d[0] / l, d[1] / l, d[2] / l, l]
+        })
+        .collect();
+    let (_, shadow) = query_triangles(&ctx, &tris, &shadow_rays, true)?;
     Ok(BackendFigures {
         backend: ctx.backend(),
         device: ctx.info().name.clone(),

@@ -35,15 +35,34 @@ pub fn build_field(spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
 
 /// The job's streamlines: read from its lines file, or placed in its field.
 pub fn streamlines_for(job: &RenderJob) -> Result<Streamlines, Error> {
+    streamlines_timed(job).map(|(s, _)| s)
+}
+
+/// Seconds spent on the two steps of [`streamlines_for`].
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct StreamlineTimes {
+    /// Building the field (loading and checking a grid file).
+    pub field_s: f64,
+    /// Topology, placement, fading (or reading a lines file).
+    pub placement_s: f64,
+}
+
+/// [`streamlines_for`], timed.
+pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTimes), Error> {
+    let t = Instant::now();
     if let Some(path) = &job.lines {
         let text =
             std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{}: cannot read: {e}", path.display())))?;
-        return streamlines::json::from_json(path, &text, job.streamlines.fade, job.streamlines.d_sep, job.seed)
-            .map_err(Error::Input);
+        let lines = streamlines::json::from_json(path, &text, job.streamlines.fade, job.streamlines.d_sep, job.seed)
+            .map_err(Error::Input)?;
+        return Ok((lines, StreamlineTimes { field_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
     }
     let spec = job.field.as_ref().ok_or_else(|| Error::Input("no field and no lines file".into()))?;
     let field = build_field(spec)?;
-    Ok(streamlines::compute(field.as_ref(), &job.streamlines))
+    let field_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let lines = streamlines::compute(field.as_ref(), &job.streamlines);
+    Ok((lines, StreamlineTimes { field_s, placement_s: t.elapsed().as_secs_f64() }))
 }
 
 /// What a render did, for the user and for `--json` reports.
@@ -88,12 +107,10 @@ pub fn render(job: &RenderJob) -> Result<RenderReport, Error> {
 }
 
 /// Writes the job's streamlines as an interchange file (atomically).
-/// Returns the line count and the seconds spent building the field and
-/// placing the lines (not writing them).
-pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, f64), Error> {
-    let t = Instant::now();
-    let lines = streamlines_for(job)?;
-    let seconds = t.elapsed().as_secs_f64();
+/// Returns the line count and the time spent building the field and placing
+/// the lines (not writing them).
+pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, StreamlineTimes), Error> {
+    let (lines, times) = streamlines_timed(job)?;
     let params = serde_json::json!({
         "d_sep": job.streamlines.d_sep,
         "d_test": job.streamlines.d_test,
@@ -108,5 +125,5 @@ pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, f64), Er
         use std::io::Write;
         f.write_all(text.as_bytes()).map_err(|e| ("JSON", e.to_string()))
     })?;
-    Ok((lines.lines.len(), seconds))
+    Ok((lines.lines.len(), times))
 }

@@ -193,8 +193,8 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Streamlines { job, output } => {
             let job = job.job(None)?;
-            let (n, seconds) = flowmc::job::write_streamlines(&job, &output)?;
-            println!("{}: {n} lines (field and placement {seconds:.3} s)", output.display());
+            let (n, t) = flowmc::job::write_streamlines(&job, &output)?;
+            println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
             Ok(())
         }
         Command::Bench { what: BenchWhat::Queries { segments, triangles, queries, json } } => {
