@@ -57,6 +57,19 @@ struct BvhNode {
     uint count;
 };
 
+// Segment BVH node (gpu::shared::SegmentNode): both children's 2D boxes
+// (lo.x, lo.y, hi.x, hi.y) in the parent. Child k is a leaf of prim_index
+// [child_k, child_k + count_k) when count_k > 0, else node child_k, or
+// nothing when child_k == 0xffffffff.
+struct SegmentNode {
+    vec4 box0;
+    vec4 box1;
+    uint child0;
+    uint child1;
+    uint count0;
+    uint count1;
+};
+
 // query_segments.comp / query_triangles.comp (tests and `flowmc bench queries`).
 struct SegmentQueryParams {
     uint count;        // number of queries

@@ -15,7 +15,7 @@
 //
 // Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING on:
 //   +0 primitives (Segment[] / vec4 vertices, 3 per triangle)
-//   +1 rq: the TLAS;  bvh: BvhNode[]
+//   +1 rq: the TLAS;  bvh: SegmentNode[] (segments) / BvhNode[] (triangles)
 //   +2 rq: unused;    bvh: uint prim_index[]
 #ifndef FLOWMC_QUERIES_GLSL
 #define FLOWMC_QUERIES_GLSL
@@ -34,7 +34,7 @@ layout(std430, binding = QUERY_SEGMENT_BINDING) readonly buffer QuerySegments { 
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_SEGMENT_BINDING + 1) uniform accelerationStructureEXT q_segment_tlas;
 #else
-layout(std430, binding = QUERY_SEGMENT_BINDING + 1) readonly buffer QuerySegmentNodes { BvhNode q_segment_nodes[]; };
+layout(std430, binding = QUERY_SEGMENT_BINDING + 1) readonly buffer QuerySegmentNodes { SegmentNode q_segment_nodes[]; };
 layout(std430, binding = QUERY_SEGMENT_BINDING + 2) readonly buffer QuerySegmentPrims { uint q_segment_prims[]; };
 #endif
 
@@ -90,15 +90,18 @@ SegmentHit nearest_segment(vec2 p, float h, float cap) {
     return best;
 }
 #else
-float box_distance_2d(BvhNode n, vec2 p) {
-    vec2 d = max(max(vec2(n.lo_x, n.lo_y) - p, p - vec2(n.hi_x, n.hi_y)), vec2(0.0));
-    return length(d);
+float box_distance_2d(vec4 b, vec2 p) {
+    return length(max(max(b.xy - p, p - b.zw), vec2(0.0)));
+}
+
+void segment_leaf(uint first, uint count, vec2 p, float h, inout SegmentHit best) {
+    for (uint k = 0u; k < count; ++k) segment_test(q_segment_prims[first + k], p, h, best);
 }
 
 // Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
-// Each stack entry keeps its box distance, so pruned entries are dropped
-// without loading their node, and the near child is entered without
-// re-testing the box just measured.
+// Each node holds both children's boxes (one load per step); leaf children
+// are tested at once, stack entries keep their box distance so pruned ones
+// are dropped without a load.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
     SegmentHit best = SegmentHit(cap > 0.0 ? cap : 3.0e38, NO_HIT, false);
     if (q_segment_nodes.length() == 0) return best;
@@ -106,35 +109,40 @@ SegmentHit nearest_segment(vec2 p, float h, float cap) {
     float stack_d[BVH_STACK];
     uint top = 0u;
     uint node = 0u;
-    float node_d = box_distance_2d(q_segment_nodes[0], p);
     while (true) {
-        if (node_d <= best.dist) {
-            BvhNode n = q_segment_nodes[node];
-            if (n.count > 0u) {
-                for (uint k = 0u; k < n.count; ++k) segment_test(q_segment_prims[n.first + k], p, h, best);
-            } else {
-                uint c0 = node + 1u, c1 = n.first;
-                float d0 = box_distance_2d(q_segment_nodes[c0], p);
-                float d1 = box_distance_2d(q_segment_nodes[c1], p);
-                bool first_near = d0 <= d1;
-                float far_d = first_near ? d1 : d0;
-                if (far_d <= best.dist && top < BVH_STACK) {
-                    stack[top] = first_near ? c1 : c0;
-                    stack_d[top] = far_d;
-                    ++top;
-                }
-                node = first_near ? c0 : c1;
-                node_d = first_near ? d0 : d1;
-                continue;
-            }
+        SegmentNode n = q_segment_nodes[node];
+        float d0 = box_distance_2d(n.box0, p);
+        float d1 = box_distance_2d(n.box1, p);
+        // Leaves: the nearer first, so the farther may be pruned.
+        bool l0 = n.count0 > 0u, l1 = n.count1 > 0u;
+        if (l0 && l1 && d1 < d0) {
+            if (d1 <= best.dist) segment_leaf(n.child1, n.count1, p, h, best);
+            if (d0 <= best.dist) segment_leaf(n.child0, n.count0, p, h, best);
+        } else {
+            if (l0 && d0 <= best.dist) segment_leaf(n.child0, n.count0, p, h, best);
+            if (l1 && d1 <= best.dist) segment_leaf(n.child1, n.count1, p, h, best);
         }
-        // Pop the next entry that can still beat the best hit.
+        bool i0 = !l0 && n.child0 != NO_HIT && d0 <= best.dist;
+        bool i1 = !l1 && n.child1 != NO_HIT && d1 <= best.dist;
+        if (i0 && i1) {
+            bool first_near = d0 <= d1;
+            if (top < BVH_STACK) {
+                stack[top] = first_near ? n.child1 : n.child0;
+                stack_d[top] = first_near ? d1 : d0;
+                ++top;
+            }
+            node = first_near ? n.child0 : n.child1;
+            continue;
+        }
+        if (i0 || i1) {
+            node = i0 ? n.child0 : n.child1;
+            continue;
+        }
         bool found = false;
         while (top > 0u && !found) {
             --top;
             node = stack[top];
-            node_d = stack_d[top];
-            found = node_d <= best.dist;
+            found = stack_d[top] <= best.dist;
         }
         if (!found) break;
     }

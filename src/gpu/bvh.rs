@@ -718,3 +718,87 @@ mod tests {
         }
     }
 }
+
+/// "No child" in a [`SegmentNode`](super::shared::SegmentNode).
+pub const NO_CHILD: u32 = u32::MAX;
+
+/// The segment shader's layout of `bvh`: one node per interior node (or one
+/// for a tree that is a single leaf), each holding both children's 2D boxes,
+/// so the traversal loads one node per step instead of three. Node 0 is the
+/// root; an empty tree gives no nodes.
+pub fn segment_nodes(bvh: &Bvh) -> Vec<super::shared::SegmentNode> {
+    use super::shared::SegmentNode;
+    if bvh.nodes.is_empty() {
+        return Vec::new();
+    }
+    let boxed = |n: &BvhNode| [n.lo_x, n.lo_y, n.hi_x, n.hi_y];
+    // Wide index of every interior node, in order.
+    let mut wide_index = vec![NO_CHILD; bvh.nodes.len()];
+    let mut count = 0u32;
+    for (i, n) in bvh.nodes.iter().enumerate() {
+        if n.count == 0 {
+            wide_index[i] = count;
+            count += 1;
+        }
+    }
+    let child = |c: usize| -> ([f32; 4], u32, u32) {
+        let n = &bvh.nodes[c];
+        if n.count > 0 { (boxed(n), n.first, n.count) } else { (boxed(n), wide_index[c], 0) }
+    };
+    let root = &bvh.nodes[0];
+    if root.count > 0 {
+        // A single leaf: a root whose second child is absent.
+        let (b, c, k) = child(0);
+        let empty = [f32::MAX, f32::MAX, -f32::MAX, -f32::MAX];
+        return vec![SegmentNode { box0: b, box1: empty, child0: c, child1: NO_CHILD, count0: k, count1: 0 }];
+    }
+    let mut out = Vec::with_capacity(count as usize);
+    for (i, n) in bvh.nodes.iter().enumerate() {
+        if n.count == 0 {
+            let (b0, c0, k0) = child(i + 1);
+            let (b1, c1, k1) = child(n.first as usize);
+            out.push(SegmentNode { box0: b0, box1: b1, child0: c0, child1: c1, count0: k0, count1: k1 });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod segment_node_tests {
+    use super::*;
+
+    #[test]
+    fn segment_nodes_reach_every_primitive_once() {
+        for n in [0usize, 1, 3, 4, 5, 100, 2000] {
+            let boxes: Vec<[f32; 6]> = (0..n)
+                .map(|i| {
+                    let r = crate::rng::rand4(1, i as u32, 0, 0);
+                    [r[0], r[1], 0.0, r[0] + 0.01, r[1] + 0.01, 0.0]
+                })
+                .collect();
+            let bvh = build(&boxes, DEFAULT_MAX_LEAF);
+            let nodes = segment_nodes(&bvh);
+            assert_eq!(nodes.is_empty(), n == 0);
+            let mut seen = vec![0u32; n];
+            let mut stack = if nodes.is_empty() { vec![] } else { vec![0u32] };
+            while let Some(w) = stack.pop() {
+                let node = nodes[w as usize];
+                for (b, c, k) in [(node.box0, node.child0, node.count0), (node.box1, node.child1, node.count1)] {
+                    if k > 0 {
+                        for &p in &bvh.prim_index[c as usize..(c + k) as usize] {
+                            seen[p as usize] += 1;
+                            let pb = boxes[p as usize];
+                            assert!(
+                                pb[0] >= b[0] && pb[1] >= b[1] && pb[3] <= b[2] && pb[4] <= b[3],
+                                "box encloses prim"
+                            );
+                        }
+                    } else if c != NO_CHILD {
+                        stack.push(c);
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&s| s == 1), "n = {n}");
+        }
+    }
+}

@@ -28,11 +28,14 @@ enum Backing {
 }
 
 impl Backing {
+    /// `segments`: the bvh backend stores the segment shader's wide nodes
+    /// (bvh::segment_nodes) instead of plain BVH nodes.
     fn new(
         ctx: &Arc<Context>,
         name: &str,
         boxes: &[[f32; 6]],
         geometry: Geometry<'_>,
+        segments: bool,
     ) -> GpuResult<(Backing, Option<f64>)> {
         Ok(match ctx.backend() {
             Backend::Rq => {
@@ -46,13 +49,13 @@ impl Backing {
                 let t = std::time::Instant::now();
                 let bvh = super::bvh::build(boxes, MAX_LEAF);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
-                let nodes = Buffer::from_slice(
-                    ctx,
-                    &format!("{name}.bvh_nodes"),
-                    &bvh.nodes,
-                    MemoryKind::Device,
-                    vk::BufferUsageFlags::empty(),
-                )?;
+                let node_name = format!("{name}.bvh_nodes");
+                let nodes = if segments {
+                    let wide = super::bvh::segment_nodes(&bvh);
+                    Buffer::from_slice(ctx, &node_name, &wide, MemoryKind::Device, vk::BufferUsageFlags::empty())?
+                } else {
+                    Buffer::from_slice(ctx, &node_name, &bvh.nodes, MemoryKind::Device, vk::BufferUsageFlags::empty())?
+                };
                 let prims = Buffer::from_slice(
                     ctx,
                     &format!("{name}.bvh_prims"),
@@ -122,7 +125,7 @@ impl SegmentScene {
         } else {
             Vec::new()
         };
-        let (backing, build_ms) = Backing::new(ctx, "segments", &boxes, Geometry::Aabbs(&capsules))?;
+        let (backing, build_ms) = Backing::new(ctx, "segments", &boxes, Geometry::Aabbs(&capsules), true)?;
         let seg_buf = Buffer::from_slice(ctx, "segments", segments, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         Ok(SegmentScene { segments: seg_buf, backing, radius, count: segments.len(), build_ms })
     }
@@ -151,7 +154,7 @@ impl TriangleScene {
             return Err(GpuError::Limit(format!("vertex {i} has a non-finite coordinate")));
         }
         let boxes = super::bvh::triangle_boxes(vertices);
-        let (backing, build_ms) = Backing::new(ctx, "triangles", &boxes, Geometry::Triangles(vertices))?;
+        let (backing, build_ms) = Backing::new(ctx, "triangles", &boxes, Geometry::Triangles(vertices), false)?;
         let vbuf =
             Buffer::from_slice(ctx, "triangles.vertices", vertices, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         Ok(TriangleScene { vertices: vbuf, backing, count: vertices.len() / 3, build_ms })

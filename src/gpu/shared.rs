@@ -90,6 +90,23 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// A node of the segment BVH as the shader reads it: both children's 2D
+    /// boxes (lo x, lo y, hi x, hi y) in the parent, so one load decides both.
+    /// Child k: `count_k > 0`: a leaf of primitives `prim_index[child_k ..
+    /// child_k + count_k]`; `count_k == 0`: the node `child_k`, or no child at
+    /// all when `child_k == u32::MAX`.
+    pub struct SegmentNode {
+        pub box0: [f32; 4],
+        pub box1: [f32; 4],
+        pub child0: u32,
+        pub child1: u32,
+        pub count0: u32,
+        pub count1: u32,
+    }
+    size = 48;
+}
+
+gpu_struct! {
     /// query_segments.comp: a batch of segment queries.
     pub struct SegmentQueryParams {
         pub count: u32,
@@ -118,6 +135,7 @@ pub const ALL: &[StructLayout] = &[
     RngTestParams::LAYOUT,
     Segment::LAYOUT,
     BvhNode::LAYOUT,
+    SegmentNode::LAYOUT,
     SegmentQueryParams::LAYOUT,
     TriangleQueryParams::LAYOUT,
 ];
