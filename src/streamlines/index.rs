@@ -121,7 +121,9 @@ impl SegmentIndex {
     }
 
     /// Whether any live segment accepted by `keep` is closer than `r` to `p`
-    /// (stops at the first one: the placement's hot test).
+    /// (stops at the first one: the placement's hot test). Its bucket loop
+    /// repeats `nearest_within`'s on purpose: a shared iterator (flat_map
+    /// over buckets) measured 27% more instructions for a whole placement.
     pub fn any_within(&self, p: DVec2, r: f64, mut keep: impl FnMut(&Segment) -> bool) -> bool {
         let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
         let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
