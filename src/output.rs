@@ -107,7 +107,13 @@ pub fn write_atomic(
     if path.is_dir() {
         return Err(io(std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory")));
     }
-    let mut tmp = tempfile::Builder::new().prefix(".flowmc-").suffix(".tmp").tempfile_in(&dir).map_err(io)?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".flowmc-").suffix(".tmp");
+    // tempfile creates 0600 files; an output gets the mode any new file gets
+    // (0666 less the umask), as if written in place.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut tmp = builder.tempfile_in(&dir).map_err(io)?;
     write(tmp.as_file_mut()).map_err(|(format, message)| OutputError::Encode {
         path: path.to_owned(),
         format,
@@ -305,6 +311,19 @@ mod tests {
             write_image(&p, &r, Encoding::Radiometric, WriteOptions::default()).unwrap();
             assert_eq!(read_image(&p).unwrap(), r);
         }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn outputs_get_the_usual_file_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, b"x").unwrap();
+        let out = dir.path().join("o.png");
+        write_image(&out, &ramp(2, 2, 1), Encoding::Display, WriteOptions::default()).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&out), mode(&plain));
     }
 
     #[test]
