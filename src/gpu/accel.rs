@@ -87,40 +87,7 @@ impl Accel {
         buffers.push(input);
 
         let geoms = [geom];
-        let mut blas_info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
-            .ty(vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL)
-            .flags(vk::BuildAccelerationStructureFlagsKHR::PREFER_FAST_TRACE)
-            .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
-            .geometries(&geoms);
-        let mut sizes = vk::AccelerationStructureBuildSizesInfoKHR::default();
-        // SAFETY: valid build info; queries sizes only.
-        unsafe {
-            loader.get_acceleration_structure_build_sizes(
-                vk::AccelerationStructureBuildTypeKHR::DEVICE,
-                &blas_info,
-                &[count],
-                &mut sizes,
-            )
-        };
-        let blas_buf = Buffer::new(
-            ctx,
-            &format!("{name}.blas"),
-            sizes.acceleration_structure_size,
-            MemoryKind::Device,
-            AS_STORAGE,
-        )?;
-        let align = ctx.scratch_alignment;
-        let blas_scratch = Buffer::new(
-            ctx,
-            &format!("{name}.blas_scratch"),
-            sizes.build_scratch_size + align,
-            MemoryKind::Device,
-            vk::BufferUsageFlags::empty(),
-        )?;
-        let create = vk::AccelerationStructureCreateInfoKHR::default()
-            .buffer(blas_buf.raw)
-            .size(sizes.acceleration_structure_size)
-            .ty(vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL);
+        let level = vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL;
         let mut accel = Accel {
             ctx: ctx.clone(),
             blas: vk::AccelerationStructureKHR::null(),
@@ -128,13 +95,8 @@ impl Accel {
             _buffers: Vec::new(),
             build_ms: None,
         };
-        // SAFETY: the buffer has AS storage usage and room for the structure.
-        accel.blas = unsafe { loader.create_acceleration_structure(&create, None) }
-            .map_err(GpuError::vk(format!("vkCreateAccelerationStructureKHR '{name}.blas'")))?;
-        ctx.set_name(accel.blas, &format!("{name}.blas"));
-        blas_info = blas_info.dst_acceleration_structure(accel.blas).scratch_data(vk::DeviceOrHostAddressKHR {
-            device_address: align_up(blas_scratch.device_address()?, align),
-        });
+        let (blas, blas_info, blas_bufs) = prepare(ctx, loader, &format!("{name}.blas"), level, &geoms, count)?;
+        accel.blas = blas;
         // SAFETY: a plain query of a live structure.
         let blas_address = unsafe {
             loader.get_acceleration_structure_device_address(
@@ -167,46 +129,9 @@ impl Accel {
         let tgeoms = [vk::AccelerationStructureGeometryKHR::default()
             .geometry_type(vk::GeometryTypeKHR::INSTANCES)
             .geometry(vk::AccelerationStructureGeometryDataKHR { instances: inst_data })];
-        let mut tlas_info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
-            .ty(vk::AccelerationStructureTypeKHR::TOP_LEVEL)
-            .flags(vk::BuildAccelerationStructureFlagsKHR::PREFER_FAST_TRACE)
-            .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
-            .geometries(&tgeoms);
-        let mut tsizes = vk::AccelerationStructureBuildSizesInfoKHR::default();
-        // SAFETY: valid build info; queries sizes only.
-        unsafe {
-            loader.get_acceleration_structure_build_sizes(
-                vk::AccelerationStructureBuildTypeKHR::DEVICE,
-                &tlas_info,
-                &[1],
-                &mut tsizes,
-            )
-        };
-        let tlas_buf = Buffer::new(
-            ctx,
-            &format!("{name}.tlas"),
-            tsizes.acceleration_structure_size,
-            MemoryKind::Device,
-            AS_STORAGE,
-        )?;
-        let tlas_scratch = Buffer::new(
-            ctx,
-            &format!("{name}.tlas_scratch"),
-            tsizes.build_scratch_size + align,
-            MemoryKind::Device,
-            vk::BufferUsageFlags::empty(),
-        )?;
-        let tcreate = vk::AccelerationStructureCreateInfoKHR::default()
-            .buffer(tlas_buf.raw)
-            .size(tsizes.acceleration_structure_size)
-            .ty(vk::AccelerationStructureTypeKHR::TOP_LEVEL);
-        // SAFETY: as for the BLAS.
-        accel.tlas = unsafe { loader.create_acceleration_structure(&tcreate, None) }
-            .map_err(GpuError::vk(format!("vkCreateAccelerationStructureKHR '{name}.tlas'")))?;
-        ctx.set_name(accel.tlas, &format!("{name}.tlas"));
-        tlas_info = tlas_info.dst_acceleration_structure(accel.tlas).scratch_data(vk::DeviceOrHostAddressKHR {
-            device_address: align_up(tlas_scratch.device_address()?, align),
-        });
+        let top = vk::AccelerationStructureTypeKHR::TOP_LEVEL;
+        let (tlas, tlas_info, tlas_bufs) = prepare(ctx, loader, &format!("{name}.tlas"), top, &tgeoms, 1)?;
+        accel.tlas = tlas;
 
         let report = ctx.submit(&format!("build '{name}'"), |rec| {
             rec.time("accel build", |rec| {
@@ -227,7 +152,9 @@ impl Accel {
             })
         })?;
         accel.build_ms = report.timings.first().map(|t| t.gpu_ms);
-        buffers.extend([blas_buf, blas_scratch, inst_buf, tlas_buf, tlas_scratch]);
+        buffers.extend(blas_bufs);
+        buffers.push(inst_buf);
+        buffers.extend(tlas_bufs);
         accel._buffers = buffers;
         Ok(accel)
     }
@@ -236,6 +163,58 @@ impl Accel {
     pub fn tlas(&self) -> vk::AccelerationStructureKHR {
         self.tlas
     }
+}
+
+/// Sizes, storage and scratch for one structure of `level` over `geoms`
+/// (`count` primitives), and the structure itself: returns it with the build
+/// info (destination and aligned scratch filled in) and the two buffers,
+/// which must live until the build finished.
+fn prepare<'g>(
+    ctx: &Arc<Context>,
+    loader: &ash::khr::acceleration_structure::Device,
+    name: &str,
+    level: vk::AccelerationStructureTypeKHR,
+    geoms: &'g [vk::AccelerationStructureGeometryKHR<'g>],
+    count: u32,
+) -> GpuResult<(vk::AccelerationStructureKHR, vk::AccelerationStructureBuildGeometryInfoKHR<'g>, [Buffer; 2])> {
+    let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
+        .ty(level)
+        .flags(vk::BuildAccelerationStructureFlagsKHR::PREFER_FAST_TRACE)
+        .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
+        .geometries(geoms);
+    let mut sizes = vk::AccelerationStructureBuildSizesInfoKHR::default();
+    // SAFETY: valid build info; queries sizes only.
+    unsafe {
+        loader.get_acceleration_structure_build_sizes(
+            vk::AccelerationStructureBuildTypeKHR::DEVICE,
+            &info,
+            &[count],
+            &mut sizes,
+        )
+    };
+    let storage = Buffer::new(ctx, name, sizes.acceleration_structure_size, MemoryKind::Device, AS_STORAGE)?;
+    let align = ctx.scratch_alignment;
+    let scratch = Buffer::new(
+        ctx,
+        &format!("{name}_scratch"),
+        sizes.build_scratch_size + align,
+        MemoryKind::Device,
+        vk::BufferUsageFlags::empty(),
+    )?;
+    let scratch_address = align_up(scratch.device_address()?, align);
+    let create = vk::AccelerationStructureCreateInfoKHR::default()
+        .buffer(storage.raw)
+        .size(sizes.acceleration_structure_size)
+        .ty(level);
+    // SAFETY: the buffer has AS storage usage and room for the structure;
+    // nothing can fail between here and the caller taking ownership.
+    let handle = unsafe { loader.create_acceleration_structure(&create, None) }
+        .map_err(GpuError::vk(format!("vkCreateAccelerationStructureKHR '{name}'")))?;
+    ctx.set_name(handle, name);
+    let info = info
+        .dst_acceleration_structure(handle)
+        .scratch_data(vk::DeviceOrHostAddressKHR { device_address: scratch_address });
+    Ok((handle, info, [storage, scratch]))
 }
 
 impl Drop for Accel {

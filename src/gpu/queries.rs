@@ -182,14 +182,45 @@ pub struct TriangleAnswer {
     pub bary: [f32; 2],
 }
 
-fn query_pipeline(ctx: &Arc<Context>, shader: &str, push: usize) -> GpuResult<ComputePipeline> {
+/// Runs one batch kernel over `inputs`: the scene's three bindings, then the
+/// input and a vec4 per item of output; returns the raw outputs.
+fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
+    ctx: &Arc<Context>,
+    scene: [Bind<'_>; 3],
+    shader: &str,
+    timer: &str,
+    inputs: &[I],
+    items: usize,
+    params: &P,
+) -> GpuResult<(Vec<[f32; 4]>, SubmitReport)> {
     let k = scene_binding_kinds(ctx.backend());
-    ComputePipeline::new(
+    let pipeline = ComputePipeline::new(
         ctx,
         shader,
         &[k[0], k[1], k[2], BindingKind::StorageBuffer, BindingKind::StorageBuffer],
-        push as u32,
-    )
+        std::mem::size_of::<P>() as u32,
+    )?;
+    let input =
+        Buffer::from_slice(ctx, &format!("{shader}.input"), inputs, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+    let out = Buffer::new(
+        ctx,
+        &format!("{shader}.output"),
+        items as u64 * 16,
+        MemoryKind::Device,
+        vk::BufferUsageFlags::empty(),
+    )?;
+    let b = scene;
+    let report = ctx.submit(shader, |rec| {
+        rec.time(timer, |rec| {
+            rec.dispatch(
+                &pipeline,
+                &[b[0], b[1], b[2], Bind::Buffer(&input), Bind::Buffer(&out)],
+                bytemuck::bytes_of(params),
+                groups_1d(items as u64, 64),
+            )
+        })
+    })?;
+    Ok((out.read_as()?, report))
 }
 
 /// Runs nearest-closed-segment queries `(x, y, h)`; `cap` 0 = uncapped (bvh
@@ -207,11 +238,7 @@ pub fn query_segments(
             scene.radius
         )));
     }
-    let pipeline = query_pipeline(ctx, "query_segments", std::mem::size_of::<SegmentQueryParams>())?;
     let q: Vec<[f32; 4]> = queries.iter().map(|q| [q[0], q[1], q[2], 0.0]).collect();
-    let qbuf = Buffer::from_slice(ctx, "queries", &q, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
-    let out =
-        Buffer::new(ctx, "query_results", q.len() as u64 * 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
     let params = SegmentQueryParams {
         count: q.len() as u32,
         cap,
@@ -219,18 +246,7 @@ pub fn query_segments(
         _pad0: 0,
         domain: mirrored.unwrap_or([0.0; 4]),
     };
-    let b = scene.binds();
-    let report = ctx.submit("query_segments", |rec| {
-        rec.time("segment queries", |rec| {
-            rec.dispatch(
-                &pipeline,
-                &[b[0], b[1], b[2], Bind::Buffer(&qbuf), Bind::Buffer(&out)],
-                bytemuck::bytes_of(&params),
-                groups_1d(q.len() as u64, 64),
-            )
-        })
-    })?;
-    let raw: Vec<[f32; 4]> = out.read_as()?;
+    let (raw, report) = run_batch(ctx, scene.binds(), "query_segments", "segment queries", &q, q.len(), &params)?;
     let answers = raw
         .iter()
         .map(|r| {
@@ -249,22 +265,9 @@ pub fn query_triangles(
     rays: &[[f32; 8]],
     shadow: bool,
 ) -> GpuResult<(Vec<TriangleAnswer>, SubmitReport)> {
-    let pipeline = query_pipeline(ctx, "query_triangles", std::mem::size_of::<TriangleQueryParams>())?;
-    let rbuf = Buffer::from_slice(ctx, "rays", rays, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
-    let out = Buffer::new(ctx, "hits", rays.len() as u64 * 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
     let params = TriangleQueryParams { count: rays.len() as u32, shadow: u32::from(shadow), _pad0: 0, _pad1: 0 };
-    let b = scene.binds();
-    let report = ctx.submit("query_triangles", |rec| {
-        rec.time(if shadow { "shadow rays" } else { "closest-hit rays" }, |rec| {
-            rec.dispatch(
-                &pipeline,
-                &[b[0], b[1], b[2], Bind::Buffer(&rbuf), Bind::Buffer(&out)],
-                bytemuck::bytes_of(&params),
-                groups_1d(rays.len() as u64, 64),
-            )
-        })
-    })?;
-    let raw: Vec<[f32; 4]> = out.read_as()?;
+    let timer = if shadow { "shadow rays" } else { "closest-hit rays" };
+    let (raw, report) = run_batch(ctx, scene.binds(), "query_triangles", timer, rays, rays.len(), &params)?;
     Ok((
         raw.iter()
             .map(|r| {
