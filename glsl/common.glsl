@@ -40,12 +40,12 @@ struct Segment {
     float fade_a;      // fade f at a and b, linear in between
     float fade_b;
     uint line;         // streamline index
-    uint _pad0;
+    uint id;           // what queries report: the input index
 };
 
 // Flattened BVH node (gpu::shared::BvhNode, pbrt's layout): interior nodes
 // (count == 0) have their first child next and their second at `first`;
-// leaves hold prim_index[first .. first + count].
+// leaves hold primitives [first, first + count) of the leaf-ordered array.
 struct BvhNode {
     float lo_x;
     float lo_y;
@@ -57,17 +57,38 @@ struct BvhNode {
     uint count;
 };
 
-// Segment BVH node (gpu::shared::SegmentNode): both children's 2D boxes
-// (lo.x, lo.y, hi.x, hi.y) in the parent. Child k is a leaf of prim_index
-// [child_k, child_k + count_k) when count_k > 0, else node child_k, or
-// nothing when child_k == 0xffffffff.
+// Segment BVH node (gpu::shared::SegmentNode): both children's 2D boxes in
+// the parent, 16-bit quantized in the scene frame: boxes.xy child 0 as
+// (lo.x | lo.y << 16, hi.x | hi.y << 16), boxes.zw child 1. A child code
+// (bvh::child_code) with bit 31 clear is a node index; with it set, a leaf
+// of segments [code & 0x0fffffff, + ((code >> 28) & 7)).
 struct SegmentNode {
-    vec4 box0;
-    vec4 box1;
+    uvec4 boxes;
     uint child0;
     uint child1;
-    uint count0;
-    uint count1;
+    uint _pad0;
+    uint _pad1;
+};
+
+// What queries.glsl reads a segment scene through (gpu::shared): device
+// addresses of its arrays and the bvh's quantization frame.
+struct SegmentSceneHeader {
+    uvec2 segments;     // Segment[]: input order (rq), leaf order (bvh)
+    uvec2 nodes;        // SegmentNode[] (bvh)
+    uint segment_count;
+    uint node_count;
+    uint _pad0;
+    uint _pad1;
+    vec4 frame;         // box coordinate q means frame.xy + q * frame.zw
+};
+
+struct TriangleSceneHeader {
+    uvec2 vertices;     // 3 vec4 per triangle; bvh: leaf order, w of the first = input index bits
+    uvec2 nodes;        // BvhNode[] (bvh)
+    uint triangle_count;
+    uint node_count;
+    uint _pad0;
+    uint _pad1;
 };
 
 // query_segments.comp / query_triangles.comp (tests and `flowmc bench queries`).

@@ -14,12 +14,16 @@
 // Benthin & Wald (JCGT 2013).
 //
 // Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING on:
-//   +0 primitives (Segment[] / vec4 vertices, 3 per triangle)
-//   +1 rq: the TLAS;  bvh: SegmentNode[] (segments) / BvhNode[] (triangles)
-//   +2 rq: unused;    bvh: uint prim_index[]
+//   +0 the scene header (SegmentSceneHeader / TriangleSceneHeader): device
+//      addresses of the scene's arrays. Loads through buffer references are
+//      plain gathers on lavapipe, where storage-buffer loads at divergent
+//      offsets are per-lane loops with bounds checks (src/gpu/queries.rs).
+//   +1 rq: the TLAS;  bvh: unused (the host binds the header again)
 #ifndef FLOWMC_QUERIES_GLSL
 #define FLOWMC_QUERIES_GLSL
 #include "common.glsl"
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_buffer_reference_uvec2 : require
 
 #ifdef FLOWMC_RQ
 #extension GL_EXT_ray_query : require
@@ -30,48 +34,51 @@ const uint BVH_STACK = 64u;
 
 // ---------------------------------------------------------------- segments
 #ifdef QUERY_SEGMENT_BINDING
-layout(std430, binding = QUERY_SEGMENT_BINDING) readonly buffer QuerySegments { Segment q_segments[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentArray { Segment v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentNodeArray { SegmentNode v[]; };
+layout(std430, binding = QUERY_SEGMENT_BINDING) readonly restrict buffer QuerySegmentScene { SegmentSceneHeader q_seg; };
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_SEGMENT_BINDING + 1) uniform accelerationStructureEXT q_segment_tlas;
-#else
-layout(std430, binding = QUERY_SEGMENT_BINDING + 1) readonly buffer QuerySegmentNodes { SegmentNode q_segment_nodes[]; };
-layout(std430, binding = QUERY_SEGMENT_BINDING + 2) readonly buffer QuerySegmentPrims { uint q_segment_prims[]; };
 #endif
 
 struct SegmentHit {
     float dist;
-    uint seg;      // NO_HIT: nothing closer than the cap
+    uint seg;      // Segment::id; NO_HIT: nothing closer than the cap
     bool left;     // p is left of a -> b
 };
 
 // The parameter range [t0, t1] of `s` that exists at height h (f > h).
-bool segment_closed_part(Segment s, float h, out float t0, out float t1) {
-    bool ca = s.fade_a > h, cb = s.fade_b > h;
+bool segment_closed_part(float fa, float fb, float h, out float t0, out float t1) {
+    bool ca = fa > h, cb = fb > h;
     t0 = 0.0;
     t1 = 1.0;
     if (ca && cb) return true;
     if (!ca && !cb) return false;
-    float tc = clamp((h - s.fade_a) / (s.fade_b - s.fade_a), 0.0, 1.0);
+    float tc = clamp((h - fa) / (fb - fa), 0.0, 1.0);
     if (ca) t1 = tc; else t0 = tc;
     return true;
 }
 
-// Tests one segment against the best hit so far (ties keep the lower index).
-void segment_test(uint i, vec2 p, float h, inout SegmentHit best) {
-    Segment s = q_segments[i];
+// Tests the segment at position j of `segs` against the best hit so far
+// (ties keep the lower id). Reads the fields one by one (lavapipe loads what
+// is named), the id only where it is needed.
+void segment_test(SegmentArray segs, uint j, vec2 p, float h, inout SegmentHit best) {
     float t0, t1;
-    if (!segment_closed_part(s, h, t0, t1)) return;
-    vec2 a = vec2(s.ax, s.ay), b = vec2(s.bx, s.by);
+    if (!segment_closed_part(segs.v[j].fade_a, segs.v[j].fade_b, h, t0, t1)) return;
+    vec2 a = vec2(segs.v[j].ax, segs.v[j].ay), b = vec2(segs.v[j].bx, segs.v[j].by);
     vec2 a2 = mix(a, b, t0), b2 = mix(a, b, t1);
     vec2 d = b2 - a2;
     float l2 = dot(d, d);
     float t = l2 > 0.0 ? clamp(dot(p - a2, d) / l2, 0.0, 1.0) : 0.0;
     float dist = length(a2 + d * t - p);
-    if (dist < best.dist || (dist == best.dist && i < best.seg)) {
-        vec2 e = b - a;
-        best.dist = dist;
-        best.seg = i;
-        best.left = e.x * (p.y - a.y) - e.y * (p.x - a.x) > 0.0;
+    if (dist <= best.dist) {
+        uint id = segs.v[j].id;
+        if (dist < best.dist || id < best.seg) {
+            vec2 e = b - a;
+            best.dist = dist;
+            best.seg = id;
+            best.left = e.x * (p.y - a.y) - e.y * (p.x - a.x) > 0.0;
+        }
     }
 }
 
@@ -80,69 +87,83 @@ void segment_test(uint i, vec2 p, float h, inout SegmentHit best) {
 // ray at p reports exactly those as AABB candidates; none is committed.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
     SegmentHit best = SegmentHit(cap, NO_HIT, false);
+    SegmentArray segs = SegmentArray(q_seg.segments);
     rayQueryEXT rq;
     rayQueryInitializeEXT(rq, q_segment_tlas, gl_RayFlagsNoneEXT, 0xffu, vec3(p, 0.0), 0.0, vec3(0.0, 0.0, 1.0), 1e-6);
     while (rayQueryProceedEXT(rq)) {
         if (rayQueryGetIntersectionTypeEXT(rq, false) == gl_RayQueryCandidateIntersectionAABBEXT) {
-            segment_test(uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, false)), p, h, best);
+            segment_test(segs, uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, false)), p, h, best);
         }
     }
     return best;
 }
 #else
-float box_distance_2d(vec4 b, vec2 p) {
-    return length(max(max(b.xy - p, p - b.zw), vec2(0.0)));
+// Squared distance from p to a box given in frame quanta (lo.xy, hi.xy).
+float box_distance2(vec4 q, vec4 frame, vec2 p) {
+    vec2 lo = frame.xy + q.xy * frame.zw, hi = frame.xy + q.zw * frame.zw;
+    vec2 d = max(max(lo - p, p - hi), vec2(0.0));
+    return dot(d, d);
 }
 
-void segment_leaf(uint first, uint count, vec2 p, float h, inout SegmentHit best) {
-    for (uint k = 0u; k < count; ++k) segment_test(q_segment_prims[first + k], p, h, best);
+vec4 unpack_box(uvec2 b) {
+    return vec4(uvec4(b.x & 0xffffu, b.x >> 16, b.y & 0xffffu, b.y >> 16));
+}
+
+void segment_leaf(SegmentArray segs, uint code, vec2 p, float h, inout SegmentHit best) {
+    uint first = code & 0x0fffffffu, count = (code >> 28) & 7u;
+    for (uint k = 0u; k < count; ++k) segment_test(segs, first + k, p, h, best);
 }
 
 // Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
-// Each node holds both children's boxes (one load per step); leaf children
-// are tested at once, stack entries keep their box distance so pruned ones
-// are dropped without a load.
+// Each node holds both children's boxes (one node load per step), leaf
+// children are tested at once, and stack entries keep their squared box
+// distance so pruned ones are dropped without a load.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
     SegmentHit best = SegmentHit(cap > 0.0 ? cap : 3.0e38, NO_HIT, false);
-    if (q_segment_nodes.length() == 0) return best;
+    if (q_seg.node_count == 0u) return best;
+    SegmentArray segs = SegmentArray(q_seg.segments);
+    SegmentNodeArray nodes = SegmentNodeArray(q_seg.nodes);
+    vec4 frame = q_seg.frame;
     uint stack[BVH_STACK];
-    float stack_d[BVH_STACK];
+    float stack_d2[BVH_STACK];
     uint top = 0u;
     uint node = 0u;
     while (true) {
-        SegmentNode n = q_segment_nodes[node];
-        float d0 = box_distance_2d(n.box0, p);
-        float d1 = box_distance_2d(n.box1, p);
+        uvec4 qb = nodes.v[node].boxes;
+        uint c0 = nodes.v[node].child0, c1 = nodes.v[node].child1;
+        float d0 = box_distance2(unpack_box(qb.xy), frame, p);
+        float d1 = box_distance2(unpack_box(qb.zw), frame, p);
         // Leaves: the nearer first, so the farther may be pruned.
-        bool l0 = n.count0 > 0u, l1 = n.count1 > 0u;
+        bool l0 = c0 >= 0x80000000u, l1 = c1 >= 0x80000000u;
         if (l0 && l1 && d1 < d0) {
-            if (d1 <= best.dist) segment_leaf(n.child1, n.count1, p, h, best);
-            if (d0 <= best.dist) segment_leaf(n.child0, n.count0, p, h, best);
+            if (d1 <= best.dist * best.dist) segment_leaf(segs, c1, p, h, best);
+            if (d0 <= best.dist * best.dist) segment_leaf(segs, c0, p, h, best);
         } else {
-            if (l0 && d0 <= best.dist) segment_leaf(n.child0, n.count0, p, h, best);
-            if (l1 && d1 <= best.dist) segment_leaf(n.child1, n.count1, p, h, best);
+            if (l0 && d0 <= best.dist * best.dist) segment_leaf(segs, c0, p, h, best);
+            if (l1 && d1 <= best.dist * best.dist) segment_leaf(segs, c1, p, h, best);
         }
-        bool i0 = !l0 && n.child0 != NO_HIT && d0 <= best.dist;
-        bool i1 = !l1 && n.child1 != NO_HIT && d1 <= best.dist;
+        float b2 = best.dist * best.dist;
+        bool i0 = !l0 && d0 <= b2;
+        bool i1 = !l1 && d1 <= b2;
         if (i0 && i1) {
             bool first_near = d0 <= d1;
             if (top < BVH_STACK) {
-                stack[top] = first_near ? n.child1 : n.child0;
-                stack_d[top] = first_near ? d1 : d0;
+                stack[top] = first_near ? c1 : c0;
+                stack_d2[top] = first_near ? d1 : d0;
                 ++top;
             }
-            node = first_near ? n.child0 : n.child1;
+            node = first_near ? c0 : c1;
             continue;
         }
         if (i0 || i1) {
-            node = i0 ? n.child0 : n.child1;
+            node = i0 ? c0 : c1;
             continue;
         }
         bool found = false;
         while (top > 0u && !found) {
             --top;
             node = stack[top];
-            found = stack_d[top] <= best.dist;
+            found = stack_d2[top] <= b2;
         }
         if (!found) break;
     }
@@ -188,17 +209,16 @@ SegmentHit nearest_segment_mirrored(vec2 p, float h, float cap, vec4 domain) {
 
 // ---------------------------------------------------------------- triangles
 #ifdef QUERY_TRIANGLE_BINDING
-layout(std430, binding = QUERY_TRIANGLE_BINDING) readonly buffer QueryVertices { vec4 q_vertices[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer VertexArray { vec4 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer BvhNodeArray { BvhNode v[]; };
+layout(std430, binding = QUERY_TRIANGLE_BINDING) readonly restrict buffer QueryTriangleScene { TriangleSceneHeader q_tri; };
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_TRIANGLE_BINDING + 1) uniform accelerationStructureEXT q_triangle_tlas;
-#else
-layout(std430, binding = QUERY_TRIANGLE_BINDING + 1) readonly buffer QueryTriangleNodes { BvhNode q_triangle_nodes[]; };
-layout(std430, binding = QUERY_TRIANGLE_BINDING + 2) readonly buffer QueryTrianglePrims { uint q_triangle_prims[]; };
 #endif
 
 struct TriangleHit {
     float t;       // tmax where nothing was hit
-    uint prim;     // NO_HIT: nothing
+    uint prim;     // input triangle index; NO_HIT: nothing
     vec2 bary;     // weights of v1 and v2
 };
 
@@ -219,11 +239,12 @@ TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any
 }
 #else
 // Watertight ray/triangle intersection (Woop, Benthin & Wald 2013), with the
-// ray's shear precomputed in (k, s).
-bool triangle_test(uint i, vec3 org, ivec3 k, vec3 s, float tmin, inout TriangleHit hit) {
-    vec3 A = q_vertices[3u * i].xyz - org;
-    vec3 B = q_vertices[3u * i + 1u].xyz - org;
-    vec3 C = q_vertices[3u * i + 2u].xyz - org;
+// ray's shear precomputed in (k, s); triangle j of the leaf-ordered array.
+bool triangle_test(VertexArray verts, uint j, vec3 org, ivec3 k, vec3 s, float tmin, inout TriangleHit hit) {
+    vec4 v0 = verts.v[3u * j];
+    vec3 A = v0.xyz - org;
+    vec3 B = verts.v[3u * j + 1u].xyz - org;
+    vec3 C = verts.v[3u * j + 2u].xyz - org;
     float Ax = A[k.x] - s.x * A[k.z], Ay = A[k.y] - s.y * A[k.z];
     float Bx = B[k.x] - s.x * B[k.z], By = B[k.y] - s.y * B[k.z];
     float Cx = C[k.x] - s.x * C[k.z], Cy = C[k.y] - s.y * C[k.z];
@@ -237,15 +258,17 @@ bool triangle_test(uint i, vec3 org, ivec3 k, vec3 s, float tmin, inout Triangle
     float t = T / det;
     if (!(t > tmin && t < hit.t)) return false;
     hit.t = t;
-    hit.prim = i;
+    hit.prim = floatBitsToUint(v0.w);
     hit.bary = vec2(V, W) / det;
     return true;
 }
 
 // Slab test; returns the entry distance or +inf.
-float box_entry(BvhNode n, vec3 org, vec3 inv_dir, float tmin, float tmax) {
-    vec3 t0 = (vec3(n.lo_x, n.lo_y, n.lo_z) - org) * inv_dir;
-    vec3 t1 = (vec3(n.hi_x, n.hi_y, n.hi_z) - org) * inv_dir;
+float box_entry(BvhNodeArray nodes, uint i, vec3 org, vec3 inv_dir, float tmin, float tmax) {
+    vec3 lo = vec3(nodes.v[i].lo_x, nodes.v[i].lo_y, nodes.v[i].lo_z);
+    vec3 hi = vec3(nodes.v[i].hi_x, nodes.v[i].hi_y, nodes.v[i].hi_z);
+    vec3 t0 = (lo - org) * inv_dir;
+    vec3 t1 = (hi - org) * inv_dir;
     vec3 tn = min(t0, t1), tf = max(t0, t1);
     float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
     float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
@@ -255,7 +278,9 @@ float box_entry(BvhNode n, vec3 org, vec3 inv_dir, float tmin, float tmax) {
 
 TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
     TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
-    if (q_triangle_nodes.length() == 0) return hit;
+    if (q_tri.node_count == 0u) return hit;
+    VertexArray verts = VertexArray(q_tri.vertices);
+    BvhNodeArray nodes = BvhNodeArray(q_tri.nodes);
     vec3 ad = abs(dir);
     int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);
     int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
@@ -268,18 +293,18 @@ TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any
     float stack_t[BVH_STACK];
     uint top = 0u;
     uint node = 0u;
-    float node_t = box_entry(q_triangle_nodes[0], org, inv_dir, tmin, hit.t);
+    float node_t = box_entry(nodes, 0u, org, inv_dir, tmin, hit.t);
     while (true) {
         if (node_t <= hit.t) {
-            BvhNode n = q_triangle_nodes[node];
-            if (n.count > 0u) {
-                for (uint j = 0u; j < n.count; ++j) {
-                    if (triangle_test(q_triangle_prims[n.first + j], org, k, s, tmin, hit) && any_hit) return hit;
+            uint count = nodes.v[node].count, first = nodes.v[node].first;
+            if (count > 0u) {
+                for (uint j = 0u; j < count; ++j) {
+                    if (triangle_test(verts, first + j, org, k, s, tmin, hit) && any_hit) return hit;
                 }
             } else {
-                uint c0 = node + 1u, c1 = n.first;
-                float e0 = box_entry(q_triangle_nodes[c0], org, inv_dir, tmin, hit.t);
-                float e1 = box_entry(q_triangle_nodes[c1], org, inv_dir, tmin, hit.t);
+                uint c0 = node + 1u, c1 = first;
+                float e0 = box_entry(nodes, c0, org, inv_dir, tmin, hit.t);
+                float e1 = box_entry(nodes, c1, org, inv_dir, tmin, hit.t);
                 bool first_near = e0 <= e1;
                 float far_t = first_near ? e1 : e0;
                 if (far_t < 3.0e38 && top < BVH_STACK) {

@@ -8,9 +8,9 @@
 layout(local_size_x = 64) in;
 
 // xy: position, z: walk height h.
-layout(std430, binding = 3) readonly buffer Queries { vec4 queries[]; };
+layout(std430, binding = 2) readonly buffer Queries { vec4 queries[]; };
 // x: distance, y: segment index (bits), z: 1 if left, w: unused.
-layout(std430, binding = 4) writeonly buffer Results { vec4 results[]; };
+layout(std430, binding = 3) writeonly buffer Results { vec4 results[]; };
 layout(scalar, push_constant) uniform Push { SegmentQueryParams params; };
 
 void main() {

@@ -7,9 +7,9 @@
 layout(local_size_x = 64) in;
 
 // Two vec4 per ray: (origin, tmin), (direction, tmax).
-layout(std430, binding = 3) readonly buffer Rays { vec4 rays[]; };
+layout(std430, binding = 2) readonly buffer Rays { vec4 rays[]; };
 // x: t, y: primitive (bits), zw: barycentrics of v1, v2.
-layout(std430, binding = 4) writeonly buffer Hits { vec4 hits[]; };
+layout(std430, binding = 3) writeonly buffer Hits { vec4 hits[]; };
 layout(scalar, push_constant) uniform Push { TriangleQueryParams params; };
 
 void main() {

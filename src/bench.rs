@@ -57,7 +57,7 @@ pub fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
             let s = rand4(seed, i, 1, 0);
             let ang = s[0] * std::f32::consts::TAU;
             let (bx, by) = ((r[0] + len * ang.cos()).clamp(0.0, 1.0), (r[1] + len * ang.sin()).clamp(0.0, 1.0));
-            Segment { ax: r[0], ay: r[1], bx, by, fade_a: r[2], fade_b: r[3], line: i, _pad0: 0 }
+            Segment { ax: r[0], ay: r[1], bx, by, fade_a: r[2], fade_b: r[3], line: i, id: i }
         })
         .collect();
     let centers: Vec<[f32; 3]> = segs.iter().map(|s| [(s.ax + s.bx) / 2.0, (s.ay + s.by) / 2.0, 0.0]).collect();

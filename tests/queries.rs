@@ -26,7 +26,7 @@ fn soup(n: usize, seed: u32) -> Vec<Segment> {
             let (fa, fb) = if i % 4 == 0 { (1.0, 1.0) } else { (r[2], r[3]) };
             // Inside the unit square, as streamlines are inside their domain.
             let (bx, by) = ((ax + len * ang.cos()).clamp(0.0, 1.0), (ay + len * ang.sin()).clamp(0.0, 1.0));
-            Segment { ax, ay, bx, by, fade_a: fa, fade_b: fb, line: i / 10, _pad0: 0 }
+            Segment { ax, ay, bx, by, fade_a: fa, fade_b: fb, line: i / 10, id: 0 }
         })
         .collect()
 }
@@ -166,7 +166,7 @@ fn large_soup_matches_the_cpu_bvh_reference() {
 fn height_semantics_open_and_close_the_right_sub_segment() {
     // One segment along y = 0.5 from x = 0.2 to 0.8 whose fade ramps 0 -> 1:
     // at height h it exists for x in [0.2 + 0.6 h, 0.8].
-    let seg = Segment { ax: 0.2, ay: 0.5, bx: 0.8, by: 0.5, fade_a: 0.0, fade_b: 1.0, line: 0, _pad0: 0 };
+    let seg = Segment { ax: 0.2, ay: 0.5, bx: 0.8, by: 0.5, fade_a: 0.0, fade_b: 1.0, line: 0, id: 0 };
     for req in [BackendRequest::Bvh, BackendRequest::Rq] {
         let gpu = Gpu::new(req);
         let scene = SegmentScene::new(gpu.ctx(), &[seg], 0.5).unwrap();
@@ -196,7 +196,7 @@ fn degenerate_segment_input_is_handled() {
         let (got, _) = query_segments(ctx, &empty, &[[0.5, 0.5, 0.0]], 0.1, None).unwrap();
         assert_eq!(got[0].segment, None);
         // Collinear, overlapping and zero-length segments.
-        let s = |ax, bx| Segment { ax, ay: 0.5, bx, by: 0.5, fade_a: 1.0, fade_b: 1.0, line: 0, _pad0: 0 };
+        let s = |ax, bx| Segment { ax, ay: 0.5, bx, by: 0.5, fade_a: 1.0, fade_b: 1.0, line: 0, id: 0 };
         let segs = [s(0.1, 0.3), s(0.2, 0.4), s(0.4, 0.4), s(0.3, 0.3)];
         let scene = SegmentScene::new(ctx, &segs, 0.2).unwrap();
         let (got, _) = query_segments(ctx, &scene, &[[0.4, 0.6, 0.0], [0.25, 0.5, 0.0]], 0.2, None).unwrap();

@@ -719,21 +719,85 @@ mod tests {
     }
 }
 
-/// "No child" in a [`SegmentNode`](super::shared::SegmentNode).
-pub const NO_CHILD: u32 = u32::MAX;
+/// Child codes of a [`SegmentNode`](super::shared::SegmentNode): bit 31
+/// clear, the index of a node; set, a leaf of `count` (bits 28..30)
+/// segments from `first` (bits 0..27) of the leaf-ordered array.
+pub const LEAF_BIT: u32 = 1 << 31;
+/// Segment scenes hold fewer primitives than this (28 bits of `first`).
+pub const MAX_LEAF_PRIMS: usize = 1 << 28;
 
-/// The segment shader's layout of `bvh`: one node per interior node (or one
-/// for a tree that is a single leaf), each holding both children's 2D boxes,
-/// so the traversal loads one node per step instead of three. Node 0 is the
-/// root; an empty tree gives no nodes.
-pub fn segment_nodes(bvh: &Bvh) -> Vec<super::shared::SegmentNode> {
+/// The child code of a leaf; `count` ≤ 7, `first` < [`MAX_LEAF_PRIMS`].
+pub fn leaf_code(first: u32, count: u32) -> u32 {
+    assert!(count <= 7 && (first as usize) < MAX_LEAF_PRIMS, "leaf ({first}, {count}) does not fit a child code");
+    LEAF_BIT | (count << 28) | first
+}
+
+/// The 16-bit quantization frame of a segment BVH over the 2D box `lo..hi`:
+/// (origin x, origin y, quantum x, quantum y). A quantum is at least 8 f32
+/// ulps of the coordinates, so the shader's `origin + q · quantum` is within
+/// 0.2 quanta of the exact value, and the 2-quanta outward rounding of
+/// [`quantize`] keeps every dequantized box around its exact one.
+pub fn segment_frame(lo: [f32; 2], hi: [f32; 2]) -> [f32; 4] {
+    let mut f = [0.0f32; 4];
+    for k in 0..2 {
+        let (l, h) = (lo[k] as f64, hi[k] as f64);
+        let m = l.abs().max(h.abs());
+        let ulp = m * f64::from(f32::EPSILON);
+        let q = ((h - l) / 65000.0).max(8.0 * ulp).max(1e-30);
+        // Round the quantum up and the origin down, so the range still fits.
+        let qf = next_up(q as f32, q);
+        f[2 + k] = qf;
+        f[k] = next_down((l - 2.0 * qf as f64) as f32, l - 2.0 * qf as f64);
+    }
+    f
+}
+
+fn next_up(x: f32, target: f64) -> f32 {
+    if (x as f64) >= target { x } else { f32::from_bits(x.to_bits() + 1) }
+}
+
+fn next_down(x: f32, target: f64) -> f32 {
+    if (x as f64) <= target {
+        x
+    } else if x > 0.0 {
+        f32::from_bits(x.to_bits() - 1)
+    } else if x == 0.0 {
+        -f32::from_bits(1)
+    } else {
+        f32::from_bits(x.to_bits() + 1)
+    }
+}
+
+/// A 2D box (lo x, lo y, hi x, hi y) in quanta of `frame`, rounded outwards
+/// by 2 quanta, packed as `SegmentNode::boxes` holds one child.
+pub fn quantize(b: [f32; 4], frame: [f32; 4]) -> [u32; 2] {
+    let q = |v: f32, k: usize, up: bool| -> u32 {
+        let t = (v as f64 - frame[k] as f64) / frame[2 + k] as f64;
+        let t = if up { t.ceil() + 2.0 } else { t.floor() - 2.0 };
+        debug_assert!((0.0..=65535.0).contains(&t) || !up && t < 0.0, "box {b:?} outside frame {frame:?}");
+        t.clamp(0.0, 65535.0) as u32
+    };
+    [q(b[0], 0, false) | q(b[1], 1, false) << 16, q(b[2], 0, true) | q(b[3], 1, true) << 16]
+}
+
+/// The box an empty child gets: lo above hi, so no point is inside it.
+const EMPTY_BOX: [u32; 2] = [0xffff_ffff, 0];
+
+/// The segment shader's layout of `bvh` and its quantization frame: one node
+/// per interior node (or one for a tree that is a single leaf), each holding
+/// both children's quantized 2D boxes, so the traversal loads one node of
+/// six words per step. Node 0 is the root; an empty tree gives no nodes.
+/// Leaves index the leaf-ordered array (`bvh.prim_index` order).
+pub fn segment_nodes(bvh: &Bvh) -> (Vec<super::shared::SegmentNode>, [f32; 4]) {
     use super::shared::SegmentNode;
     if bvh.nodes.is_empty() {
-        return Vec::new();
+        return (Vec::new(), [0.0, 0.0, 1.0, 1.0]);
     }
-    let boxed = |n: &BvhNode| [n.lo_x, n.lo_y, n.hi_x, n.hi_y];
+    let root = &bvh.nodes[0];
+    let frame = segment_frame([root.lo_x, root.lo_y], [root.hi_x, root.hi_y]);
+    let boxed = |n: &BvhNode| quantize([n.lo_x, n.lo_y, n.hi_x, n.hi_y], frame);
     // Wide index of every interior node, in order.
-    let mut wide_index = vec![NO_CHILD; bvh.nodes.len()];
+    let mut wide_index = vec![u32::MAX; bvh.nodes.len()];
     let mut count = 0u32;
     for (i, n) in bvh.nodes.iter().enumerate() {
         if n.count == 0 {
@@ -741,64 +805,101 @@ pub fn segment_nodes(bvh: &Bvh) -> Vec<super::shared::SegmentNode> {
             count += 1;
         }
     }
-    let child = |c: usize| -> ([f32; 4], u32, u32) {
+    let child = |c: usize| -> ([u32; 2], u32) {
         let n = &bvh.nodes[c];
-        if n.count > 0 { (boxed(n), n.first, n.count) } else { (boxed(n), wide_index[c], 0) }
+        if n.count > 0 { (boxed(n), leaf_code(n.first, n.count)) } else { (boxed(n), wide_index[c]) }
     };
-    let root = &bvh.nodes[0];
+    let node = |(b0, c0): ([u32; 2], u32), (b1, c1): ([u32; 2], u32)| SegmentNode {
+        boxes: [b0[0], b0[1], b1[0], b1[1]],
+        child0: c0,
+        child1: c1,
+        _pad0: 0,
+        _pad1: 0,
+    };
     if root.count > 0 {
-        // A single leaf: a root whose second child is absent.
-        let (b, c, k) = child(0);
-        let empty = [f32::MAX, f32::MAX, -f32::MAX, -f32::MAX];
-        return vec![SegmentNode { box0: b, box1: empty, child0: c, child1: NO_CHILD, count0: k, count1: 0 }];
+        // A single leaf: a root whose second child is an empty leaf.
+        return (vec![node(child(0), (EMPTY_BOX, LEAF_BIT))], frame);
     }
     let mut out = Vec::with_capacity(count as usize);
     for (i, n) in bvh.nodes.iter().enumerate() {
         if n.count == 0 {
-            let (b0, c0, k0) = child(i + 1);
-            let (b1, c1, k1) = child(n.first as usize);
-            out.push(SegmentNode { box0: b0, box1: b1, child0: c0, child1: c1, count0: k0, count1: k1 });
+            out.push(node(child(i + 1), child(n.first as usize)));
         }
     }
-    out
+    (out, frame)
 }
 
 #[cfg(test)]
 mod segment_node_tests {
     use super::*;
 
+    fn dequantize(q: [u32; 2], f: [f32; 4]) -> [f32; 4] {
+        // The shader's arithmetic, in f32.
+        let c = |v: u32, k: usize| f[k] + (v & 0xffff) as f32 * f[2 + k];
+        [c(q[0], 0), c(q[0] >> 16, 1), c(q[1], 0), c(q[1] >> 16, 1)]
+    }
+
     #[test]
-    fn segment_nodes_reach_every_primitive_once() {
-        for n in [0usize, 1, 3, 4, 5, 100, 2000] {
+    fn segment_nodes_reach_every_primitive_once_inside_their_boxes() {
+        // Unit-square soups, and one far from the origin with a tiny extent
+        // (where f32 ulps, not the extent, set the quantum).
+        for (n, offset, scale) in [
+            (0usize, 0.0, 1.0),
+            (1, 0.0, 1.0),
+            (3, 0.0, 1.0),
+            (4, 0.0, 1.0),
+            (5, 0.0, 1.0),
+            (100, 0.0, 1.0),
+            (2000, 0.0, 1.0),
+            (500, 3.0e4, 1e-2),
+        ] {
             let boxes: Vec<[f32; 6]> = (0..n)
                 .map(|i| {
                     let r = crate::rng::rand4(1, i as u32, 0, 0);
-                    [r[0], r[1], 0.0, r[0] + 0.01, r[1] + 0.01, 0.0]
+                    let (x, y) = (offset + r[0] * scale, -offset + r[1] * scale);
+                    [x, y, 0.0, x + 0.01 * scale, y + 0.01 * scale, 0.0]
                 })
                 .collect();
             let bvh = build(&boxes, DEFAULT_MAX_LEAF);
-            let nodes = segment_nodes(&bvh);
+            let (nodes, frame) = segment_nodes(&bvh);
             assert_eq!(nodes.is_empty(), n == 0);
             let mut seen = vec![0u32; n];
             let mut stack = if nodes.is_empty() { vec![] } else { vec![0u32] };
             while let Some(w) = stack.pop() {
                 let node = nodes[w as usize];
-                for (b, c, k) in [(node.box0, node.child0, node.count0), (node.box1, node.child1, node.count1)] {
-                    if k > 0 {
-                        for &p in &bvh.prim_index[c as usize..(c + k) as usize] {
+                for (q, c) in
+                    [([node.boxes[0], node.boxes[1]], node.child0), ([node.boxes[2], node.boxes[3]], node.child1)]
+                {
+                    let b = dequantize(q, frame);
+                    if c & LEAF_BIT != 0 {
+                        let (first, count) = (c & (MAX_LEAF_PRIMS as u32 - 1), (c >> 28) & 7);
+                        for &p in &bvh.prim_index[first as usize..(first + count) as usize] {
                             seen[p as usize] += 1;
                             let pb = boxes[p as usize];
                             assert!(
-                                pb[0] >= b[0] && pb[1] >= b[1] && pb[3] <= b[2] && pb[4] <= b[3],
-                                "box encloses prim"
+                                pb[0] > b[0] && pb[1] > b[1] && pb[3] < b[2] && pb[4] < b[3],
+                                "quantized box {b:?} encloses prim {pb:?} strictly"
                             );
                         }
-                    } else if c != NO_CHILD {
+                    } else {
                         stack.push(c);
                     }
                 }
             }
             assert!(seen.iter().all(|&s| s == 1), "n = {n}");
         }
+    }
+
+    #[test]
+    fn quantized_boxes_are_tight() {
+        // 2 quanta of rounding each way, a quantum 1/65000 of the extent.
+        let f = segment_frame([0.0, 0.0], [1.0, 2.0]);
+        let b = dequantize(quantize([0.25, 0.5, 0.5, 1.0], f), f);
+        assert!((b[0] - 0.25).abs() < 4.0 / 65000.0 && (b[3] - 1.0).abs() < 8.0 / 65000.0, "{b:?}");
+        // Degenerate extents still give a positive quantum.
+        let f = segment_frame([0.5, 0.5], [0.5, 0.5]);
+        assert!(f[2] > 0.0 && f[3] > 0.0);
+        let b = dequantize(quantize([0.5, 0.5, 0.5, 0.5], f), f);
+        assert!(b[0] < 0.5 && b[2] > 0.5, "{b:?}");
     }
 }

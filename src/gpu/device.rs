@@ -71,10 +71,14 @@ impl DeviceInfo {
         self.device_type == "cpu"
     }
 
-    /// Whether flowmc can run on it at all (Vulkan 1.2 and a compute queue).
+    /// Whether flowmc can run on it at all (Vulkan 1.2 with bufferDeviceAddress,
+    /// through which every geometry query reads its scene, and a compute queue).
     pub fn usable(&self) -> Result<(), String> {
         if vk::api_version_major(self.api_version_raw) == 1 && vk::api_version_minor(self.api_version_raw) < 2 {
             return Err(format!("Vulkan {} is older than the 1.2 flowmc needs", self.api_version));
+        }
+        if !self.buffer_device_address {
+            return Err("no bufferDeviceAddress feature".into());
         }
         if self.compute_queue_family.is_none() {
             return Err("no compute queue".into());

@@ -1,7 +1,18 @@
 //! Geometry-query scenes on the GPU, one shape for both backends: the
 //! primitives plus, for `rq`, an acceleration structure, or for `bvh`, a
 //! CPU-built flattened BVH (bvh.rs). Shaders include glsl/queries.glsl and
-//! take the three bindings of [`SegmentScene::binds`] / [`TriangleScene::binds`].
+//! take the two bindings of [`SegmentScene::binds`] / [`TriangleScene::binds`].
+//!
+//! Shaders reach the arrays through device addresses kept in a small header
+//! buffer, not through storage-buffer bindings. On lavapipe (Mesa 25.0) a
+//! storage-buffer load at a per-invocation offset is a loop over the 8 lanes
+//! with a bounds check per component, while a buffer-reference load is one
+//! masked gather: `flowmc bench queries` measured, on this 2-core machine with
+//! one lavapipe thread, 1.23–1.48 Mq/s capped segment queries through
+//! bindings against 2.09–2.41 through addresses (same nodes). On GPUs both are
+//! plain loads. The bvh backend also stores primitives in leaf order (no
+//! index indirection) and quantizes segment-node boxes to 16 bits (six words
+//! a node instead of twelve): 2.50–2.66 Mq/s on the same measure.
 //!
 //! Also the batch query kernels (query_segments.comp, query_triangles.comp)
 //! that the tests check against src/reference/ and `flowmc bench queries` times.
@@ -17,76 +28,52 @@ use super::context::Context;
 use super::device::Backend;
 use super::error::{GpuError, GpuResult};
 use super::pipeline::{BindingKind, ComputePipeline};
-use super::shared::{Segment, SegmentQueryParams, TriangleQueryParams};
+use super::shared::{
+    BvhNode, Segment, SegmentNode, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader,
+};
 
 /// Leaf size of the compute BVH.
 const MAX_LEAF: usize = 4;
 
-enum Backing {
-    Rq { accel: Accel, unused: Buffer },
-    Bvh { nodes: Buffer, prims: Buffer },
+/// A device address as the shaders' `uvec2` holds it.
+fn address(b: &Buffer) -> GpuResult<[u32; 2]> {
+    let a = b.device_address()?;
+    Ok([a as u32, (a >> 32) as u32])
+}
+
+/// What backs a scene: its header (binding +0) and the arrays it points to,
+/// plus for `rq` the acceleration structure (binding +1).
+struct Backing {
+    header: Buffer,
+    /// Kept alive for the addresses in `header`.
+    _arrays: Vec<Buffer>,
+    accel: Option<Accel>,
 }
 
 impl Backing {
-    /// `segments`: the bvh backend stores the segment shader's wide nodes
-    /// (bvh::segment_nodes) instead of plain BVH nodes.
-    fn new(
-        ctx: &Arc<Context>,
-        name: &str,
-        boxes: &[[f32; 6]],
-        geometry: Geometry<'_>,
-        segments: bool,
-    ) -> GpuResult<(Backing, Option<f64>)> {
-        Ok(match ctx.backend() {
-            Backend::Rq => {
-                let accel = Accel::build(ctx, name, geometry)?;
-                let ms = accel.build_ms;
-                let unused =
-                    Buffer::new(ctx, &format!("{name}.unused"), 16, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
-                (Backing::Rq { accel, unused }, ms)
-            }
-            Backend::Bvh => {
-                let t = std::time::Instant::now();
-                let bvh = super::bvh::build(boxes, MAX_LEAF);
-                let ms = t.elapsed().as_secs_f64() * 1e3;
-                let node_name = format!("{name}.bvh_nodes");
-                let nodes = if segments {
-                    let wide = super::bvh::segment_nodes(&bvh);
-                    Buffer::from_slice(ctx, &node_name, &wide, MemoryKind::Device, vk::BufferUsageFlags::empty())?
-                } else {
-                    Buffer::from_slice(ctx, &node_name, &bvh.nodes, MemoryKind::Device, vk::BufferUsageFlags::empty())?
-                };
-                let prims = Buffer::from_slice(
-                    ctx,
-                    &format!("{name}.bvh_prims"),
-                    &bvh.prim_index,
-                    MemoryKind::Device,
-                    vk::BufferUsageFlags::empty(),
-                )?;
-                (Backing::Bvh { nodes, prims }, Some(ms))
-            }
-        })
-    }
-
-    fn binds<'a>(&'a self, prims: &'a Buffer) -> [Bind<'a>; 3] {
-        match self {
-            Backing::Rq { accel, unused } => [Bind::Buffer(prims), Bind::Accel(accel.tlas()), Bind::Buffer(unused)],
-            Backing::Bvh { nodes, prims: index } => [Bind::Buffer(prims), Bind::Buffer(nodes), Bind::Buffer(index)],
+    fn binds(&self) -> [Bind<'_>; 2] {
+        match &self.accel {
+            Some(a) => [Bind::Buffer(&self.header), Bind::Accel(a.tlas())],
+            None => [Bind::Buffer(&self.header), Bind::Buffer(&self.header)],
         }
     }
 }
 
-/// The three binding kinds a query scene takes under `backend`.
-pub fn scene_binding_kinds(backend: Backend) -> [BindingKind; 3] {
+fn device_buffer<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
+    Buffer::from_slice(ctx, name, data, MemoryKind::Device, vk::BufferUsageFlags::empty())
+}
+
+/// The two binding kinds a query scene takes under `backend` (+0 header,
+/// +1 TLAS or the header again).
+pub fn scene_binding_kinds(backend: Backend) -> [BindingKind; 2] {
     match backend {
-        Backend::Rq => [BindingKind::StorageBuffer, BindingKind::AccelerationStructure, BindingKind::StorageBuffer],
-        Backend::Bvh => [BindingKind::StorageBuffer; 3],
+        Backend::Rq => [BindingKind::StorageBuffer, BindingKind::AccelerationStructure],
+        Backend::Bvh => [BindingKind::StorageBuffer; 2],
     }
 }
 
 /// Segments for distance queries.
 pub struct SegmentScene {
-    segments: Buffer,
     backing: Backing,
     /// The capsule radius R the rq structure was built with (queries must
     /// use cap = R there); the bvh backend accepts any cap, or none.
@@ -96,8 +83,15 @@ pub struct SegmentScene {
     pub build_ms: Option<f64>,
 }
 
-/// Checks segments for NaN/infinite values: an error naming the first.
+/// Checks segments for NaN/infinite values and count: an error naming the first.
 pub fn check_segments(segments: &[Segment]) -> GpuResult<()> {
+    if segments.len() >= super::bvh::MAX_LEAF_PRIMS {
+        return Err(GpuError::Limit(format!(
+            "{} segments: a scene holds fewer than {}",
+            segments.len(),
+            super::bvh::MAX_LEAF_PRIMS
+        )));
+    }
     for (i, s) in segments.iter().enumerate() {
         let v = [s.ax, s.ay, s.bx, s.by, s.fade_a, s.fade_b];
         if v.iter().any(|x| !x.is_finite()) {
@@ -108,44 +102,76 @@ pub fn check_segments(segments: &[Segment]) -> GpuResult<()> {
 }
 
 impl SegmentScene {
-    /// Uploads `segments` (in the order given: put them in Morton order for
-    /// lavapipe's builder) and builds the backend's structure; `radius` is
-    /// the capsule radius R of the rq backend (> 0).
+    /// Uploads `segments` and builds the backend's structure; `radius` is
+    /// the capsule radius R of the rq backend (> 0). Queries report a
+    /// segment by its index here. rq keeps the order given (put segments in
+    /// Morton order for lavapipe's builder); bvh stores them in leaf order.
     pub fn new(ctx: &Arc<Context>, segments: &[Segment], radius: f32) -> GpuResult<SegmentScene> {
         check_segments(segments)?;
         if !(radius.is_finite() && radius > 0.0) {
             return Err(GpuError::Limit(format!("capsule radius {radius}: must be > 0")));
         }
-        let boxes = super::bvh::segment_boxes(segments, 0.0);
-        let capsules: Vec<[f32; 6]> = if ctx.backend() == Backend::Rq {
-            super::bvh::segment_boxes(segments, radius)
-                .into_iter()
-                .map(|b| [b[0], b[1], -radius, b[3], b[4], radius])
-                .collect()
-        } else {
-            Vec::new()
+        let with_id = |i: usize| Segment { id: i as u32, ..segments[i] };
+        // An empty array still needs a buffer (and an address).
+        let pad = |v: Vec<Segment>| if v.is_empty() { vec![Segment::default()] } else { v };
+        let mut header = SegmentSceneHeader { segment_count: segments.len() as u32, ..Default::default() };
+        let (arrays, accel, build_ms) = match ctx.backend() {
+            Backend::Rq => {
+                let capsules: Vec<[f32; 6]> = super::bvh::segment_boxes(segments, radius)
+                    .into_iter()
+                    .map(|b| [b[0], b[1], -radius, b[3], b[4], radius])
+                    .collect();
+                let accel = Accel::build(ctx, "segments", Geometry::Aabbs(&capsules))?;
+                let ms = accel.build_ms;
+                let segs = device_buffer(ctx, "segments", &pad((0..segments.len()).map(with_id).collect()))?;
+                header.segments = address(&segs)?;
+                (vec![segs], Some(accel), ms)
+            }
+            Backend::Bvh => {
+                let t = std::time::Instant::now();
+                let bvh = super::bvh::build(&super::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
+                let (nodes, frame) = super::bvh::segment_nodes(&bvh);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                let leaf_order = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
+                let segs = device_buffer(ctx, "segments", &pad(leaf_order))?;
+                let node_count = nodes.len() as u32;
+                let nodes = device_buffer(
+                    ctx,
+                    "segments.bvh_nodes",
+                    &if nodes.is_empty() { vec![SegmentNode::default()] } else { nodes },
+                )?;
+                header.segments = address(&segs)?;
+                header.nodes = address(&nodes)?;
+                header.node_count = node_count;
+                header.frame = frame;
+                (vec![segs, nodes], None, Some(ms))
+            }
         };
-        let (backing, build_ms) = Backing::new(ctx, "segments", &boxes, Geometry::Aabbs(&capsules), true)?;
-        let seg_buf = Buffer::from_slice(ctx, "segments", segments, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
-        Ok(SegmentScene { segments: seg_buf, backing, radius, count: segments.len(), build_ms })
+        let header = device_buffer(ctx, "segments.header", &[header])?;
+        Ok(SegmentScene {
+            backing: Backing { header, _arrays: arrays, accel },
+            radius,
+            count: segments.len(),
+            build_ms,
+        })
     }
 
-    /// Bindings +0..+2 of queries.glsl's segment interface.
-    pub fn binds(&self) -> [Bind<'_>; 3] {
-        self.backing.binds(&self.segments)
+    /// Bindings +0, +1 of queries.glsl's segment interface.
+    pub fn binds(&self) -> [Bind<'_>; 2] {
+        self.backing.binds()
     }
 }
 
 /// A triangle mesh for ray queries.
 pub struct TriangleScene {
-    vertices: Buffer,
     backing: Backing,
     pub count: usize,
     pub build_ms: Option<f64>,
 }
 
 impl TriangleScene {
-    /// `vertices`: 3 per triangle, xyz used.
+    /// `vertices`: 3 per triangle, xyz used; hits report a triangle by its
+    /// index here.
     pub fn new(ctx: &Arc<Context>, vertices: &[[f32; 4]]) -> GpuResult<TriangleScene> {
         if vertices.len() % 3 != 0 {
             return Err(GpuError::Limit(format!("{} vertices is not a whole number of triangles", vertices.len())));
@@ -153,15 +179,46 @@ impl TriangleScene {
         if let Some(i) = vertices.iter().position(|v| v[..3].iter().any(|x| !x.is_finite())) {
             return Err(GpuError::Limit(format!("vertex {i} has a non-finite coordinate")));
         }
-        let boxes = super::bvh::triangle_boxes(vertices);
-        let (backing, build_ms) = Backing::new(ctx, "triangles", &boxes, Geometry::Triangles(vertices), false)?;
-        let vbuf =
-            Buffer::from_slice(ctx, "triangles.vertices", vertices, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
-        Ok(TriangleScene { vertices: vbuf, backing, count: vertices.len() / 3, build_ms })
+        let count = vertices.len() / 3;
+        let pad = |v: Vec<[f32; 4]>| if v.is_empty() { vec![[0.0; 4]; 3] } else { v };
+        let mut header = TriangleSceneHeader { triangle_count: count as u32, ..Default::default() };
+        let (arrays, accel, build_ms) = match ctx.backend() {
+            Backend::Rq => {
+                let accel = Accel::build(ctx, "triangles", Geometry::Triangles(vertices))?;
+                let ms = accel.build_ms;
+                let verts = device_buffer(ctx, "triangles.vertices", &pad(vertices.to_vec()))?;
+                header.vertices = address(&verts)?;
+                (vec![verts], Some(accel), ms)
+            }
+            Backend::Bvh => {
+                let t = std::time::Instant::now();
+                let bvh = super::bvh::build(&super::bvh::triangle_boxes(vertices), MAX_LEAF);
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                // Leaf order; the input index rides in the first vertex's w.
+                let mut leaf_order = Vec::with_capacity(vertices.len());
+                for &i in &bvh.prim_index {
+                    let v = &vertices[3 * i as usize..3 * i as usize + 3];
+                    leaf_order.extend_from_slice(&[[v[0][0], v[0][1], v[0][2], f32::from_bits(i)], v[1], v[2]]);
+                }
+                let verts = device_buffer(ctx, "triangles.vertices", &pad(leaf_order))?;
+                let node_count = bvh.nodes.len() as u32;
+                let nodes = device_buffer(
+                    ctx,
+                    "triangles.bvh_nodes",
+                    &if bvh.nodes.is_empty() { vec![BvhNode::default()] } else { bvh.nodes },
+                )?;
+                header.vertices = address(&verts)?;
+                header.nodes = address(&nodes)?;
+                header.node_count = node_count;
+                (vec![verts, nodes], None, Some(ms))
+            }
+        };
+        let header = device_buffer(ctx, "triangles.header", &[header])?;
+        Ok(TriangleScene { backing: Backing { header, _arrays: arrays, accel }, count, build_ms })
     }
 
-    pub fn binds(&self) -> [Bind<'_>; 3] {
-        self.backing.binds(&self.vertices)
+    pub fn binds(&self) -> [Bind<'_>; 2] {
+        self.backing.binds()
     }
 }
 
@@ -182,11 +239,11 @@ pub struct TriangleAnswer {
     pub bary: [f32; 2],
 }
 
-/// Runs one batch kernel over `inputs`: the scene's three bindings, then the
+/// Runs one batch kernel over `inputs`: the scene's two bindings, then the
 /// input and a vec4 per item of output; returns the raw outputs.
 fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
     ctx: &Arc<Context>,
-    scene: [Bind<'_>; 3],
+    scene: [Bind<'_>; 2],
     shader: &str,
     timer: &str,
     inputs: &[I],
@@ -197,7 +254,7 @@ fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
     let pipeline = ComputePipeline::new(
         ctx,
         shader,
-        &[k[0], k[1], k[2], BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+        &[k[0], k[1], BindingKind::StorageBuffer, BindingKind::StorageBuffer],
         std::mem::size_of::<P>() as u32,
     )?;
     let input =
@@ -214,7 +271,7 @@ fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
         rec.time(timer, |rec| {
             rec.dispatch(
                 &pipeline,
-                &[b[0], b[1], b[2], Bind::Buffer(&input), Bind::Buffer(&out)],
+                &[b[0], b[1], Bind::Buffer(&input), Bind::Buffer(&out)],
                 bytemuck::bytes_of(params),
                 groups_1d(items as u64, 64),
             )

@@ -58,7 +58,10 @@ gpu_struct! {
     /// One streamline segment for WoS distance queries (queries.glsl): the
     /// fade f at both ends (linear in between; the segment exists at walk
     /// height h where f > h), and the streamline it belongs to. Its left side
-    /// is to the left of a -> b.
+    /// is to the left of a -> b. `id` is what queries report: the
+    /// [`SegmentScene`](super::queries::SegmentScene) sets it to the input
+    /// index (the bvh backend stores segments in leaf order), so any value
+    /// given is ignored.
     pub struct Segment {
         pub ax: f32,
         pub ay: f32,
@@ -67,7 +70,7 @@ gpu_struct! {
         pub fade_a: f32,
         pub fade_b: f32,
         pub line: u32,
-        pub _pad0: u32,
+        pub id: u32,
     }
     size = 32;
 }
@@ -75,7 +78,9 @@ gpu_struct! {
 gpu_struct! {
     /// A flattened BVH node (pbrt's layout): an interior node's first child
     /// follows it, `first` is its second child; a leaf (`count` > 0) holds
-    /// primitives `prim_index[first .. first + count]`. 2D boxes have z = 0.
+    /// primitives `first .. first + count` of the scene's leaf-ordered
+    /// primitive array (bvh::Bvh::prim_index maps them to input indices).
+    /// 2D boxes have z = 0.
     pub struct BvhNode {
         pub lo_x: f32,
         pub lo_y: f32,
@@ -90,20 +95,54 @@ gpu_struct! {
 }
 
 gpu_struct! {
-    /// A node of the segment BVH as the shader reads it: both children's 2D
-    /// boxes (lo x, lo y, hi x, hi y) in the parent, so one load decides both.
-    /// Child k: `count_k > 0`: a leaf of primitives `prim_index[child_k ..
-    /// child_k + count_k]`; `count_k == 0`: the node `child_k`, or no child at
-    /// all when `child_k == u32::MAX`.
+    /// A node of the segment BVH as the shader reads it (bvh::segment_nodes):
+    /// both children's 2D boxes in the parent, so one load decides both,
+    /// quantized to 16 bits in the scene's frame ([`SegmentSceneHeader::frame`])
+    /// and rounded outwards. `boxes`: child 0 as (lo.x | lo.y << 16, hi.x |
+    /// hi.y << 16), then child 1. `child_k`: see [`child_code`](super::bvh::child_code).
     pub struct SegmentNode {
-        pub box0: [f32; 4],
-        pub box1: [f32; 4],
+        pub boxes: [u32; 4],
         pub child0: u32,
         pub child1: u32,
-        pub count0: u32,
-        pub count1: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
+    /// The one storage buffer queries.glsl reads a segment scene through:
+    /// device addresses of its arrays (loads through them are gathers on
+    /// lavapipe, not per-lane loops; VULKAN_NOTES.md) and the bvh frame.
+    pub struct SegmentSceneHeader {
+        /// `Segment[]`: input order (rq) or leaf order (bvh).
+        pub segments: [u32; 2],
+        /// `SegmentNode[]` (bvh; 0 on rq).
+        pub nodes: [u32; 2],
+        pub segment_count: u32,
+        pub node_count: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        /// bvh: box coordinate q of a node means `frame.xy + q * frame.zw`.
+        pub frame: [f32; 4],
     }
     size = 48;
+}
+
+gpu_struct! {
+    /// As [`SegmentSceneHeader`], for triangles: 3 vec4 vertices per
+    /// triangle, input order (rq) or leaf order (bvh; then the input index
+    /// is the bits of the first vertex's w).
+    pub struct TriangleSceneHeader {
+        pub vertices: [u32; 2],
+        /// `BvhNode[]` (bvh; 0 on rq).
+        pub nodes: [u32; 2],
+        pub triangle_count: u32,
+        pub node_count: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 32;
 }
 
 gpu_struct! {
@@ -136,6 +175,8 @@ pub const ALL: &[StructLayout] = &[
     Segment::LAYOUT,
     BvhNode::LAYOUT,
     SegmentNode::LAYOUT,
+    SegmentSceneHeader::LAYOUT,
+    TriangleSceneHeader::LAYOUT,
     SegmentQueryParams::LAYOUT,
     TriangleQueryParams::LAYOUT,
 ];
