@@ -60,12 +60,11 @@ struct BvhNode {
 // Segment BVH node (gpu::shared::SegmentNode): both children's 2D boxes in
 // the parent, 16-bit quantized in the scene frame: boxes.xy child 0 as
 // (lo.x | lo.y << 16, hi.x | hi.y << 16), boxes.zw child 1. A child code
-// (bvh::child_code) with bit 31 clear is a node index; with it set, a leaf
+// (bvh::LEAF_BIT) with bit 31 clear is a node index; with it set, a leaf
 // of segments [code & 0x0fffffff, + ((code >> 28) & 7)).
 struct SegmentNode {
     uvec4 boxes;
-    uint child0;
-    uint child1;
+    uvec2 children;
     uint _pad0;
     uint _pad1;
 };
@@ -75,11 +74,14 @@ struct SegmentNode {
 struct SegmentSceneHeader {
     uvec2 segments;     // Segment[]: input order (rq), leaf order (bvh)
     uvec2 nodes;        // SegmentNode[] (bvh)
+    uvec2 entries;      // uvec4[] entry grid (bvh): 4 slots (node << 1 | child) per cell
     uint segment_count;
     uint node_count;
-    uint _pad0;
-    uint _pad1;
     vec4 frame;         // box coordinate q means frame.xy + q * frame.zw
+    vec4 grid;          // entry grid origin xy, 1 / cell size xy
+    uvec2 grid_dims;
+    float entry_radius; // caps up to this start at the entry grid; 0: none
+    uint _pad0;
 };
 
 struct TriangleSceneHeader {

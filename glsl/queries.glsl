@@ -36,6 +36,7 @@ const uint BVH_STACK = 64u;
 #ifdef QUERY_SEGMENT_BINDING
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentArray { Segment v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentNodeArray { SegmentNode v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer EntryArray { uvec4 v[]; };
 layout(std430, binding = QUERY_SEGMENT_BINDING) readonly restrict buffer QuerySegmentScene { SegmentSceneHeader q_seg; };
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_SEGMENT_BINDING + 1) uniform accelerationStructureEXT q_segment_tlas;
@@ -45,37 +46,36 @@ struct SegmentHit {
     float dist;
     uint seg;      // Segment::id; NO_HIT: nothing closer than the cap
     bool left;     // p is left of a -> b
+    float dist2;   // dist squared, what the searches compare
 };
 
-// The parameter range [t0, t1] of `s` that exists at height h (f > h).
-bool segment_closed_part(float fa, float fb, float h, out float t0, out float t1) {
-    bool ca = fa > h, cb = fb > h;
-    t0 = 0.0;
-    t1 = 1.0;
-    if (ca && cb) return true;
-    if (!ca && !cb) return false;
-    float tc = clamp((h - fa) / (fb - fa), 0.0, 1.0);
-    if (ca) t1 = tc; else t0 = tc;
-    return true;
+SegmentHit no_segment_hit(float cap) {
+    return SegmentHit(cap, NO_HIT, false, cap * cap);
 }
 
 // Tests the segment at position j of `segs` against the best hit so far
-// (ties keep the lower id). Reads the fields one by one (lavapipe loads what
-// is named), the id only where it is needed.
+// (ties keep the lower id). The nearest point of the closed part [t0, t1]
+// is the projection of p on the whole segment's line, clamped to [t0, t1].
+// Fields are read one by one (lavapipe loads what is named), the id only
+// where it is needed.
 void segment_test(SegmentArray segs, uint j, vec2 p, float h, inout SegmentHit best) {
-    float t0, t1;
-    if (!segment_closed_part(segs.v[j].fade_a, segs.v[j].fade_b, h, t0, t1)) return;
-    vec2 a = vec2(segs.v[j].ax, segs.v[j].ay), b = vec2(segs.v[j].bx, segs.v[j].by);
-    vec2 a2 = mix(a, b, t0), b2 = mix(a, b, t1);
-    vec2 d = b2 - a2;
-    float l2 = dot(d, d);
-    float t = l2 > 0.0 ? clamp(dot(p - a2, d) / l2, 0.0, 1.0) : 0.0;
-    float dist = length(a2 + d * t - p);
-    if (dist <= best.dist) {
+    float fa = segs.v[j].fade_a, fb = segs.v[j].fade_b;
+    bool ca = fa > h, cb = fb > h;
+    if (!(ca || cb)) return;
+    // Only used where exactly one end is closed, so fb != fa.
+    float tc = clamp((h - fa) / (fb - fa), 0.0, 1.0);
+    float t0 = ca ? 0.0 : tc, t1 = cb ? 1.0 : tc;
+    vec2 a = vec2(segs.v[j].ax, segs.v[j].ay);
+    vec2 e = vec2(segs.v[j].bx, segs.v[j].by) - a;
+    float l2 = dot(e, e);
+    float t = clamp(l2 > 0.0 ? dot(p - a, e) / l2 : 0.0, t0, t1);
+    vec2 q = a + e * t - p;
+    float d2 = dot(q, q);
+    if (d2 <= best.dist2) {
         uint id = segs.v[j].id;
-        if (dist < best.dist || id < best.seg) {
-            vec2 e = b - a;
-            best.dist = dist;
+        if (d2 < best.dist2 || id < best.seg) {
+            best.dist2 = d2;
+            best.dist = sqrt(d2);
             best.seg = id;
             best.left = e.x * (p.y - a.y) - e.y * (p.x - a.x) > 0.0;
         }
@@ -86,7 +86,7 @@ void segment_test(SegmentArray segs, uint j, vec2 p, float h, inout SegmentHit b
 // Every segment within the cap has p inside its inflated box: a vanishing
 // ray at p reports exactly those as AABB candidates; none is committed.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
-    SegmentHit best = SegmentHit(cap, NO_HIT, false);
+    SegmentHit best = no_segment_hit(cap);
     SegmentArray segs = SegmentArray(q_seg.segments);
     rayQueryEXT rq;
     rayQueryInitializeEXT(rq, q_segment_tlas, gl_RayFlagsNoneEXT, 0xffu, vec3(p, 0.0), 0.0, vec3(0.0, 0.0, 1.0), 1e-6);
@@ -117,42 +117,87 @@ void segment_leaf(SegmentArray segs, uint code, vec2 p, float h, inout SegmentHi
 // Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
 // Each node holds both children's boxes (one node load per step), leaf
 // children are tested at once, and stack entries keep their squared box
-// distance so pruned ones are dropped without a load.
+// distance so pruned ones are dropped without a load. Caps up to the
+// scene's entry radius start from the entry grid's subtrees for p's cell
+// (bvh::EntryGrid), not the root; outside the grid nothing is that close.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
-    SegmentHit best = SegmentHit(cap > 0.0 ? cap : 3.0e38, NO_HIT, false);
+    SegmentHit best = no_segment_hit(cap > 0.0 ? cap : 1.0e19);
     if (q_seg.node_count == 0u) return best;
     SegmentArray segs = SegmentArray(q_seg.segments);
     SegmentNodeArray nodes = SegmentNodeArray(q_seg.nodes);
     vec4 frame = q_seg.frame;
-    uint stack[BVH_STACK];
-    float stack_d2[BVH_STACK];
+    uint stack[BVH_STACK + 4u];
+    float stack_d2[BVH_STACK + 4u];
     uint top = 0u;
     uint node = 0u;
+    if (cap > 0.0 && cap <= q_seg.entry_radius) {
+        vec2 c = floor((p - q_seg.grid.xy) * q_seg.grid.zw);
+        uvec2 dims = q_seg.grid_dims;
+        // Written so that NaN lands outside.
+        if (!(c.x >= 0.0 && c.y >= 0.0 && c.x < float(dims.x) && c.y < float(dims.y))) return best;
+        // Up to four subtrees, each given by the node slot with its box:
+        // sorted by distance, leaves tested nearer first, interior nodes
+        // pushed so the nearest pops first.
+        uvec4 e = EntryArray(q_seg.entries).v[uint(c.y) * dims.x + uint(c.x)];
+        float ed[4];
+        uint ec[4];
+        for (int k = 0; k < 4; ++k) {
+            ed[k] = 3.0e38;
+            ec[k] = 0x80000000u;
+            if (e[k] != NO_HIT) {
+                uint w = e[k] >> 1, slot = e[k] & 1u;
+                uvec2 qb = uvec2(nodes.v[w].boxes[2u * slot], nodes.v[w].boxes[2u * slot + 1u]);
+                ed[k] = box_distance2(unpack_box(qb), frame, p);
+                ec[k] = nodes.v[w].children[slot];
+            }
+        }
+        // Sorting network on four.
+        for (int k = 0; k < 5; ++k) {
+            int i = k == 0 ? 0 : k == 1 ? 2 : k == 2 ? 0 : k == 3 ? 1 : 1;
+            int j = k == 0 ? 1 : k == 1 ? 3 : k == 2 ? 2 : k == 3 ? 3 : 2;
+            if (ed[j] < ed[i]) {
+                float td = ed[i]; ed[i] = ed[j]; ed[j] = td;
+                uint tc = ec[i]; ec[i] = ec[j]; ec[j] = tc;
+            }
+        }
+        for (int k = 0; k < 4; ++k) {
+            if (ec[k] >= 0x80000000u && ed[k] <= best.dist2) segment_leaf(segs, ec[k], p, h, best);
+        }
+        for (int k = 3; k >= 0; --k) {
+            if (ec[k] < 0x80000000u && ed[k] <= best.dist2) {
+                stack[top] = ec[k];
+                stack_d2[top] = ed[k];
+                ++top;
+            }
+        }
+        if (top == 0u) return best;
+        --top;
+        node = stack[top];
+    }
     while (true) {
         uvec4 qb = nodes.v[node].boxes;
-        uint c0 = nodes.v[node].child0, c1 = nodes.v[node].child1;
+        uint c0 = nodes.v[node].children.x, c1 = nodes.v[node].children.y;
         float d0 = box_distance2(unpack_box(qb.xy), frame, p);
         float d1 = box_distance2(unpack_box(qb.zw), frame, p);
-        // Leaves: the nearer first, so the farther may be pruned.
-        bool l0 = c0 >= 0x80000000u, l1 = c1 >= 0x80000000u;
-        if (l0 && l1 && d1 < d0) {
-            if (d1 <= best.dist * best.dist) segment_leaf(segs, c1, p, h, best);
-            if (d0 <= best.dist * best.dist) segment_leaf(segs, c0, p, h, best);
-        } else {
-            if (l0 && d0 <= best.dist * best.dist) segment_leaf(segs, c0, p, h, best);
-            if (l1 && d1 <= best.dist * best.dist) segment_leaf(segs, c1, p, h, best);
+        // Child 0 is the nearer: leaves are tested nearer first (so the
+        // farther may be pruned), interior children visited nearer first.
+        if (d1 < d0) {
+            uint c = c0; c0 = c1; c1 = c;
+            float d = d0; d0 = d1; d1 = d;
         }
-        float b2 = best.dist * best.dist;
+        bool l0 = c0 >= 0x80000000u, l1 = c1 >= 0x80000000u;
+        if (l0 && d0 <= best.dist2) segment_leaf(segs, c0, p, h, best);
+        if (l1 && d1 <= best.dist2) segment_leaf(segs, c1, p, h, best);
+        float b2 = best.dist2;
         bool i0 = !l0 && d0 <= b2;
         bool i1 = !l1 && d1 <= b2;
         if (i0 && i1) {
-            bool first_near = d0 <= d1;
             if (top < BVH_STACK) {
-                stack[top] = first_near ? c1 : c0;
-                stack_d2[top] = first_near ? d1 : d0;
+                stack[top] = c1;
+                stack_d2[top] = d1;
                 ++top;
             }
-            node = first_near ? c0 : c1;
+            node = c0;
             continue;
         }
         if (i0 || i1) {

@@ -22,6 +22,8 @@ pub struct QueryBenchOptions {
     pub segments: usize,
     pub triangles: usize,
     pub queries: usize,
+    /// Runs of each measurement; figures are the fastest run's.
+    pub repeat: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -83,8 +85,28 @@ pub fn terrain(n: usize) -> Vec<[f32; 4]> {
     v
 }
 
+/// Millions of items per second of a run's first timed span.
 fn mq(count: usize, report: &crate::gpu::SubmitReport) -> Option<f64> {
     report.timings.first().filter(|t| t.gpu_ms > 0.0).map(|t| count as f64 / (t.gpu_ms * 1e-3) / 1e6)
+}
+
+/// Runs `f` `repeat` times: the first run's answers and the best
+/// throughput of all runs (the least disturbed by other load).
+fn best_of<A>(
+    repeat: usize,
+    count: usize,
+    mut f: impl FnMut() -> GpuResult<(A, crate::gpu::SubmitReport)>,
+) -> GpuResult<(A, Option<f64>)> {
+    let (first, report) = f()?;
+    let mut best = mq(count, &report);
+    for _ in 1..repeat {
+        let r = mq(count, &f()?.1);
+        best = match (best, r) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
+    }
+    Ok((first, best))
 }
 
 fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOptions) -> GpuResult<BackendFigures> {
@@ -105,10 +127,14 @@ fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOpt
         .into_iter()
         .map(|i| queries[i as usize])
         .collect();
-    let (answers, capped) = query_segments(&ctx, &scene, &queries, radius, None)?;
+    let n = o.queries;
+    let (answers, capped) = best_of(o.repeat, n, || query_segments(&ctx, &scene, &queries, radius, None))?;
     let hit_fraction = answers.iter().filter(|a| a.segment.is_some()).count() as f64 / answers.len().max(1) as f64;
-    let uncapped =
-        if ctx.backend() == Backend::Bvh { Some(query_segments(&ctx, &scene, &queries, 0.0, None)?.1) } else { None };
+    let uncapped = if ctx.backend() == Backend::Bvh {
+        best_of(o.repeat, n, || query_segments(&ctx, &scene, &queries, 0.0, None))?.1
+    } else {
+        None
+    };
     let verts = terrain(o.triangles);
     let tris = TriangleScene::new(&ctx, &verts)?;
     // Camera rays straight down from above (the orthographic top view) and
@@ -128,7 +154,7 @@ fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOpt
             [a[0], a[1], 1.0, 0.0, 0.0, 0.0, -1.0, 10.0]
         })
         .collect();
-    let (hits, closest) = query_triangles(&ctx, &tris, &rays, false)?;
+    let (hits, closest) = best_of(o.repeat, n, || query_triangles(&ctx, &tris, &rays, false))?;
     // Shadow rays start where the camera rays hit (just above the surface).
     let shadow_rays: Vec<[f32; 8]> = rays
         .iter()
@@ -143,17 +169,17 @@ fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOpt
             [r[0], r[1], z, 1e-4, d[0] / l, d[1] / l, d[2] / l, l]
         })
         .collect();
-    let (_, shadow) = query_triangles(&ctx, &tris, &shadow_rays, true)?;
+    let (_, shadow) = best_of(o.repeat, n, || query_triangles(&ctx, &tris, &shadow_rays, true))?;
     Ok(BackendFigures {
         backend: ctx.backend(),
         device: ctx.info().name.clone(),
         segment_build_ms: scene.build_ms,
         triangle_build_ms: tris.build_ms,
         capsule_radius: radius,
-        segment_capped_mqps: mq(o.queries, &capped),
-        segment_uncapped_mqps: uncapped.as_ref().and_then(|r| mq(o.queries, r)),
-        closest_hit_mrays: mq(o.queries, &closest),
-        shadow_mrays: mq(o.queries, &shadow),
+        segment_capped_mqps: capped,
+        segment_uncapped_mqps: uncapped,
+        closest_hit_mrays: closest,
+        shadow_mrays: shadow,
         capped_hit_fraction: hit_fraction,
     })
 }
@@ -181,8 +207,8 @@ impl QueryBench {
     pub fn to_text(&self) -> String {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.2}"));
         let mut s = format!(
-            "geometry queries: {} segments, {} triangles, {} queries each (GPU timestamps)\n",
-            self.options.segments, self.options.triangles, self.options.queries
+            "geometry queries: {} segments, {} triangles, {} queries each, best of {} runs (GPU timestamps)\n",
+            self.options.segments, self.options.triangles, self.options.queries, self.options.repeat
         );
         s += "backend  seg build ms  tri build ms  seg capped Mq/s  seg uncapped Mq/s  closest Mrays/s  shadow Mrays/s  capped hits\n";
         for r in &self.results {

@@ -149,6 +149,9 @@ enum BenchWhat {
         /// Queries (and rays) per measurement.
         #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(1..=50_000_000))]
         queries: u32,
+        /// Runs of each measurement; the fastest is reported.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+        repeat: u32,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
@@ -197,11 +200,12 @@ fn run(cli: Cli) -> Result<(), Error> {
             println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
             Ok(())
         }
-        Command::Bench { what: BenchWhat::Queries { segments, triangles, queries, json } } => {
+        Command::Bench { what: BenchWhat::Queries { segments, triangles, queries, repeat, json } } => {
             let o = flowmc::bench::QueryBenchOptions {
                 segments: segments as usize,
                 triangles: triangles as usize,
                 queries: queries as usize,
+                repeat: repeat as usize,
             };
             let report = flowmc::bench::queries(&options, &o)?;
             if json {

@@ -134,6 +134,12 @@ fn segment_queries_match_brute_force_on_both_backends() {
             if backend == Backend::Bvh {
                 let (got, _) = query_segments(ctx, &scene, &qs, 0.0, None).unwrap();
                 check_segments(&segs, &qs, None, &got, &format!("bvh n={n} uncapped"), None);
+                // Caps below the scene radius start at the entry grid, above
+                // it at the root.
+                for other in [0.02f32, 0.08] {
+                    let (got, _) = query_segments(ctx, &scene, &qs, other, None).unwrap();
+                    check_segments(&segs, &qs, Some(other as f64), &got, &format!("bvh n={n} cap {other}"), None);
+                }
             }
         }
     }
@@ -202,6 +208,16 @@ fn degenerate_segment_input_is_handled() {
         let (got, _) = query_segments(ctx, &scene, &[[0.4, 0.6, 0.0], [0.25, 0.5, 0.0]], 0.2, None).unwrap();
         assert!((got[0].distance - 0.1).abs() < 1e-6);
         assert!(got[1].distance.abs() < 1e-6, "a point on a segment is at distance 0");
+        // Non-finite query points find nothing, capped or not, and never
+        // read outside the scene (the bvh entry grid guards its index).
+        let odd = [[f32::NAN, 0.5, 0.5], [0.5, f32::INFINITY, 0.5], [-1e30, 1e30, 0.5], [0.3, 0.5, f32::NAN]];
+        for cap in [0.2, 0.0] {
+            if cap == 0.0 && req == BackendRequest::Rq {
+                continue;
+            }
+            let (got, _) = query_segments(ctx, &scene, &odd, cap, None).unwrap();
+            assert!(got[..3].iter().all(|a| a.segment.is_none() || cap == 0.0), "cap {cap}: {got:?}");
+        }
         // NaN coordinates are refused before anything reaches the GPU.
         let bad = [Segment { ax: f32::NAN, ..segs[0] }];
         let e = SegmentScene::new(ctx, &bad, 0.1).err().expect("refused").to_string();

@@ -131,6 +131,7 @@ impl SegmentScene {
                 let t = std::time::Instant::now();
                 let bvh = super::bvh::build(&super::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
                 let (nodes, frame) = super::bvh::segment_nodes(&bvh);
+                let grid = super::bvh::entry_grid(&bvh, radius);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let leaf_order = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
                 let segs = device_buffer(ctx, "segments", &pad(leaf_order))?;
@@ -144,7 +145,15 @@ impl SegmentScene {
                 header.nodes = address(&nodes)?;
                 header.node_count = node_count;
                 header.frame = frame;
-                (vec![segs, nodes], None, Some(ms))
+                let slots = grid.as_ref().map_or(vec![[super::bvh::NO_ENTRY; 4]], |g| g.slots.clone());
+                let entries = device_buffer(ctx, "segments.entry_grid", &slots)?;
+                header.entries = address(&entries)?;
+                if let Some(g) = &grid {
+                    header.grid = [g.origin[0], g.origin[1], 1.0 / g.cell[0], 1.0 / g.cell[1]];
+                    header.grid_dims = g.dims;
+                    header.entry_radius = g.radius;
+                }
+                (vec![segs, nodes, entries], None, Some(ms))
             }
         };
         let header = device_buffer(ctx, "segments.header", &[header])?;

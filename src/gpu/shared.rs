@@ -99,11 +99,10 @@ gpu_struct! {
     /// both children's 2D boxes in the parent, so one load decides both,
     /// quantized to 16 bits in the scene's frame ([`SegmentSceneHeader::frame`])
     /// and rounded outwards. `boxes`: child 0 as (lo.x | lo.y << 16, hi.x |
-    /// hi.y << 16), then child 1. `child_k`: see [`child_code`](super::bvh::child_code).
+    /// hi.y << 16), then child 1. `children`: see [`LEAF_BIT`](super::bvh::LEAF_BIT).
     pub struct SegmentNode {
         pub boxes: [u32; 4],
-        pub child0: u32,
-        pub child1: u32,
+        pub children: [u32; 2],
         pub _pad0: u32,
         pub _pad1: u32,
     }
@@ -119,14 +118,20 @@ gpu_struct! {
         pub segments: [u32; 2],
         /// `SegmentNode[]` (bvh; 0 on rq).
         pub nodes: [u32; 2],
+        /// `uvec4[]`: the [`EntryGrid`](super::bvh::EntryGrid) slots (bvh).
+        pub entries: [u32; 2],
         pub segment_count: u32,
         pub node_count: u32,
-        pub _pad0: u32,
-        pub _pad1: u32,
         /// bvh: box coordinate q of a node means `frame.xy + q * frame.zw`.
         pub frame: [f32; 4],
+        /// Entry grid: origin x, y, 1 / cell size x, y.
+        pub grid: [f32; 4],
+        pub grid_dims: [u32; 2],
+        /// Caps up to this start at the entry grid (0: no grid).
+        pub entry_radius: f32,
+        pub _pad0: u32,
     }
-    size = 48;
+    size = 80;
 }
 
 gpu_struct! {
