@@ -192,7 +192,8 @@ SegmentHit nearest_segment(vec2 p, float h, float cap) {
         bool i0 = !l0 && d0 <= b2;
         bool i1 = !l1 && d1 <= b2;
         if (i0 && i1) {
-            if (top < BVH_STACK) {
+            // Never full: at most 3 entries wait below a path of <= 64 pushes.
+            if (top < BVH_STACK + 4u) {
                 stack[top] = c1;
                 stack_d2[top] = d1;
                 ++top;

@@ -198,8 +198,9 @@ pub fn choose_backend(device: &DeviceInfo, request: BackendRequest) -> GpuResult
         )),
         BackendRequest::Auto if device.is_cpu() => Ok((
             Backend::Bvh,
-            "auto: CPU device; its compute BVH answered distance queries 2.5-7x faster than its ray queries \
-             (VULKAN_NOTES.md); --backend rq forces ray queries"
+            "auto: CPU device; on lavapipe the compute BVH answered distance queries 7x and shadow rays 1.8x \
+             faster than its ray queries, closest-hit rays about as fast (flowmc bench queries); \
+             --backend rq forces ray queries"
                 .into(),
         )),
         BackendRequest::Auto => Ok((Backend::Rq, "auto: GPU with ray queries".into())),
