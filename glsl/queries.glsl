@@ -117,101 +117,123 @@ void segment_leaf(SegmentArray segs, uint code, vec2 p, float h, inout SegmentHi
 // Near-child-first traversal pruned by the best distance; cap <= 0: uncapped.
 // Each node holds both children's boxes (one node load per step), leaf
 // children are tested at once, and stack entries keep their squared box
-// distance so pruned ones are dropped without a load. Caps up to the
-// scene's entry radius start from the entry grid's subtrees for p's cell
-// (bvh::EntryGrid), not the root; outside the grid nothing is that close.
+// distance so pruned ones are dropped without a load.
+//
+// The scene's entry grid (bvh::EntryGrid) answers caps up to its radius R:
+// the search starts from the subtrees of p's cell, not the root, and outside
+// the grid nothing is that close. Larger caps and uncapped queries try R
+// first: whatever lies within R is the answer; only where nothing does is
+// the tree searched again from the root.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
-    SegmentHit best = no_segment_hit(cap > 0.0 ? cap : 1.0e19);
+    float r = q_seg.entry_radius;
+    bool capped = cap > 0.0;
+    SegmentHit best = no_segment_hit(capped ? cap : 1.0e19);
     if (q_seg.node_count == 0u) return best;
     SegmentArray segs = SegmentArray(q_seg.segments);
     SegmentNodeArray nodes = SegmentNodeArray(q_seg.nodes);
     vec4 frame = q_seg.frame;
     uint stack[BVH_STACK + 4u];
     float stack_d2[BVH_STACK + 4u];
-    uint top = 0u;
-    uint node = 0u;
-    if (cap > 0.0 && cap <= q_seg.entry_radius) {
-        vec2 c = floor((p - q_seg.grid.xy) * q_seg.grid.zw);
-        uvec2 dims = q_seg.grid_dims;
-        // Written so that NaN lands outside.
-        if (!(c.x >= 0.0 && c.y >= 0.0 && c.x < float(dims.x) && c.y < float(dims.y))) return best;
-        // Up to four subtrees, each given by the node slot with its box:
-        // sorted by distance, leaves tested nearer first, interior nodes
-        // pushed so the nearest pops first.
-        uvec4 e = EntryArray(q_seg.entries).v[uint(c.y) * dims.x + uint(c.x)];
-        float ed[4];
-        uint ec[4];
-        for (int k = 0; k < 4; ++k) {
-            ed[k] = 3.0e38;
-            ec[k] = 0x80000000u;
-            if (e[k] != NO_HIT) {
-                uint w = e[k] >> 1, slot = e[k] & 1u;
-                uvec2 qb = uvec2(nodes.v[w].boxes[2u * slot], nodes.v[w].boxes[2u * slot + 1u]);
-                ed[k] = box_distance2(unpack_box(qb), frame, p);
-                ec[k] = nodes.v[w].children[slot];
+    // Pass 0: from the entry grid, capped at min(cap, R); pass 1: from the
+    // root, where pass 0 was not enough.
+    for (int pass = r > 0.0 ? 0 : 1; pass < 2; ++pass) {
+        uint top = 0u;
+        uint node = 0u;
+        if (pass == 0) {
+            bool within = capped && cap <= r;
+            SegmentHit near = no_segment_hit(within ? cap : r);
+            vec2 c = floor((p - q_seg.grid.xy) * q_seg.grid.zw);
+            uvec2 dims = q_seg.grid_dims;
+            // Written so that NaN lands outside.
+            if (!(c.x >= 0.0 && c.y >= 0.0 && c.x < float(dims.x) && c.y < float(dims.y))) {
+                if (within) return best;
+                continue;
+            }
+            best = near;
+            // Up to four subtrees, each given by the node slot with its
+            // box: sorted by distance, leaves tested nearer first, interior
+            // nodes pushed so the nearest pops first.
+            uvec4 e = EntryArray(q_seg.entries).v[uint(c.y) * dims.x + uint(c.x)];
+            float ed[4];
+            uint ec[4];
+            for (int k = 0; k < 4; ++k) {
+                ed[k] = 3.0e38;
+                ec[k] = 0x80000000u;
+                if (e[k] != NO_HIT) {
+                    uint w = e[k] >> 1, slot = e[k] & 1u;
+                    uvec2 qb = uvec2(nodes.v[w].boxes[2u * slot], nodes.v[w].boxes[2u * slot + 1u]);
+                    ed[k] = box_distance2(unpack_box(qb), frame, p);
+                    ec[k] = nodes.v[w].children[slot];
+                }
+            }
+            // Sorting network on four: (0,1) (2,3) (0,2) (1,3) (1,2).
+            for (int k = 0; k < 5; ++k) {
+                int i = k == 0 ? 0 : k == 1 ? 2 : k == 2 ? 0 : 1;
+                int j = k == 0 ? 1 : k == 1 ? 3 : k == 2 ? 2 : k == 3 ? 3 : 2;
+                if (ed[j] < ed[i]) {
+                    float td = ed[i]; ed[i] = ed[j]; ed[j] = td;
+                    uint tc = ec[i]; ec[i] = ec[j]; ec[j] = tc;
+                }
+            }
+            for (int k = 0; k < 4; ++k) {
+                if (ec[k] >= 0x80000000u && ed[k] <= best.dist2) segment_leaf(segs, ec[k], p, h, best);
+            }
+            for (int k = 3; k >= 0; --k) {
+                if (ec[k] < 0x80000000u && ed[k] <= best.dist2) {
+                    stack[top] = ec[k];
+                    stack_d2[top] = ed[k];
+                    ++top;
+                }
+            }
+            if (top > 0u) {
+                --top;
+                node = stack[top];
+            } else {
+                node = NO_HIT;
+            }
+        } else {
+            best = no_segment_hit(capped ? cap : 1.0e19);
+        }
+        while (node != NO_HIT) {
+            uvec4 qb = nodes.v[node].boxes;
+            uint c0 = nodes.v[node].children.x, c1 = nodes.v[node].children.y;
+            float d0 = box_distance2(unpack_box(qb.xy), frame, p);
+            float d1 = box_distance2(unpack_box(qb.zw), frame, p);
+            // Child 0 is the nearer: leaves are tested nearer first (so the
+            // farther may be pruned), interior children visited nearer first.
+            if (d1 < d0) {
+                uint c = c0; c0 = c1; c1 = c;
+                float d = d0; d0 = d1; d1 = d;
+            }
+            bool l0 = c0 >= 0x80000000u, l1 = c1 >= 0x80000000u;
+            if (l0 && d0 <= best.dist2) segment_leaf(segs, c0, p, h, best);
+            if (l1 && d1 <= best.dist2) segment_leaf(segs, c1, p, h, best);
+            float b2 = best.dist2;
+            bool i0 = !l0 && d0 <= b2;
+            bool i1 = !l1 && d1 <= b2;
+            if (i0 && i1) {
+                // Never full: at most 3 entries wait below a path of <= 64 pushes.
+                if (top < BVH_STACK + 4u) {
+                    stack[top] = c1;
+                    stack_d2[top] = d1;
+                    ++top;
+                }
+                node = c0;
+                continue;
+            }
+            if (i0 || i1) {
+                node = i0 ? c0 : c1;
+                continue;
+            }
+            node = NO_HIT;
+            while (top > 0u && node == NO_HIT) {
+                --top;
+                if (stack_d2[top] <= b2) node = stack[top];
             }
         }
-        // Sorting network on four.
-        for (int k = 0; k < 5; ++k) {
-            int i = k == 0 ? 0 : k == 1 ? 2 : k == 2 ? 0 : k == 3 ? 1 : 1;
-            int j = k == 0 ? 1 : k == 1 ? 3 : k == 2 ? 2 : k == 3 ? 3 : 2;
-            if (ed[j] < ed[i]) {
-                float td = ed[i]; ed[i] = ed[j]; ed[j] = td;
-                uint tc = ec[i]; ec[i] = ec[j]; ec[j] = tc;
-            }
-        }
-        for (int k = 0; k < 4; ++k) {
-            if (ec[k] >= 0x80000000u && ed[k] <= best.dist2) segment_leaf(segs, ec[k], p, h, best);
-        }
-        for (int k = 3; k >= 0; --k) {
-            if (ec[k] < 0x80000000u && ed[k] <= best.dist2) {
-                stack[top] = ec[k];
-                stack_d2[top] = ed[k];
-                ++top;
-            }
-        }
-        if (top == 0u) return best;
-        --top;
-        node = stack[top];
-    }
-    while (true) {
-        uvec4 qb = nodes.v[node].boxes;
-        uint c0 = nodes.v[node].children.x, c1 = nodes.v[node].children.y;
-        float d0 = box_distance2(unpack_box(qb.xy), frame, p);
-        float d1 = box_distance2(unpack_box(qb.zw), frame, p);
-        // Child 0 is the nearer: leaves are tested nearer first (so the
-        // farther may be pruned), interior children visited nearer first.
-        if (d1 < d0) {
-            uint c = c0; c0 = c1; c1 = c;
-            float d = d0; d0 = d1; d1 = d;
-        }
-        bool l0 = c0 >= 0x80000000u, l1 = c1 >= 0x80000000u;
-        if (l0 && d0 <= best.dist2) segment_leaf(segs, c0, p, h, best);
-        if (l1 && d1 <= best.dist2) segment_leaf(segs, c1, p, h, best);
-        float b2 = best.dist2;
-        bool i0 = !l0 && d0 <= b2;
-        bool i1 = !l1 && d1 <= b2;
-        if (i0 && i1) {
-            // Never full: at most 3 entries wait below a path of <= 64 pushes.
-            if (top < BVH_STACK + 4u) {
-                stack[top] = c1;
-                stack_d2[top] = d1;
-                ++top;
-            }
-            node = c0;
-            continue;
-        }
-        if (i0 || i1) {
-            node = i0 ? c0 : c1;
-            continue;
-        }
-        bool found = false;
-        while (top > 0u && !found) {
-            --top;
-            node = stack[top];
-            found = stack_d2[top] <= b2;
-        }
-        if (!found) break;
+        // Pass 0 settles it when it found something, or when the cap is
+        // within R anyway.
+        if (pass == 0 && (best.seg != NO_HIT || (capped && cap <= r))) return best;
     }
     return best;
 }
