@@ -248,27 +248,29 @@ const float MIRROR_TIE = 1.0 - 1e-5;
 SegmentHit nearest_segment_mirrored(vec2 p, float h, float cap, vec4 domain) {
     SegmentHit best = nearest_segment(p, h, cap);
     vec2 lo = domain.xy, hi = domain.zw;
-    float mx[2] = float[2](2.0 * lo.x - p.x, 2.0 * hi.x - p.x);
-    float my[2] = float[2](2.0 * lo.y - p.y, 2.0 * hi.y - p.y);
-    float dx[2] = float[2](p.x - lo.x, hi.x - p.x);
-    float dy[2] = float[2](p.y - lo.y, hi.y - p.y);
-    // Boundary lies inside the domain, so a mirror image of p is at least as
-    // far from it as p is from that border (both borders for a corner image):
-    // only nearer borders can matter.
-    for (int k = 0; k < 2; ++k) {
-        if (dx[k] < best.dist) {
-            SegmentHit m = nearest_segment(vec2(mx[k], p.y), h, best.dist);
-            if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
+    // The images in src/reference's mirror_images order (x-major, p first),
+    // with one call site, so the traversal is inlined once. Boundary lies
+    // inside the domain, so an image is at least as far from it as p is from
+    // the borders it was reflected across: only nearer borders can matter.
+    for (int m = 1; m < 9; ++m) {
+        int ix = m / 3, iy = m % 3;   // 0: as p, 1: across the low border, 2: the high one
+        vec2 q = p, gap = vec2(0.0);
+        bool near = true;
+        if (ix > 0) {
+            q.x = 2.0 * (ix == 1 ? lo.x : hi.x) - p.x;
+            float g = ix == 1 ? p.x - lo.x : hi.x - p.x;
+            near = g < best.dist;
+            gap.x = max(g, 0.0);
         }
-        if (dy[k] < best.dist) {
-            SegmentHit m = nearest_segment(vec2(p.x, my[k]), h, best.dist);
-            if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
+        if (iy > 0) {
+            q.y = 2.0 * (iy == 1 ? lo.y : hi.y) - p.y;
+            float g = iy == 1 ? p.y - lo.y : hi.y - p.y;
+            near = near && g < best.dist;
+            gap.y = max(g, 0.0);
         }
-        for (int l = 0; l < 2; ++l) {
-            if ((dx[k] < best.dist && dy[l] < best.dist) && dx[k] * dx[k] * float(dx[k] > 0.0) + dy[l] * dy[l] * float(dy[l] > 0.0) < best.dist * best.dist) {
-                SegmentHit m = nearest_segment(vec2(mx[k], my[l]), h, best.dist);
-                if (m.seg != NO_HIT && m.dist < best.dist * MIRROR_TIE) best = m;
-            }
+        if (near && dot(gap, gap) < best.dist2) {
+            SegmentHit r = nearest_segment(q, h, best.dist);
+            if (r.seg != NO_HIT && r.dist < best.dist * MIRROR_TIE) best = r;
         }
     }
     return best;
