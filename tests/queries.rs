@@ -152,19 +152,33 @@ fn large_soup_matches_the_cpu_bvh_reference() {
     let gpu = Gpu::new(BackendRequest::Bvh);
     let segs = soup(100_000, 11);
     let qs = points(5_000, 5);
-    let scene = SegmentScene::new(gpu.ctx(), &segs, 0.05).unwrap();
-    let (got, _) = query_segments(gpu.ctx(), &scene, &qs, 0.0, None).unwrap();
+    // A capsule radius of a few segment spacings, as WoS uses: the entry
+    // grid then has about 2 cells per segment.
+    let radius = 0.01f32;
+    let scene = SegmentScene::new(gpu.ctx(), &segs, radius).unwrap();
     let boxes = flowmc::gpu::bvh::segment_boxes(&segs, 0.0);
     let bvh = flowmc::gpu::bvh::build(&boxes, 4);
-    for (k, (q, g)) in qs.iter().zip(&got).enumerate() {
-        let w = reference::bvh_nearest_segment(&bvh, &segs, [q[0] as f64, q[1] as f64], q[2], None)
-            .expect("some segment is closed");
-        assert!(
-            (g.distance as f64 - w.distance).abs() <= 1e-5 * w.distance.max(1e-2),
-            "query {k}: {} vs {}",
-            g.distance,
-            w.distance
-        );
+    for cap in [None, Some(radius)] {
+        let (got, _) = query_segments(gpu.ctx(), &scene, &qs, cap.unwrap_or(0.0), None).unwrap();
+        let mut found = 0;
+        for (k, (q, g)) in qs.iter().zip(&got).enumerate() {
+            let want =
+                reference::bvh_nearest_segment(&bvh, &segs, [q[0] as f64, q[1] as f64], q[2], cap.map(f64::from));
+            match (want, g.segment) {
+                (Some(w), Some(_)) => {
+                    found += 1;
+                    assert!(
+                        (g.distance as f64 - w.distance).abs() <= 1e-5 * w.distance.max(1e-2),
+                        "cap {cap:?}, query {k}: {} vs {}",
+                        g.distance,
+                        w.distance
+                    );
+                }
+                (None, None) => assert!(cap.is_some(), "uncapped query {k} found nothing"),
+                (w, s) => panic!("cap {cap:?}, query {k}: reference {w:?}, GPU {s:?} at {}", g.distance),
+            }
+        }
+        assert!(found > qs.len() / 2, "cap {cap:?}: only {found} found");
     }
 }
 
