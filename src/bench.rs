@@ -3,12 +3,14 @@
 //! uncapped on bvh), closest-hit and shadow rays against triangles — from GPU
 //! timestamps, plus build times. Figures are printed, never asserted.
 //!
-//! The inputs are synthetic and Morton-ordered (lavapipe's BVH builder does
-//! not sort, VULKAN_NOTES.md): N short segments uniformly in the unit square
-//! with random fades, queried at uniform points (in Morton order, as walks of
-//! neighbouring pixels are) with random walk heights; and a height-field mesh
-//! of N triangles (the path tracer's view of strips on a ground plane) hit by
-//! camera rays straight down and shadow rays from just above it to a light.
+//! The inputs are Morton-ordered (lavapipe's BVH builder does not sort,
+//! VULKAN_NOTES.md): N short segments uniformly in the unit square with
+//! random fades and R = 2/sqrt(N), or with `--scene` the streamlines of a
+//! scene (fades as placed) and R = 2 d_sep; queried at uniform points of the
+//! domain (in Morton order, as walks of neighbouring pixels are) with random
+//! walk heights. Triangles: a height-field mesh of N triangles (the path
+//! tracer's view of strips on a ground plane) hit by camera rays straight
+//! down and shadow rays from just above it to a light.
 
 use serde::Serialize;
 
@@ -17,9 +19,12 @@ use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
 use crate::rng::rand4;
 
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 pub struct QueryBenchOptions {
+    /// Segments of the random soup (without `scene`).
     pub segments: usize,
+    /// Query the streamlines of this scene instead of a soup.
+    pub scene: Option<std::path::PathBuf>,
     pub triangles: usize,
     pub queries: usize,
     /// Runs of each measurement; figures are the fastest run's.
@@ -42,9 +47,53 @@ pub struct BackendFigures {
     pub capped_hit_fraction: f64,
 }
 
+/// The segments queried and how.
+#[derive(Debug, Serialize)]
+pub struct SegmentWorkload {
+    /// "soup" or the scene path.
+    pub source: String,
+    pub segments: usize,
+    /// The capsule radius R: the cap of the capped queries.
+    pub radius: f32,
+    /// Where the queries are (xmin, ymin, xmax, ymax).
+    pub domain: [f32; 4],
+    #[serde(skip)]
+    segs: Vec<Segment>,
+}
+
+impl SegmentWorkload {
+    /// The soup, or the scene's streamlines.
+    pub fn new(o: &QueryBenchOptions) -> Result<SegmentWorkload, crate::Error> {
+        let Some(path) = &o.scene else {
+            return Ok(SegmentWorkload {
+                source: "soup".into(),
+                segments: o.segments,
+                radius: 2.0 / (o.segments as f32).sqrt().max(1.0),
+                domain: [0.0, 0.0, 1.0, 1.0],
+                segs: segment_soup(o.segments, 1),
+            });
+        };
+        let job = crate::scene::load_scene(path, &Default::default()).map_err(crate::Error::Input)?;
+        let lines = crate::job::streamlines_for(&job)?;
+        let segs = crate::streamlines::query_segments(&lines);
+        if segs.is_empty() {
+            return Err(crate::Error::Input(format!("{}: the scene has no streamline segments", path.display())));
+        }
+        let d = lines.domain;
+        Ok(SegmentWorkload {
+            source: path.display().to_string(),
+            segments: segs.len(),
+            radius: (2.0 * job.streamlines.d_sep * d.width()) as f32,
+            domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
+            segs,
+        })
+    }
+}
+
 #[derive(Debug, Serialize)]
 pub struct QueryBench {
     pub options: QueryBenchOptions,
+    pub workload: SegmentWorkload,
     pub results: Vec<BackendFigures>,
     /// rq / bvh throughput for each figure both have.
     pub rq_over_bvh: Option<serde_json::Value>,
@@ -109,21 +158,26 @@ fn best_of<A>(
     Ok((first, best))
 }
 
-fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOptions) -> GpuResult<BackendFigures> {
+fn run_backend(
+    base: &ContextOptions,
+    backend: BackendRequest,
+    o: &QueryBenchOptions,
+    w: &SegmentWorkload,
+) -> GpuResult<BackendFigures> {
     let ctx = Context::new(&ContextOptions { backend, ..base.clone() })?;
-    let segs = segment_soup(o.segments, 1);
-    let radius = 2.0 / (o.segments as f32).sqrt().max(1.0);
-    let scene = SegmentScene::new(&ctx, &segs, radius)?;
+    let radius = w.radius;
+    let scene = SegmentScene::new(&ctx, &w.segs, radius)?;
     // Queries in Morton order: neighbouring invocations ask about nearby
     // points, as walks started from neighbouring pixels do.
+    let [x0, y0, x1, y1] = w.domain;
     let queries: Vec<[f32; 3]> = (0..o.queries as u32)
         .map(|i| {
             let r = rand4(2, i, 0, 0);
-            [r[0], r[1], r[2]]
+            [x0 + (x1 - x0) * r[0], y0 + (y1 - y0) * r[1], r[2]]
         })
         .collect();
     let centers: Vec<[f32; 3]> = queries.iter().map(|q| [q[0], q[1], 0.0]).collect();
-    let queries: Vec<[f32; 3]> = crate::gpu::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0])
+    let queries: Vec<[f32; 3]> = crate::gpu::bvh::morton_order(&centers, [x0, y0, 0.0], [x1, y1, 0.0])
         .into_iter()
         .map(|i| queries[i as usize])
         .collect();
@@ -185,12 +239,13 @@ fn run_backend(base: &ContextOptions, backend: BackendRequest, o: &QueryBenchOpt
 }
 
 /// Runs the query bench on bvh and, where the device has ray queries, rq.
-pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> GpuResult<QueryBench> {
-    let mut results = vec![run_backend(base, BackendRequest::Bvh, o)?];
-    match run_backend(base, BackendRequest::Rq, o) {
+pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> Result<QueryBench, crate::Error> {
+    let workload = SegmentWorkload::new(o)?;
+    let mut results = vec![run_backend(base, BackendRequest::Bvh, o, &workload)?];
+    match run_backend(base, BackendRequest::Rq, o, &workload) {
         Ok(r) => results.push(r),
         Err(e) if e.is_user_error() => log::warn!("rq backend skipped: {e}"),
-        Err(e) => return Err(e),
+        Err(e) => return Err(e.into()),
     }
     let rq_over_bvh = (results.len() == 2).then(|| {
         let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
@@ -200,15 +255,20 @@ pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> GpuResult<QueryB
             "shadow": ratio(results[1].shadow_mrays, results[0].shadow_mrays),
         })
     });
-    Ok(QueryBench { options: *o, results, rq_over_bvh })
+    Ok(QueryBench { options: o.clone(), workload, results, rq_over_bvh })
 }
 
 impl QueryBench {
     pub fn to_text(&self) -> String {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.2}"));
         let mut s = format!(
-            "geometry queries: {} segments, {} triangles, {} queries each, best of {} runs (GPU timestamps)\n",
-            self.options.segments, self.options.triangles, self.options.queries, self.options.repeat
+            "geometry queries: {} segments ({}, R = {}), {} triangles, {} queries each, best of {} runs (GPU timestamps)\n",
+            self.workload.segments,
+            self.workload.source,
+            self.workload.radius,
+            self.options.triangles,
+            self.options.queries,
+            self.options.repeat
         );
         s += "backend  seg build ms  tri build ms  seg capped Mq/s  seg uncapped Mq/s  closest Mrays/s  shadow Mrays/s  capped hits\n";
         for r in &self.results {

@@ -143,6 +143,9 @@ enum BenchWhat {
         /// Number of segments.
         #[arg(long, default_value_t = 100_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
         segments: u32,
+        /// Query the streamlines of this scene (R = 2 d_sep) instead of a random soup.
+        #[arg(long, value_name = "SCENE.toml")]
+        scene: Option<PathBuf>,
         /// Number of triangles.
         #[arg(long, default_value_t = 300_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
         triangles: u32,
@@ -200,9 +203,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
             Ok(())
         }
-        Command::Bench { what: BenchWhat::Queries { segments, triangles, queries, repeat, json } } => {
+        Command::Bench { what: BenchWhat::Queries { segments, scene, triangles, queries, repeat, json } } => {
             let o = flowmc::bench::QueryBenchOptions {
                 segments: segments as usize,
+                scene,
                 triangles: triangles as usize,
                 queries: queries as usize,
                 repeat: repeat as usize,

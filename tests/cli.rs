@@ -229,3 +229,21 @@ fn bench_queries_prints_figures_for_each_backend() {
     }
     assert_error(&flowmc(&["bench", "queries", "--segments", "0"], &[]), 2, "--segments");
 }
+
+#[test]
+fn bench_queries_over_a_scenes_streamlines() {
+    let scene = scene_path();
+    let o = flowmc(
+        &["bench", "queries", "--scene", &scene, "--triangles", "100", "--queries", "2000", "--repeat", "1", "--json"],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let w = &v["workload"];
+    assert_eq!(w["source"], scene.as_str());
+    assert!(w["segments"].as_u64().unwrap() > 1000, "{w}");
+    // R = 2 d_sep over dense streamlines: nearly every query finds one.
+    assert!(v["results"][0]["capped_hit_fraction"].as_f64().unwrap() > 0.9);
+    let missing = flowmc(&["bench", "queries", "--scene", "no/such.toml"], &[]);
+    assert_error(&missing, 2, "no/such.toml");
+}
