@@ -28,9 +28,7 @@ use super::context::Context;
 use super::device::Backend;
 use super::error::{GpuError, GpuResult};
 use super::pipeline::{BindingKind, ComputePipeline};
-use super::shared::{
-    BvhNode, Segment, SegmentNode, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader,
-};
+use super::shared::{Segment, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader};
 
 /// Leaf size of the compute BVH.
 const MAX_LEAF: usize = 4;
@@ -59,7 +57,11 @@ impl Backing {
     }
 }
 
+/// A device-local copy of `data`; an empty array gets one zeroed element, so
+/// that it still has an address (the header's counts say it is empty).
 fn device_buffer<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
+    let zero = [T::zeroed()];
+    let data = if data.is_empty() { &zero[..] } else { data };
     Buffer::from_slice(ctx, name, data, MemoryKind::Device, vk::BufferUsageFlags::empty())
 }
 
@@ -112,8 +114,6 @@ impl SegmentScene {
             return Err(GpuError::Limit(format!("capsule radius {radius}: must be > 0")));
         }
         let with_id = |i: usize| Segment { id: i as u32, ..segments[i] };
-        // An empty array still needs a buffer (and an address).
-        let pad = |v: Vec<Segment>| if v.is_empty() { vec![Segment::default()] } else { v };
         let mut header = SegmentSceneHeader { segment_count: segments.len() as u32, ..Default::default() };
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
@@ -123,7 +123,7 @@ impl SegmentScene {
                     .collect();
                 let accel = Accel::build(ctx, "segments", Geometry::Aabbs(&capsules))?;
                 let ms = accel.build_ms;
-                let segs = device_buffer(ctx, "segments", &pad((0..segments.len()).map(with_id).collect()))?;
+                let segs = device_buffer(ctx, "segments", &(0..segments.len()).map(with_id).collect::<Vec<_>>())?;
                 header.segments = address(&segs)?;
                 (vec![segs], Some(accel), ms)
             }
@@ -133,20 +133,16 @@ impl SegmentScene {
                 let (nodes, frame) = super::bvh::segment_nodes(&bvh);
                 let grid = super::bvh::entry_grid(&bvh, radius);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
-                let leaf_order = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
-                let segs = device_buffer(ctx, "segments", &pad(leaf_order))?;
+                let leaf_order: Vec<Segment> = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
+                let segs = device_buffer(ctx, "segments", &leaf_order)?;
                 let node_count = nodes.len() as u32;
-                let nodes = device_buffer(
-                    ctx,
-                    "segments.bvh_nodes",
-                    &if nodes.is_empty() { vec![SegmentNode::default()] } else { nodes },
-                )?;
+                let nodes = device_buffer(ctx, "segments.bvh_nodes", &nodes)?;
                 header.segments = address(&segs)?;
                 header.nodes = address(&nodes)?;
                 header.node_count = node_count;
                 header.frame = frame;
-                let slots = grid.as_ref().map_or(vec![[super::bvh::NO_ENTRY; 4]], |g| g.slots.clone());
-                let entries = device_buffer(ctx, "segments.entry_grid", &slots)?;
+                let slots = grid.as_ref().map_or(&[][..], |g| &g.slots[..]);
+                let entries = device_buffer(ctx, "segments.entry_grid", slots)?;
                 header.entries = address(&entries)?;
                 if let Some(g) = &grid {
                     header.grid = [g.origin[0], g.origin[1], 1.0 / g.cell[0], 1.0 / g.cell[1]];
@@ -189,13 +185,12 @@ impl TriangleScene {
             return Err(GpuError::Limit(format!("vertex {i} has a non-finite coordinate")));
         }
         let count = vertices.len() / 3;
-        let pad = |v: Vec<[f32; 4]>| if v.is_empty() { vec![[0.0; 4]; 3] } else { v };
         let mut header = TriangleSceneHeader { triangle_count: count as u32, ..Default::default() };
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
                 let accel = Accel::build(ctx, "triangles", Geometry::Triangles(vertices))?;
                 let ms = accel.build_ms;
-                let verts = device_buffer(ctx, "triangles.vertices", &pad(vertices.to_vec()))?;
+                let verts = device_buffer(ctx, "triangles.vertices", vertices)?;
                 header.vertices = address(&verts)?;
                 (vec![verts], Some(accel), ms)
             }
@@ -209,13 +204,9 @@ impl TriangleScene {
                     let v = &vertices[3 * i as usize..3 * i as usize + 3];
                     leaf_order.extend_from_slice(&[[v[0][0], v[0][1], v[0][2], f32::from_bits(i)], v[1], v[2]]);
                 }
-                let verts = device_buffer(ctx, "triangles.vertices", &pad(leaf_order))?;
+                let verts = device_buffer(ctx, "triangles.vertices", &leaf_order)?;
                 let node_count = bvh.nodes.len() as u32;
-                let nodes = device_buffer(
-                    ctx,
-                    "triangles.bvh_nodes",
-                    &if bvh.nodes.is_empty() { vec![BvhNode::default()] } else { bvh.nodes },
-                )?;
+                let nodes = device_buffer(ctx, "triangles.bvh_nodes", &bvh.nodes)?;
                 header.vertices = address(&verts)?;
                 header.nodes = address(&nodes)?;
                 header.node_count = node_count;
