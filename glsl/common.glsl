@@ -70,18 +70,29 @@ struct SegmentNode {
 };
 
 // What queries.glsl reads a segment scene through (gpu::shared): device
-// addresses of its arrays and the bvh's quantization frame.
+// addresses of its arrays, the capsule radius R every query is capped at
+// (the rq structure is built for it; the bvh's entry grid answers it), the
+// largest fade, and the bvh's quantization frame.
 struct SegmentSceneHeader {
     uvec2 segments;     // Segment[]: input order (rq), leaf order (bvh)
     uvec2 nodes;        // SegmentNode[] (bvh)
     uvec2 entries;      // uvec4[] entry grid (bvh): 4 slots (node << 1 | child) per cell
+    uvec2 lines;        // LineGray[] per streamline (Segment::line), may be empty
     uint segment_count;
     uint node_count;
+    uint line_count;
+    float radius;       // capsule radius R: the largest cap a WoS step uses
     vec4 frame;         // box coordinate q means frame.xy + q * frame.zw
     vec4 grid;          // entry grid origin xy, 1 / cell size xy
     uvec2 grid_dims;
     float entry_radius; // caps up to this start at the entry grid; 0: none
-    uint _pad0;
+    float max_fade;     // the largest fade of any segment end: nothing is closed at h >= it
+};
+
+// The grays on the two sides of one streamline (diffusion curves, eq. 6).
+struct LineGray {
+    float left;        // cross(b - a, x - a) > 0
+    float right;
 };
 
 struct TriangleSceneHeader {
@@ -100,6 +111,39 @@ struct SegmentQueryParams {
     uint mirrored;     // 1: Neumann image borders (distance to mirrored boundary too)
     uint _pad0;
     vec4 domain;       // xmin, ymin, xmax, ymax (mirrored queries)
+};
+
+// wos.comp: one batch of Walk-on-Spheres samples [s0, s1) for image rows
+// [row0, row0 + rows) (gpu::shared::WosParams).
+struct WosParams {
+    uint width;
+    uint height;
+    uint row0;
+    uint rows;
+    uint s0;
+    uint s1;
+    uint seed;
+    uint max_steps;    // step limit of one walk
+    float epsilon;     // a walk ends this close to a closed boundary (domain units)
+    float h_max;       // h ~ U[0, h_max); WOS_FLAG_OPAQUE: every curve point closed
+    uint flags;        // WOS_FLAG_*
+    uint _pad0;
+    vec4 domain;       // xmin, ymin, xmax, ymax; image row 0 at ymax
+};
+const uint WOS_FLAG_OPAQUE = 1u;   // [wos] transmissive = false
+
+// wos.comp's counters, added over a batch: walks, steps (64-bit as lo, hi),
+// walks stopped by the step limit, and lane slots (steps the subgroups
+// could have taken: max iterations of a subgroup times its live lanes).
+struct WosCounters {
+    uint walks;
+    uint steps_lo;
+    uint steps_hi;
+    uint limited;
+    uint slots_lo;
+    uint slots_hi;
+    uint _pad0;
+    uint _pad1;
 };
 
 struct TriangleQueryParams {

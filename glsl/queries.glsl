@@ -47,10 +47,11 @@ struct SegmentHit {
     uint seg;      // Segment::id; NO_HIT: nothing closer than the cap
     bool left;     // p is left of a -> b
     float dist2;   // dist squared, what the searches compare
+    uint line;     // Segment::line: the streamline, whose grays a walk takes
 };
 
 SegmentHit no_segment_hit(float cap) {
-    return SegmentHit(cap, NO_HIT, false, cap * cap);
+    return SegmentHit(cap, NO_HIT, false, cap * cap, NO_HIT);
 }
 
 // Tests the segment at position j of `segs` against the best hit so far
@@ -77,6 +78,7 @@ void segment_test(SegmentArray segs, uint j, vec2 p, float h, inout SegmentHit b
             best.dist2 = d2;
             best.dist = sqrt(d2);
             best.seg = id;
+            best.line = segs.v[j].line;
             best.left = e.x * (p.y - a.y) - e.y * (p.x - a.x) > 0.0;
         }
     }
@@ -238,6 +240,22 @@ SegmentHit nearest_segment(vec2 p, float h, float cap) {
     return best;
 }
 #endif
+
+// The nearest closed boundary at any distance (a walk's last resort at its
+// step limit): the bvh searches uncapped; the rq structure only knows caps
+// up to R, so it first asks within R and otherwise tests every segment.
+SegmentHit nearest_segment_uncapped(vec2 p, float h) {
+#ifdef FLOWMC_RQ
+    SegmentHit best = nearest_segment(p, h, q_seg.radius);
+    if (best.seg != NO_HIT) return best;
+    best = no_segment_hit(1.0e19);
+    SegmentArray segs = SegmentArray(q_seg.segments);
+    for (uint j = 0u; j < q_seg.segment_count; ++j) segment_test(segs, j, p, h, best);
+    return best;
+#else
+    return nearest_segment(p, h, 0.0);
+#endif
+}
 
 // Neumann image borders: the boundary mirrored across each border (and each
 // corner) counts too, measured as distance from the mirrored positions of p.

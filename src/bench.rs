@@ -17,6 +17,8 @@ use serde::Serialize;
 use crate::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};
 use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
+
+pub mod wos;
 use crate::rng::rand4;
 
 #[derive(Clone, Debug, Serialize)]
@@ -75,7 +77,7 @@ impl SegmentWorkload {
         };
         let job = crate::scene::load_scene(path, &Default::default()).map_err(crate::Error::Input)?;
         let lines = crate::job::streamlines_for(&job)?;
-        let segs = crate::streamlines::query_segments(&lines);
+        let segs = crate::geometry::segments::boundary(&lines);
         if segs.is_empty() {
             return Err(crate::Error::Input(format!("{}: the scene has no streamline segments", path.display())));
         }
@@ -158,13 +160,25 @@ fn best_of<A>(
     Ok((first, best))
 }
 
+/// Runs one backend's measurements; a validation error fails it.
 fn run_backend(
     base: &ContextOptions,
     backend: BackendRequest,
     o: &QueryBenchOptions,
     w: &SegmentWorkload,
-) -> GpuResult<BackendFigures> {
+) -> Result<BackendFigures, crate::Error> {
     let ctx = Context::new(&ContextOptions { backend, ..base.clone() })?;
+    let log = ctx.validation().clone();
+    let figures = measure_backend(ctx, o, w);
+    crate::job::check_validation(&log)?;
+    Ok(figures?)
+}
+
+fn measure_backend(
+    ctx: std::sync::Arc<Context>,
+    o: &QueryBenchOptions,
+    w: &SegmentWorkload,
+) -> GpuResult<BackendFigures> {
     let radius = w.radius;
     let scene = SegmentScene::new(&ctx, &w.segs, radius)?;
     // Queries in Morton order: neighbouring invocations ask about nearby
@@ -244,8 +258,8 @@ pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> Result<QueryBenc
     let mut results = vec![run_backend(base, BackendRequest::Bvh, o, &workload)?];
     match run_backend(base, BackendRequest::Rq, o, &workload) {
         Ok(r) => results.push(r),
-        Err(e) if e.is_user_error() => log::warn!("rq backend skipped: {e}"),
-        Err(e) => return Err(e.into()),
+        Err(crate::Error::Gpu(e)) if e.is_user_error() => log::warn!("rq backend skipped: {e}"),
+        Err(e) => return Err(e),
     }
     let rq_over_bvh = (results.len() == 2).then(|| {
         let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);

@@ -1,12 +1,18 @@
 //! Runs a validated [`RenderJob`]: builds the field, places (or reads) the
 //! streamlines, renders with the chosen method and writes the output.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use crate::Error;
 use crate::field::{Analytic, Expr, Grid, VectorField, loaders};
+use crate::gpu::{Backend, Context, ContextOptions, ValidationLog};
 use crate::output::{Encoding, WriteOptions, write_image};
+use crate::render::accumulate::{Accumulator, ResolveOptions};
+use crate::render::runner::{Pass, RunOptions, StopRules, StoppedBy};
+use crate::render::wos::WosPass;
 use crate::scene::{FieldSpec, Method, RenderJob, resolve_size};
 use crate::streamlines::{self, Streamlines};
 
@@ -65,45 +71,154 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
     Ok((lines, StreamlineTimes { field_s, placement_s: t.elapsed().as_secs_f64() }))
 }
 
-/// What a render did, for the user and for `--json` reports.
+/// How a render runs, beyond the job itself: the device, the stats file,
+/// progress output and interruption.
+#[derive(Clone, Debug, Default)]
+pub struct RenderOptions {
+    pub gpu: ContextOptions,
+    /// Write the run's figures here as JSON.
+    pub stats: Option<PathBuf>,
+    /// No progress bar.
+    pub quiet: bool,
+    /// Set by a Ctrl-C handler: stop after the current batch.
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// What a render did: the `--stats` file and the `--json` report.
 #[derive(Debug, serde::Serialize)]
 pub struct RenderReport {
     pub output: String,
     pub method: Method,
+    /// The geometry-query backend (GPU methods).
+    pub backend: Option<Backend>,
+    pub device: Option<String>,
     pub size: [u32; 2],
     pub lines: usize,
+    /// Samples per pixel done (Monte Carlo methods).
+    pub spp: Option<u32>,
+    pub seed: u32,
+    pub stopped_by: Option<StoppedBy>,
     pub streamlines_s: f64,
+    /// Uploading geometry and building its acceleration structure.
+    pub build_s: f64,
     pub render_s: f64,
+    pub total_s: f64,
+    pub batches: Option<u32>,
+    pub samples_per_s: Option<f64>,
+    pub mean_std_error: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wos: Option<serde_json::Value>,
 }
 
-/// Runs the job and writes its image.
-pub fn render(job: &RenderJob) -> Result<RenderReport, Error> {
+/// Fails with the validation layer's summary if it reported any error.
+pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
+    match log.summary() {
+        Some(summary) => Err(Error::Validation(summary)),
+        None => Ok(()),
+    }
+}
+
+/// Runs the job and writes its image (and, if asked, its stats).
+pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, Error> {
     let t0 = Instant::now();
     let lines = streamlines_for(job)?;
     let streamlines_s = t0.elapsed().as_secs_f64();
     let size = resolve_size(job.size, &lines.domain);
-    let t1 = Instant::now();
+    let mut report = RenderReport {
+        output: job.output.display().to_string(),
+        method: job.method,
+        backend: None,
+        device: None,
+        size,
+        lines: lines.lines.len(),
+        spp: None,
+        seed: job.seed,
+        stopped_by: None,
+        streamlines_s,
+        build_s: 0.0,
+        render_s: 0.0,
+        total_s: 0.0,
+        batches: None,
+        samples_per_s: None,
+        mean_std_error: None,
+        wos: None,
+    };
     let (raster, encoding) = match job.method {
         Method::Lines => {
-            (crate::render::lines::render_lines(&lines, size[0], size[1], job.line_width_px), Encoding::Display)
+            let t1 = Instant::now();
+            let r = crate::render::lines::render_lines(&lines, size[0], size[1], job.line_width_px);
+            report.render_s = t1.elapsed().as_secs_f64();
+            (r, Encoding::Display)
+        }
+        Method::Wos => {
+            let ctx = Context::new(&options.gpu)?;
+            let log = ctx.validation().clone();
+            let out = (|| {
+                report.backend = Some(ctx.backend());
+                report.device = Some(ctx.info().name.clone());
+                let t1 = Instant::now();
+                let d_sep = job.streamlines.d_sep * lines.domain.width();
+                let mut pass = WosPass::new(&ctx, &lines, size, &job.wos, d_sep, job.seed)?;
+                let acc = Accumulator::new(&ctx, size[0], size[1])?;
+                report.build_s = t1.elapsed().as_secs_f64();
+                let out = run_pass(&ctx, &mut pass, &acc, job, options, &mut report)?;
+                report.wos = Some(pass.stats());
+                Ok::<_, Error>(out)
+            })();
+            drop(ctx);
+            check_validation(&log)?;
+            out?
         }
         other => {
             return Err(Error::Input(format!(
-                "method '{}' is not available in this build yet (available: lines)",
+                "method '{}' is not available in this build yet (available: wos, lines)",
                 other.name()
             )));
         }
     };
-    let render_s = t1.elapsed().as_secs_f64();
     write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
-    Ok(RenderReport {
-        output: job.output.display().to_string(),
-        method: job.method,
-        size,
-        lines: lines.lines.len(),
-        streamlines_s,
-        render_s,
-    })
+    report.total_s = t0.elapsed().as_secs_f64();
+    if let Some(path) = &options.stats {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        crate::output::write_atomic(path, |f| {
+            use std::io::Write;
+            f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
+        })?;
+    }
+    Ok(report)
+}
+
+/// Runs a GPU pass through the runner and resolves its image.
+fn run_pass(
+    ctx: &Arc<Context>,
+    pass: &mut dyn Pass,
+    acc: &Accumulator,
+    job: &RenderJob,
+    options: &RenderOptions,
+    report: &mut RenderReport,
+) -> Result<(crate::raster::Raster, Encoding), Error> {
+    let stop = StopRules { spp: job.spp, time_s: job.time_s, target_error: job.target_error };
+    let run_options =
+        RunOptions { progress: !options.quiet, interrupt: options.interrupt.clone(), ..RunOptions::new(stop) };
+    let run = crate::render::runner::run(ctx, pass, acc, &run_options)?;
+    let (raster, _) = acc.resolve(ResolveOptions::default())?;
+    report.spp = Some(run.spp);
+    report.stopped_by = Some(run.stopped_by);
+    report.render_s = run.render_s;
+    report.batches = Some(run.batches);
+    report.samples_per_s = Some(run.samples_per_s);
+    report.mean_std_error = Some(run.mean_std_error);
+    let raster = match pass.channels() {
+        // Gray passes write the same value to r, g, b: keep it exactly.
+        1 => crate::raster::Raster {
+            width: raster.width,
+            height: raster.height,
+            channels: 1,
+            data: raster.data.chunks_exact(4).map(|p| p[0]).collect(),
+        },
+        n => raster.with_channels(n),
+    };
+    Ok((raster, pass.encoding()))
 }
 
 /// Writes the job's streamlines as an interchange file (atomically).

@@ -10,6 +10,7 @@
 pub mod bench;
 pub mod error;
 pub mod field;
+pub mod geometry;
 pub mod gpu;
 pub mod info;
 pub mod integrate;

@@ -5,6 +5,8 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
@@ -53,9 +55,16 @@ struct JobArgs {
     /// Image size in pixels, WIDTHxHEIGHT; a 0 keeps the domain's aspect ratio.
     #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
     size: Option<[u32; 2]>,
-    /// Samples per pixel (Monte Carlo methods).
+    /// Samples per pixel (Monte Carlo methods); with --time or
+    /// --target-error, the most it may take.
     #[arg(long)]
     spp: Option<u32>,
+    /// Stop after this many seconds of rendering (Monte Carlo methods).
+    #[arg(long, value_name = "SECONDS")]
+    time: Option<f64>,
+    /// Stop when the mean per-pixel standard error of the mean falls below E.
+    #[arg(long, value_name = "E")]
+    target_error: Option<f64>,
     /// Seed of every random choice (line grays and heights, samples).
     #[arg(long)]
     seed: Option<u32>,
@@ -89,6 +98,8 @@ impl JobArgs {
             line_width: self.line_width,
             png_bits: self.png16.then_some(16),
             linear: self.linear,
+            time_s: self.time,
+            target_error: self.target_error,
         };
         let is_scene = self.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let job = if is_scene {
@@ -112,6 +123,12 @@ enum Command {
         /// Print a JSON report instead of a line.
         #[arg(long)]
         json: bool,
+        /// Write the run's figures (times, spp, errors, the method's counters) as JSON.
+        #[arg(long, value_name = "FILE.json")]
+        stats: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Place the streamlines of a scene or field file and write them as JSON.
     Streamlines {
@@ -137,6 +154,31 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// Walk-on-Spheres throughput per backend: walks/s, steps per walk,
+    /// step-limit fraction, lane utilization, where the time goes.
+    Wos {
+        /// The scene (default: scenes/default.toml).
+        #[arg(long, value_name = "SCENE.toml")]
+        scene: Option<PathBuf>,
+        /// Image size (default: the scene's).
+        #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+        size: Option<[u32; 2]>,
+        /// Samples per pixel (default: the scene's).
+        #[arg(long)]
+        spp: Option<u32>,
+        /// Every curve point closed (classic diffusion curves), as `[wos] transmissive = false`.
+        #[arg(long)]
+        opaque: bool,
+        /// ε as a fraction of the domain width (default: the scene's).
+        #[arg(long)]
+        epsilon: Option<f64>,
+        /// Only this backend (default: bvh, and rq where the device has ray queries).
+        #[arg(long = "only", value_enum)]
+        only: Option<flowmc::gpu::Backend>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Geometry-query throughput per backend: segment distance queries (WoS),
     /// closest-hit and shadow rays (path tracing), build times.
     Queries {
@@ -175,17 +217,38 @@ impl GpuArgs {
     }
 }
 
-fn run(cli: Cli) -> Result<(), Error> {
+/// Exit code of a render stopped by Ctrl-C (128 + SIGINT), after it wrote
+/// the image so far.
+const EXIT_INTERRUPTED: u8 = 130;
+
+fn run(cli: Cli) -> Result<ExitCode, Error> {
     let options = cli.gpu.options()?;
     match cli.command {
-        Command::Render { job, output, json } => {
+        Command::Render { job, output, json, stats, quiet } => {
             let job = job.job(output)?;
-            let report = flowmc::job::render(&job)?;
+            if let Some(s) = &stats {
+                flowmc::output::check_json_path(s)?;
+            }
+            let interrupt = Arc::new(AtomicBool::new(false));
+            let flag = interrupt.clone();
+            // A second Ctrl-C while the batch finishes ends the process at once.
+            let _ = ctrlc::set_handler(move || {
+                if flag.swap(true, Ordering::SeqCst) {
+                    std::process::exit(EXIT_INTERRUPTED as i32);
+                }
+            });
+            let render_options =
+                flowmc::job::RenderOptions { gpu: options, stats, quiet: quiet || json, interrupt: Some(interrupt) };
+            let report = flowmc::job::render(&job, &render_options)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
             } else {
+                let spp = match (report.spp, report.stopped_by) {
+                    (Some(n), Some(by)) => format!(", {n} spp (stopped by {})", by.name()),
+                    _ => String::new(),
+                };
                 println!(
-                    "{}: {} {}x{}, {} lines (placement {:.2} s, render {:.2} s)",
+                    "{}: {} {}x{}, {} lines{spp} (placement {:.2} s, render {:.2} s)",
                     report.output,
                     report.method.name(),
                     report.size[0],
@@ -195,13 +258,34 @@ fn run(cli: Cli) -> Result<(), Error> {
                     report.render_s
                 );
             }
-            Ok(())
+            if report.stopped_by == Some(flowmc::render::runner::StoppedBy::Interrupt) {
+                eprintln!("flowmc: interrupted: wrote the image so far ({} spp)", report.spp.unwrap_or(0));
+                return Ok(ExitCode::from(EXIT_INTERRUPTED));
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Streamlines { job, output } => {
             let job = job.job(None)?;
             let (n, t) = flowmc::job::write_streamlines(&job, &output)?;
             println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
-            Ok(())
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { what: BenchWhat::Wos { scene, size, spp, opaque, epsilon, only, json } } => {
+            let o = flowmc::bench::wos::WosBenchOptions {
+                scene: scene.unwrap_or_else(|| PathBuf::from("scenes/default.toml")),
+                size,
+                spp,
+                opaque,
+                epsilon,
+                only,
+            };
+            let report = flowmc::bench::wos::run(&options, &o)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+            } else {
+                print!("{}", report.to_text());
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Bench { what: BenchWhat::Queries { segments, scene, triangles, queries, repeat, json } } => {
             let o = flowmc::bench::QueryBenchOptions {
@@ -217,7 +301,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             } else {
                 print!("{}", report.to_text());
             }
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
         Command::Info { json } => {
             let (report, instance) = flowmc::info::gather(&options)?;
@@ -229,10 +313,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             let log = instance.validation().clone();
             drop(instance);
-            if let Some(summary) = log.summary() {
-                return Err(Error::Validation(summary));
-            }
-            Ok(())
+            flowmc::job::check_validation(&log)?;
+            Ok(ExitCode::SUCCESS)
         }
     }
 }
@@ -265,7 +347,7 @@ fn main() -> ExitCode {
     };
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(level)).format_target(false).init();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             let msg = e.to_string().replace('\n', " ");
             eprintln!("flowmc: error: {msg}");

@@ -18,6 +18,8 @@ use crate::raster::Raster;
 pub enum OutputError {
     #[error("{path}: unsupported output format {ext:?} (use .png or .exr)")]
     UnknownFormat { path: PathBuf, ext: String },
+    #[error("{path}: a stats file must be named *.json")]
+    NotJson { path: PathBuf },
     #[error("{path}: cannot write: {source}")]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: cannot encode {format}: {message}")]
@@ -65,6 +67,15 @@ pub fn format_of(path: &Path) -> Result<Format, OutputError> {
         "exr" => Ok(Format::Exr),
         _ => Err(OutputError::UnknownFormat { path: path.to_owned(), ext }),
     }
+}
+
+/// Checks that a JSON output (`--stats`) is named `*.json`, before any work.
+pub fn check_json_path(path: &Path) -> Result<(), OutputError> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if ext != "json" {
+        return Err(OutputError::NotJson { path: path.to_owned() });
+    }
+    Ok(())
 }
 
 /// The sRGB transfer function (IEC 61966-2-1) of a linear value in [0, 1].

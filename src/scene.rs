@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::field::{Domain, SliceAxis};
+use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
 
 /// The render methods.
@@ -29,6 +30,16 @@ pub enum Method {
 }
 
 impl Method {
+    /// d_sep (a fraction of the domain width) where neither the scene nor
+    /// the command line gives one: diffusion images read best with fewer
+    /// lines than strips, LIC-like densities and plain lines (DESIGN.md).
+    pub fn default_d_sep(self) -> f64 {
+        match self {
+            Method::Wos => 0.025,
+            _ => 0.02,
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Method::Wos => "wos",
@@ -56,6 +67,17 @@ struct SceneFile {
     streamlines: StreamlinesSection,
     #[serde(default)]
     render: RenderSection,
+    #[serde(default)]
+    wos: WosSection,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct WosSection {
+    epsilon: Option<f64>,
+    radius: Option<f64>,
+    max_steps: Option<i64>,
+    transmissive: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]
@@ -79,6 +101,8 @@ struct RenderSection {
     line_width: Option<f64>,
     png_bits: Option<i64>,
     linear: Option<bool>,
+    time: Option<f64>,
+    target_error: Option<f64>,
 }
 
 /// Command-line overrides (the same meaning as the scene keys).
@@ -94,6 +118,8 @@ pub struct Overrides {
     pub line_width: Option<f64>,
     pub png_bits: Option<u8>,
     pub linear: bool,
+    pub time_s: Option<f64>,
+    pub target_error: Option<f64>,
 }
 
 /// A validated render: everything checked, paths resolved.
@@ -113,6 +139,18 @@ pub struct RenderJob {
     pub line_width_px: f64,
     pub png_bits: u8,
     pub linear: bool,
+    /// Stop after this many seconds of rendering (Monte Carlo methods).
+    pub time_s: Option<f64>,
+    /// Stop when the mean per-pixel standard error falls below this.
+    pub target_error: Option<f64>,
+    pub wos: WosSettings,
+}
+
+/// What the scene said about values whose defaults depend on the method.
+#[derive(Clone, Copy, Debug, Default)]
+struct MethodDefaults {
+    d_sep: Option<f64>,
+    fade: Option<f64>,
 }
 
 /// The largest image side accepted.
@@ -270,11 +308,19 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         line_width_px: r.line_width.unwrap_or(1.5),
         png_bits: 8,
         linear: r.linear.unwrap_or(false),
+        time_s: r.time,
+        target_error: r.target_error,
+        wos: WosSettings::default(),
     };
+    let w = &scene.wos;
+    job.wos.epsilon = w.epsilon.unwrap_or(job.wos.epsilon);
+    job.wos.radius = w.radius;
+    if let Some(v) = w.max_steps {
+        job.wos.max_steps = check_count(path, "[wos] max_steps", v, 1, 1_000_000)?;
+    }
+    job.wos.transmissive = w.transmissive.unwrap_or(true);
     let sp = &mut job.streamlines;
-    sp.d_sep = s.d_sep.unwrap_or(sp.d_sep);
     sp.d_test = s.d_test.unwrap_or(sp.d_test);
-    sp.fade = s.fade.unwrap_or(5.0 * sp.d_sep);
     sp.separatrices = s.separatrices.unwrap_or(true);
     sp.gap_fill = s.gap_fill.unwrap_or(sp.gap_fill);
     if let Some([w, h]) = r.size {
@@ -295,13 +341,14 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     if let Some(o) = &r.output {
         job.output = base.join(o);
     }
-    apply(job, overrides, s.fade.is_none()).map_err(|m| format!("{}: {m}", path.display()))
+    let defaults = MethodDefaults { d_sep: s.d_sep, fade: s.fade };
+    apply(job, overrides, defaults).map_err(|m| format!("{}: {m}", path.display()))
 }
 
 /// A job for a field file given directly (`flowmc render data.vtk`): defaults
 /// for everything else.
 pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
-    let sp = StreamlineParams { fade: 5.0 * StreamlineParams::default().d_sep, ..StreamlineParams::default() };
+    let sp = StreamlineParams::default();
     let job = RenderJob {
         source: path.to_owned(),
         field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None }),
@@ -315,12 +362,16 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
         line_width_px: 1.5,
         png_bits: 8,
         linear: false,
+        time_s: None,
+        target_error: None,
+        wos: WosSettings::default(),
     };
-    apply(job, overrides, true)
+    apply(job, overrides, MethodDefaults::default())
 }
 
-/// Applies command-line overrides and the final checks.
-fn apply(mut job: RenderJob, o: &Overrides, fade_from_d_sep: bool) -> Result<RenderJob, String> {
+/// Applies command-line overrides, the defaults that depend on the method
+/// (known only now), and the final checks.
+fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<RenderJob, String> {
     if let Some(m) = o.method {
         job.method = m;
     }
@@ -333,11 +384,13 @@ fn apply(mut job: RenderJob, o: &Overrides, fade_from_d_sep: bool) -> Result<Ren
     if let Some(v) = o.seed {
         job.seed = v;
     }
-    if let Some(v) = o.d_sep {
-        job.streamlines.d_sep = v;
-        if fade_from_d_sep {
-            job.streamlines.fade = 5.0 * v;
-        }
+    job.streamlines.d_sep = o.d_sep.or(scene.d_sep).unwrap_or(job.method.default_d_sep());
+    job.streamlines.fade = scene.fade.unwrap_or(5.0 * job.streamlines.d_sep);
+    if o.time_s.is_some() {
+        job.time_s = o.time_s;
+    }
+    if o.target_error.is_some() {
+        job.target_error = o.target_error;
     }
     if let Some(v) = o.line_width {
         job.line_width_px = v;
@@ -360,6 +413,17 @@ fn apply(mut job: RenderJob, o: &Overrides, fade_from_d_sep: bool) -> Result<Ren
     if !(1..=MAX_SPP).contains(&job.spp) {
         return Err(format!("spp = {}: must be in [1, {MAX_SPP}]", job.spp));
     }
+    if let Some(t) = job.time_s
+        && !(t.is_finite() && t > 0.0 && t <= 30.0 * 86_400.0)
+    {
+        return Err(format!("time = {t}: must be a number of seconds in (0, 2592000]"));
+    }
+    if let Some(e) = job.target_error
+        && !(e.is_finite() && e > 0.0 && e < 1.0)
+    {
+        return Err(format!("target_error = {e}: must be in (0, 1) (a standard error of the mean gray)"));
+    }
+    job.wos.check()?;
     if !(job.line_width_px.is_finite() && job.line_width_px > 0.0 && job.line_width_px <= 64.0) {
         return Err(format!("line_width = {}: must be in (0, 64] pixels", job.line_width_px));
     }

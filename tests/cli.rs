@@ -135,7 +135,21 @@ fn scene_path() -> String {
 fn render_default_scene_writes_a_png() {
     let dir = workdir();
     let out = dir.path().join("d.png");
-    let o = flowmc(&["render", &scene_path(), "--size", "96x96", "--d-sep", "0.05", "-o", out.to_str().unwrap()], &[]);
+    let o = flowmc(
+        &[
+            "render",
+            &scene_path(),
+            "--method",
+            "lines",
+            "--size",
+            "96x96",
+            "--d-sep",
+            "0.05",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let img = flowmc::output::read_image(&out).unwrap();
     assert_eq!((img.width, img.height, img.channels), (96, 96, 1));
@@ -159,10 +173,13 @@ fn streamlines_json_renders_back_to_the_same_image() {
     }
     assert_eq!(v["params"]["d_sep"], 0.05);
     let (a, b) = (dir.path().join("a.png"), dir.path().join("b.png"));
-    let o = flowmc(&["render", &scene_path(), "--d-sep", "0.05", "--size", "64x64", "-o", a.to_str().unwrap()], &[]);
+    let lines = ["--method", "lines", "--size", "64x64"];
+    let o =
+        flowmc(&[&["render", &scene_path(), "--d-sep", "0.05", "-o", a.to_str().unwrap()][..], &lines].concat(), &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let o = flowmc(
-        &["render", &scene_path(), "--lines", json.to_str().unwrap(), "--size", "64x64", "-o", b.to_str().unwrap()],
+        &[&["render", &scene_path(), "--lines", json.to_str().unwrap(), "-o", b.to_str().unwrap()][..], &lines]
+            .concat(),
         &[],
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -197,8 +214,8 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
         (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
         (
-            vec!["render".into(), scene_path(), "--method".into(), "wos".into(), "-o".into(), o.into()],
-            "method 'wos' is not available",
+            vec!["render".into(), scene_path(), "--method".into(), "pt".into(), "-o".into(), o.into()],
+            "method 'pt' is not available",
         ),
         (vec!["render".into(), s("field.xyz"), "-o".into(), o.into()], "field.xyz"),
     ];
@@ -246,4 +263,147 @@ fn bench_queries_over_a_scenes_streamlines() {
     assert!(v["results"][0]["capped_hit_fraction"].as_f64().unwrap() > 0.9);
     let missing = flowmc(&["bench", "queries", "--scene", "no/such.toml"], &[]);
     assert_error(&missing, 2, "no/such.toml");
+}
+
+fn wos_args<'a>(out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let size = if extra.contains(&"--size") { &[][..] } else { &["--size", "48x48"][..] };
+    let mut v = vec!["render", "--method", "wos", "-o", out];
+    v.extend_from_slice(size);
+    v.extend_from_slice(extra);
+    v
+}
+
+#[test]
+fn render_wos_writes_the_image_and_its_stats() {
+    let dir = workdir();
+    let out = dir.path().join("w.png");
+    let stats = dir.path().join("w.json");
+    let (o_str, s_str) = (out.to_str().unwrap(), stats.to_str().unwrap());
+    let scene = scene_path();
+    let mut args = wos_args(o_str, &["--spp", "8", "--stats", s_str, "--seed", "3"]);
+    args.insert(1, &scene);
+    let o = flowmc(&args, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.stderr.is_empty(), "no progress bar without a terminal: {}", stderr(&o));
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height, img.channels), (48, 48, 1));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    for key in [
+        "method",
+        "backend",
+        "device",
+        "size",
+        "spp",
+        "seed",
+        "stopped_by",
+        "streamlines_s",
+        "build_s",
+        "render_s",
+        "total_s",
+        "samples_per_s",
+        "mean_std_error",
+    ] {
+        assert!(!v[key].is_null(), "stats lack {key}: {v}");
+    }
+    for key in ["walks", "mean_steps", "step_limit_fraction", "epsilon", "radius_cap"] {
+        assert!(!v["wos"][key].is_null(), "stats lack wos.{key}: {v}");
+    }
+    assert_eq!((v["method"].as_str(), v["spp"].as_u64(), v["seed"].as_u64()), (Some("wos"), Some(8), Some(3)));
+    assert_eq!(v["stopped_by"], "spp");
+    assert_eq!(v["size"], serde_json::json!([48, 48]));
+    assert_eq!(v["wos"]["walks"].as_u64(), Some(48 * 48 * 8));
+    // The same seed again: the same bytes.
+    let again = dir.path().join("w2.png");
+    let mut args = wos_args(again.to_str().unwrap(), &["--spp", "8", "--seed", "3"]);
+    args.insert(1, &scene);
+    assert!(flowmc(&args, &[]).status.success());
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
+}
+
+#[test]
+fn wos_stop_rules_say_which_one_stopped_the_render() {
+    let dir = workdir();
+    let scene = scene_path();
+    for (extra, want) in [
+        (vec!["--spp", "100000", "--time", "1"], "time"),
+        (vec!["--spp", "100000", "--target-error", "0.05"], "target_error"),
+    ] {
+        let out = dir.path().join("s.png");
+        let stats = dir.path().join("s.json");
+        let mut args = wos_args(out.to_str().unwrap(), &extra);
+        args.insert(1, &scene);
+        args.extend(["--stats", stats.to_str().unwrap()]);
+        let o = flowmc(&args, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+        assert_eq!(v["stopped_by"], want, "{v}");
+        let spp = v["spp"].as_u64().unwrap();
+        assert!((1..100000).contains(&spp), "{v}");
+        if want == "target_error" {
+            assert!(v["mean_std_error"].as_f64().unwrap() <= 0.05, "{v}");
+        } else {
+            assert!(v["render_s"].as_f64().unwrap() < 3.0, "{v}");
+        }
+    }
+}
+
+#[test]
+fn ctrl_c_writes_the_image_so_far_and_exits_130() {
+    let dir = workdir();
+    let out = dir.path().join("i.png");
+    let scene = scene_path();
+    let mut args = wos_args(out.to_str().unwrap(), &["--spp", "1000000", "--size", "64x64"]);
+    args.insert(1, &scene);
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_flowmc"))
+        .args(&args)
+        .env("FLOWMC_VALIDATION", "1")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let kill = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted"), "{}", stderr(&o));
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!(img.width, 64);
+}
+
+#[test]
+fn bad_wos_input_is_one_line_exit_2_and_writes_nothing() {
+    let dir = workdir();
+    let d = dir.path();
+    let out = d.join("out.png");
+    let o = out.to_str().unwrap();
+    let scene = scene_path();
+    let write = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_owned()
+    };
+    let base = "[field]\nanalytic = \"center_saddle\"\n[render]\nmethod = \"wos\"\n";
+    let eps = write("eps.toml", &format!("{base}[wos]\nepsilon = 0\n"));
+    let steps = write("steps.toml", &format!("{base}[wos]\nmax_steps = 0\n"));
+    let key = write("key.toml", &format!("{base}[wos]\nepsilonn = 0.1\n"));
+    let gray = write("gray.json", r#"{"domain":[0,0,1,1],"lines":[{"points":[[0,0],[1,1]],"g_left":1.5}]}"#);
+    let nan = write("nan.json", r#"{"domain":[0,0,1,1],"lines":[{"points":[[0,0],[1,1]],"g_right":"x"}]}"#);
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["render", &scene, "--spp", "0", "-o", o], "spp = 0"),
+        (vec!["render", &scene, "--time=-1", "-o", o], "time = -1"),
+        (vec!["render", &scene, "--target-error", "0", "-o", o], "target_error = 0"),
+        (vec!["render", &eps, "-o", o], "[wos] epsilon = 0"),
+        (vec!["render", &steps, "-o", o], "[wos] max_steps = 0"),
+        (vec!["render", &key, "-o", o], "unknown field `epsilonn`"),
+        (vec!["render", &scene, "--lines", &gray, "-o", o], "g_left = 1.5"),
+        (vec!["render", &scene, "--lines", &nan, "-o", o], "nan.json"),
+        (vec!["render", &scene, "-o", "x.tiff"], "unsupported output format"),
+        (vec!["render", &scene, "--stats", "s.txt", "-o", o], "must be named *.json"),
+    ];
+    for (args, needle) in cases {
+        let r = flowmc(&args, &[]);
+        assert_error(&r, 2, needle);
+        assert!(!out.exists(), "{args:?} left an output file");
+    }
 }

@@ -20,11 +20,17 @@ fn every_example_scene_renders() {
         let name = scene.file_stem().unwrap().to_str().unwrap().to_owned();
         let o = Overrides {
             size: Some([96, 0]),
+            spp: Some(4),
             output: Some(out.path().join(format!("{name}.png"))),
             ..Default::default()
         };
         let job = load_scene(&scene, &o).unwrap_or_else(|e| panic!("{e}"));
-        let report = flowmc::job::render(&job).unwrap_or_else(|e| panic!("{}: {e}", scene.display()));
+        let options = flowmc::job::RenderOptions {
+            gpu: flowmc::gpu::ContextOptions { validation: true, ..Default::default() },
+            quiet: true,
+            ..Default::default()
+        };
+        let report = flowmc::job::render(&job, &options).unwrap_or_else(|e| panic!("{}: {e}", scene.display()));
         assert!(report.lines > 10, "{name}: {} lines", report.lines);
         let img = flowmc::output::read_image(&out.path().join(format!("{name}.png"))).unwrap();
         assert_eq!(img.width, 96);

@@ -101,7 +101,7 @@ pub enum BackendRequest {
 }
 
 /// The geometry-query backend in use: selects the SPIR-V variant of every shader.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     Rq,

@@ -28,7 +28,9 @@ use super::context::Context;
 use super::device::Backend;
 use super::error::{GpuError, GpuResult};
 use super::pipeline::{BindingKind, ComputePipeline};
-use super::shared::{Segment, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader};
+use super::shared::{
+    LineGray, Segment, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader,
+};
 
 /// Leaf size of the compute BVH.
 const MAX_LEAF: usize = 4;
@@ -77,9 +79,11 @@ pub fn scene_binding_kinds(backend: Backend) -> [BindingKind; 2] {
 /// Segments for distance queries.
 pub struct SegmentScene {
     backing: Backing,
-    /// The capsule radius R the rq structure was built with (queries must
-    /// use cap = R there); the bvh backend accepts any cap, or none.
+    /// The capsule radius R the rq structure was built with (rq queries cap
+    /// at most there); the bvh backend accepts any cap, or none.
     pub radius: f32,
+    /// The largest fade of any segment end (the header's `max_fade`).
+    pub max_fade: f32,
     pub count: usize,
     /// Build time: GPU ms (rq) or CPU ms (bvh).
     pub build_ms: Option<f64>,
@@ -105,16 +109,47 @@ pub fn check_segments(segments: &[Segment]) -> GpuResult<()> {
 
 impl SegmentScene {
     /// Uploads `segments` and builds the backend's structure; `radius` is
-    /// the capsule radius R of the rq backend (> 0). Queries report a
-    /// segment by its index here. rq keeps the order given (put segments in
-    /// Morton order for lavapipe's builder); bvh stores them in leaf order.
+    /// the capsule radius R (> 0), kept in the scene header: the rq
+    /// structure is built for it and the bvh's entry grid answers it.
+    /// Queries report a segment by its index here. rq keeps the order given
+    /// (put segments in Morton order for lavapipe's builder); bvh stores
+    /// them in leaf order.
     pub fn new(ctx: &Arc<Context>, segments: &[Segment], radius: f32) -> GpuResult<SegmentScene> {
+        Self::with_grays(ctx, segments, &[], radius)
+    }
+
+    /// The same with the grays of every streamline, indexed by
+    /// [`Segment::line`] (diffusion curves); each line index must have one.
+    pub fn with_grays(
+        ctx: &Arc<Context>,
+        segments: &[Segment],
+        grays: &[LineGray],
+        radius: f32,
+    ) -> GpuResult<SegmentScene> {
         check_segments(segments)?;
         if !(radius.is_finite() && radius > 0.0) {
             return Err(GpuError::Limit(format!("capsule radius {radius}: must be > 0")));
         }
+        if !grays.is_empty()
+            && let Some((i, s)) = segments.iter().enumerate().find(|(_, s)| s.line as usize >= grays.len())
+        {
+            return Err(GpuError::Internal(format!(
+                "segment {i} belongs to line {} but only {} lines have grays",
+                s.line,
+                grays.len()
+            )));
+        }
         let with_id = |i: usize| Segment { id: i as u32, ..segments[i] };
-        let mut header = SegmentSceneHeader { segment_count: segments.len() as u32, ..Default::default() };
+        let max_fade = segments.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
+        let mut header = SegmentSceneHeader {
+            segment_count: segments.len() as u32,
+            line_count: grays.len() as u32,
+            radius,
+            max_fade,
+            ..Default::default()
+        };
+        let gray_buffer = device_buffer(ctx, "segments.grays", grays)?;
+        header.lines = address(&gray_buffer)?;
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
                 let capsules: Vec<[f32; 6]> = super::bvh::segment_boxes(segments, radius)
@@ -125,7 +160,7 @@ impl SegmentScene {
                 let ms = accel.build_ms;
                 let segs = device_buffer(ctx, "segments", &(0..segments.len()).map(with_id).collect::<Vec<_>>())?;
                 header.segments = address(&segs)?;
-                (vec![segs], Some(accel), ms)
+                (vec![segs, gray_buffer], Some(accel), ms)
             }
             Backend::Bvh => {
                 let t = std::time::Instant::now();
@@ -149,13 +184,14 @@ impl SegmentScene {
                     header.grid_dims = g.dims;
                     header.entry_radius = g.radius;
                 }
-                (vec![segs, nodes, entries], None, Some(ms))
+                (vec![segs, nodes, entries, gray_buffer], None, Some(ms))
             }
         };
         let header = device_buffer(ctx, "segments.header", &[header])?;
         Ok(SegmentScene {
             backing: Backing { header, _arrays: arrays, accel },
             radius,
+            max_fade,
             count: segments.len(),
             build_ms,
         })
@@ -229,6 +265,8 @@ pub struct SegmentAnswer {
     /// `None`: nothing closer than the cap.
     pub segment: Option<u32>,
     pub left: bool,
+    /// The segment's [`Segment::line`] (`None` with `segment`).
+    pub line: Option<u32>,
 }
 
 /// One answer of query_triangles.comp.
@@ -289,9 +327,9 @@ pub fn query_segments(
     cap: f32,
     mirrored: Option<[f32; 4]>,
 ) -> GpuResult<(Vec<SegmentAnswer>, SubmitReport)> {
-    if ctx.backend() == Backend::Rq && cap != scene.radius {
+    if ctx.backend() == Backend::Rq && !(cap > 0.0 && cap <= scene.radius) {
         return Err(GpuError::Internal(format!(
-            "rq segment queries are capped at the build radius {} (got {cap})",
+            "rq segment queries are capped at most at the build radius {} (got {cap})",
             scene.radius
         )));
     }
@@ -307,8 +345,13 @@ pub fn query_segments(
     let answers = raw
         .iter()
         .map(|r| {
-            let seg = r[1].to_bits();
-            SegmentAnswer { distance: r[0], segment: (seg != u32::MAX).then_some(seg), left: r[2] > 0.5 }
+            let (seg, line) = (r[1].to_bits(), r[3].to_bits());
+            SegmentAnswer {
+                distance: r[0],
+                segment: (seg != u32::MAX).then_some(seg),
+                left: r[2] > 0.5,
+                line: (line != u32::MAX).then_some(line),
+            }
         })
         .collect();
     Ok((answers, report))

@@ -112,7 +112,9 @@ gpu_struct! {
 gpu_struct! {
     /// The one storage buffer queries.glsl reads a segment scene through:
     /// device addresses of its arrays (loads through them are gathers on
-    /// lavapipe, not per-lane loops; VULKAN_NOTES.md) and the bvh frame.
+    /// lavapipe, not per-lane loops; VULKAN_NOTES.md), the capsule radius R
+    /// that bounds every WoS ball (so no shader can use another), the
+    /// largest fade, and the bvh frame.
     pub struct SegmentSceneHeader {
         /// `Segment[]`: input order (rq) or leaf order (bvh).
         pub segments: [u32; 2],
@@ -120,8 +122,13 @@ gpu_struct! {
         pub nodes: [u32; 2],
         /// `uvec4[]`: the [`EntryGrid`](super::bvh::EntryGrid) slots (bvh).
         pub entries: [u32; 2],
+        /// `LineGray[]`, indexed by [`Segment::line`] (may be empty).
+        pub lines: [u32; 2],
         pub segment_count: u32,
         pub node_count: u32,
+        pub line_count: u32,
+        /// The capsule radius R.
+        pub radius: f32,
         /// bvh: box coordinate q of a node means `frame.xy + q * frame.zw`.
         pub frame: [f32; 4],
         /// Entry grid: origin x, y, 1 / cell size x, y.
@@ -129,9 +136,20 @@ gpu_struct! {
         pub grid_dims: [u32; 2],
         /// Caps up to this start at the entry grid (0: no grid).
         pub entry_radius: f32,
-        pub _pad0: u32,
+        /// The largest fade of any segment end.
+        pub max_fade: f32,
     }
-    size = 80;
+    size = 96;
+}
+
+gpu_struct! {
+    /// The grays on the two sides of one streamline (diffusion curves,
+    /// eq. 6): `left` where cross(b − a, x − a) > 0.
+    pub struct LineGray {
+        pub left: f32,
+        pub right: f32,
+    }
+    size = 8;
 }
 
 gpu_struct! {
@@ -163,6 +181,47 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// wos.comp: one batch, samples `s0..s1` of rows `row0..row0 + rows`.
+    pub struct WosParams {
+        pub width: u32,
+        pub height: u32,
+        pub row0: u32,
+        pub rows: u32,
+        pub s0: u32,
+        pub s1: u32,
+        pub seed: u32,
+        pub max_steps: u32,
+        /// Domain units.
+        pub epsilon: f32,
+        /// Walk heights are U[0, h_max).
+        pub h_max: f32,
+        /// [`WOS_FLAG_OPAQUE`].
+        pub flags: u32,
+        pub _pad0: u32,
+        pub domain: [f32; 4],
+    }
+    size = 64;
+}
+
+/// `WosParams::flags`: every curve point closed (`[wos] transmissive = false`).
+pub const WOS_FLAG_OPAQUE: u32 = 1;
+
+gpu_struct! {
+    /// wos.comp's counters over a batch (64-bit ones as lo, hi words).
+    pub struct WosCounters {
+        pub walks: u32,
+        pub steps_lo: u32,
+        pub steps_hi: u32,
+        pub limited: u32,
+        pub slots_lo: u32,
+        pub slots_hi: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
     /// query_triangles.comp: a batch of rays.
     pub struct TriangleQueryParams {
         pub count: u32,
@@ -181,6 +240,9 @@ pub const ALL: &[StructLayout] = &[
     BvhNode::LAYOUT,
     SegmentNode::LAYOUT,
     SegmentSceneHeader::LAYOUT,
+    LineGray::LAYOUT,
+    WosParams::LAYOUT,
+    WosCounters::LAYOUT,
     TriangleSceneHeader::LAYOUT,
     SegmentQueryParams::LAYOUT,
     TriangleQueryParams::LAYOUT,

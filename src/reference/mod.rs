@@ -3,6 +3,10 @@
 //! rather than speed. GPU results (f32) are compared with them within a
 //! tolerance, ray-query results and compute-BVH results alike.
 //!
+//! [`wos`] is the Walk-on-Spheres estimator of glsl/wos.comp (f64,
+//! brute-force distances, its own random numbers, and deliberately wrong
+//! variants for checking the statistical tests).
+//!
 //! [`queries`] holds the geometric queries of glsl's queries.glsl:
 //! - [`closed_part`]: the piece of a faded segment that exists at walk height
 //!   h — the reference for the fade test of every segment query;
@@ -24,6 +28,7 @@
 //!   logic and the check of the host-built tree.
 
 pub mod queries;
+pub mod wos;
 
 pub use queries::{
     NearestHit, TriHit, any_hit, bvh_any_hit, bvh_closest_hit, bvh_nearest_segment, bvh_nearest_segment_mirrored,

@@ -1,6 +1,9 @@
 //! Progressive accumulation: every pass adds its samples into one float32
-//! buffer per image, per pixel (sum of values in rgb, number of samples in w),
-//! and `resolve.comp` turns that into the mean image. Keeping sums and counts
+//! buffer per image, per pixel (sum of values in rgb, number of samples in
+//! w), and a second one with the sum of squared sample values (the mean of
+//! a sample's channels, squared), for the per-pixel error estimate that
+//! `--target-error` and the stats report; `resolve.comp` turns the sums
+//! into the mean image. Keeping sums and counts
 //! (not means) makes a render resumable and shardable: sums of two runs with
 //! disjoint sample ranges add up to the sum of one run over both.
 
@@ -38,6 +41,7 @@ pub struct Accumulator {
     width: u32,
     height: u32,
     sum: Buffer,
+    sum2: Buffer,
     resolved: Buffer,
     pipeline: ComputePipeline,
 }
@@ -57,6 +61,7 @@ impl Accumulator {
         }
         let bytes = width as u64 * height as u64 * 16;
         let sum = Buffer::new(ctx, "accum.sum", bytes, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
+        let sum2 = Buffer::new(ctx, "accum.sum2", bytes / 4, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         let resolved = Buffer::new(ctx, "accum.resolved", bytes, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         let pipeline = ComputePipeline::with_variant(
             ctx,
@@ -65,9 +70,10 @@ impl Accumulator {
             &[BindingKind::StorageBuffer, BindingKind::StorageBuffer],
             std::mem::size_of::<ResolveParams>() as u32,
         )?;
-        let acc = Accumulator { width, height, sum, resolved, pipeline };
+        let acc = Accumulator { width, height, sum, sum2, resolved, pipeline };
         acc.sum.context().submit("accum.clear", |rec| {
             rec.zero_buffer(&acc.sum);
+            rec.zero_buffer(&acc.sum2);
             Ok(())
         })?;
         Ok(acc)
@@ -82,6 +88,22 @@ impl Accumulator {
     /// The sum buffer passes write into: `vec4` per pixel, row 0 at the top.
     pub fn sum(&self) -> &Buffer {
         &self.sum
+    }
+
+    /// The sums of squares passes write into: one `float` per pixel.
+    pub fn sum2(&self) -> &Buffer {
+        &self.sum2
+    }
+
+    /// The sums of squares, one per pixel.
+    pub fn save_squares(&self) -> GpuResult<Vec<f32>> {
+        self.sum2.read_as()
+    }
+
+    /// The mean over pixels of the standard error of each pixel's mean
+    /// (pixels with fewer than two samples count as 0), from the sums.
+    pub fn mean_std_error(&self) -> GpuResult<f64> {
+        Ok(mean_std_error(&self.save()?, &self.save_squares()?))
     }
 
     /// Replaces the sums (resuming from a checkpoint).
@@ -119,6 +141,30 @@ impl Accumulator {
         let data: Vec<f32> = self.resolved.read_as()?;
         Ok((Raster { width: self.width, height: self.height, channels: 4, data }, report))
     }
+}
+
+/// Per pixel: the sample mean of the channels' mean, and the standard error
+/// of that mean (0 with fewer than two samples), from sums and sums of
+/// squares.
+pub fn pixel_mean_and_error(sum: [f32; 4], sum2: f32) -> (f64, f64) {
+    let n = sum[3] as f64;
+    if n <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let m = (sum[0] as f64 + sum[1] as f64 + sum[2] as f64) / (3.0 * n);
+    if n < 2.0 {
+        return (m, 0.0);
+    }
+    let var = ((sum2 as f64 / n - m * m) * n / (n - 1.0)).max(0.0);
+    (m, (var / n).sqrt())
+}
+
+/// The mean over pixels of [`pixel_mean_and_error`]'s standard error.
+pub fn mean_std_error(sums: &[[f32; 4]], sums2: &[f32]) -> f64 {
+    if sums.is_empty() {
+        return 0.0;
+    }
+    sums.iter().zip(sums2).map(|(s, &q)| pixel_mean_and_error(*s, q).1).sum::<f64>() / sums.len() as f64
 }
 
 /// The CPU reference of resolve.comp.

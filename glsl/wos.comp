@@ -1,0 +1,134 @@
+// wos.comp — transmissive diffusion curves by Walk-on-Spheres (paper
+// section 3.2, eq. 4–7), one batch: samples [s0, s1) of image rows
+// [row0, row0 + rows). Mirrored by src/reference/wos.rs.
+//
+// c(x) = ∫ c(x, h) dh (eq. 4): each walk draws its height h once; at h the
+// boundary is the part of every streamline whose linearly interpolated fade
+// exceeds h (eq. 6), gray g_left on its left and g_right on its right; the
+// image border is homogeneous Neumann (eq. 7). Heights at or above the
+// scene's largest fade close nothing (the problem is not posed there), so h
+// is drawn from U[0, max_fade) directly: the mean over the heights where
+// the problem is well posed.
+//
+// One invocation is one pixel and runs its samples one after another in a
+// single loop (a finished walk starts the next sample at once), so lanes of
+// a subgroup only wait for each other at the end of the batch, not at the
+// end of every walk. Samples are added to the accumulator in sample order,
+// so any split into batches gives the same sums bit for bit.
+#version 460
+#extension GL_KHR_shader_subgroup_arithmetic : require
+#extension GL_KHR_shader_subgroup_ballot : require
+#define QUERY_SEGMENT_BINDING 0
+#include "queries.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(buffer_reference, std430, buffer_reference_align = 8) readonly restrict buffer LineGrayArray { LineGray v[]; };
+// Per pixel: sum of values in .rgb, sample count in .w; sum of squares.
+layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
+layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
+layout(std430, binding = 4) restrict buffer Counters { WosCounters counters; };
+layout(scalar, push_constant) uniform Push { WosParams params; };
+
+const float TAU = 6.28318530717958647692;
+
+// Folds a coordinate back into [lo, hi] (the Neumann border as a mirror;
+// more than one fold only when a ball is wider than the image).
+float fold(float x, float lo, float hi) {
+    float w = hi - lo;
+    float t = mod(x - lo, 2.0 * w);
+    return lo + (t > w ? 2.0 * w - t : t);
+}
+
+// The gray a walk takes where it ends: the side it stands on.
+float side_gray(SegmentHit hit) {
+    if (hit.line >= q_seg.line_count) return 0.0;
+    LineGray g = LineGrayArray(q_seg.lines).v[hit.line];
+    return hit.left ? g.left : g.right;
+}
+
+// A 64-bit add as two words (each add wraps the low word at most once).
+#define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy + uvec2(0u, params.row0);
+    bool live = px.x < params.width && px.y < min(params.height, params.row0 + params.rows);
+    uint pixel = px.y * params.width + px.x;
+    vec4 acc = live ? accum[pixel] : vec4(0.0);
+    float acc2 = live ? accum2[pixel] : 0.0;
+
+    vec4 dom = params.domain;
+    vec2 extent = dom.zw - dom.xy;
+    float radius = q_seg.radius;
+    bool opaque = (params.flags & WOS_FLAG_OPAQUE) != 0u;
+
+    uint s = params.s0;
+    bool walking = live && s < params.s1;
+    uint walks = 0u, steps = 0u, limited = 0u, iterations = 0u;
+    vec2 p = vec2(0.0);
+    float h = 0.0, cap = radius;
+    uint walk_steps = 0u;
+    vec4 rnd = vec4(0.0);
+    bool start = true;
+    while (walking) {
+        if (start) {
+            // Block 0: jitter in the pixel and the walk height.
+            vec4 r0 = rand4(params.seed, pixel, s, 0u);
+            p = vec2(dom.x + (float(px.x) + r0.x) * extent.x / float(params.width),
+                     dom.w - (float(px.y) + r0.y) * extent.y / float(params.height));
+            h = opaque ? -1.0 : r0.z * params.h_max;
+            cap = radius;
+            walk_steps = 0u;
+            start = false;
+        }
+        ++iterations;
+        SegmentHit hit = nearest_segment(p, h, cap);
+        ++walk_steps;
+        bool done = false;
+        float value = 0.0;
+        if (hit.seg != NO_HIT && hit.dist <= params.epsilon) {
+            value = side_gray(hit);
+            done = true;
+        } else if (walk_steps >= params.max_steps) {
+            // Documented last resort: the side of the nearest closed boundary.
+            value = side_gray(nearest_segment_uncapped(p, h));
+            ++limited;
+            done = true;
+        } else {
+            // Blocks 1..: four step angles each.
+            uint k = (walk_steps - 1u) & 3u;
+            if (k == 0u) rnd = rand4(params.seed, pixel, s, 1u + ((walk_steps - 1u) >> 2));
+            float a = TAU * rnd[k];
+            // Half an ε inside the free ball: a point rounded onto the far
+            // side of the curve would take the wrong side's gray.
+            float r = hit.dist - 0.5 * params.epsilon;
+            p += r * vec2(cos(a), sin(a));
+            p = vec2(fold(p.x, dom.x, dom.z), fold(p.y, dom.y, dom.w));
+            // The boundary that bounded this ball is within 2r of any point on
+            // its circle (and of that point's mirror image across a border).
+            cap = hit.seg != NO_HIT ? min(radius, 2.0 * hit.dist) : radius;
+        }
+        if (done) {
+            acc += vec4(value, value, value, 1.0);
+            acc2 += value * value;
+            ++walks;
+            steps += walk_steps;
+            ++s;
+            start = true;
+            walking = s < params.s1;
+        }
+    }
+    if (live) {
+        accum[pixel] = acc;
+        accum2[pixel] = acc2;
+    }
+    // Counters: one atomic per subgroup.
+    uint sw = subgroupAdd(walks), ss = subgroupAdd(steps), sl = subgroupAdd(limited);
+    uint slots = subgroupMax(iterations) * subgroupAdd(live ? 1u : 0u);
+    if (subgroupElect()) {
+        atomicAdd(counters.walks, sw);
+        ADD64(counters.steps_lo, counters.steps_hi, ss)
+        atomicAdd(counters.limited, sl);
+        ADD64(counters.slots_lo, counters.slots_hi, slots)
+    }
+}

@@ -1,0 +1,247 @@
+//! The render runner: the one seam every GPU Monte Carlo method plugs into
+//! (DESIGN.md "The render runner"). A [`Pass`] prepares its own geometry
+//! and acceleration structure when it is made, records one batch over a
+//! sample range of some image rows, and says how its output is encoded; the
+//! runner owns everything else: bounded batches, accumulation on the GPU,
+//! stop rules, progress, interruption and the figures for the stats.
+//!
+//! Batches are sized from the measured throughput to last about
+//! [`RunOptions::batch_target_s`] (0.25 s by default), so a fence never
+//! waits long, a progress bar moves, and Ctrl-C stops soon. A sample range
+//! is run over all rows (in as many row chunks as the throughput asks for)
+//! before the stop rules are checked, so every pixel has the same number of
+//! samples whenever a rule stops the render; only an interrupt can stop
+//! between row chunks (the image so far is still written).
+
+use std::io::IsTerminal;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use crate::gpu::{Context, GpuResult, Recorder};
+use crate::output::Encoding;
+use crate::render::accumulate::Accumulator;
+
+/// Samples per pixel a pass takes at least (once the throughput is known).
+const MIN_PASS_SPP: u32 = 16;
+
+/// One batch: samples `s0..s1` of rows `row0..row0 + rows`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Batch {
+    pub row0: u32,
+    pub rows: u32,
+    pub s0: u32,
+    pub s1: u32,
+}
+
+/// A render method on the GPU.
+pub trait Pass {
+    /// The method's name (`wos`, `pt`, ...).
+    fn name(&self) -> &'static str;
+    /// Records `batch` into the accumulator's sums.
+    fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()>;
+    /// Runs after each finished batch (e.g. reads the pass's counters).
+    fn after_batch(&mut self) -> GpuResult<()> {
+        Ok(())
+    }
+    /// How the resolved image is written (display values or radiance).
+    fn encoding(&self) -> Encoding;
+    /// Channels of the output: 1 (gray, the same value in r, g, b) or 3.
+    fn channels(&self) -> u32 {
+        3
+    }
+    /// The method's own figures for the stats file.
+    fn stats(&self) -> serde_json::Value;
+}
+
+/// When to stop: whichever rule is met first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StopRules {
+    pub spp: u32,
+    pub time_s: Option<f64>,
+    /// The mean per-pixel standard error of the mean to reach.
+    pub target_error: Option<f64>,
+}
+
+/// What stopped a render.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StoppedBy {
+    Spp,
+    Time,
+    TargetError,
+    Interrupt,
+}
+
+impl StoppedBy {
+    /// The name the stats file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            StoppedBy::Spp => "spp",
+            StoppedBy::Time => "time",
+            StoppedBy::TargetError => "target_error",
+            StoppedBy::Interrupt => "interrupt",
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub stop: StopRules,
+    /// Show a progress bar (only drawn on a terminal).
+    pub progress: bool,
+    /// Set (by a Ctrl-C handler) to stop after the current batch.
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// The wall time one submission should take.
+    pub batch_target_s: f64,
+    /// Largest samples per pixel in one batch (tests use 1 to force splits).
+    pub max_batch_spp: u32,
+}
+
+impl RunOptions {
+    pub fn new(stop: StopRules) -> RunOptions {
+        RunOptions { stop, progress: false, interrupt: None, batch_target_s: 0.25, max_batch_spp: u32::MAX }
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunReport {
+    /// Samples every pixel has.
+    pub spp: u32,
+    pub stopped_by: StoppedBy,
+    pub render_s: f64,
+    pub batches: u32,
+    /// Pixel samples per second over the run.
+    pub samples_per_s: f64,
+    pub mean_std_error: f64,
+    /// GPU time of the pass's batches (timestamps; 0 where the queue has none).
+    pub gpu_s: f64,
+}
+
+/// Runs `pass` into `acc` until a stop rule is met.
+pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: &RunOptions) -> GpuResult<RunReport> {
+    let (width, height) = (acc.width(), acc.height());
+    let pixels = width as f64 * height as f64;
+    let stop = options.stop;
+    let start = Instant::now();
+    let bar = progress_bar(options.progress, stop.spp);
+    // Pixel samples per second, measured; the first batch is small.
+    let mut rate: Option<f64> = None;
+    let mut spp = 0u32;
+    let mut batches = 0u32;
+    let mut samples = 0f64;
+    let mut error: Option<f64> = None;
+    let mut gpu_ms = 0.0;
+    let interrupted = || options.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
+    let target = options.batch_target_s.max(1e-3);
+    let stopped_by = 'passes: loop {
+        if spp >= stop.spp {
+            break StoppedBy::Spp;
+        }
+        let elapsed = start.elapsed().as_secs_f64();
+        // Samples per pixel this pass: what fits one batch, no more than
+        // the rules still need.
+        // At least MIN_PASS_SPP samples a pixel per batch (fewer rows instead):
+        // an invocation runs its samples back to back, so its lanes only
+        // wait for each other once per batch.
+        let mut k = match rate {
+            Some(r) => ((r * target / pixels).floor() as u32).max(MIN_PASS_SPP),
+            None => 1,
+        };
+        k = k.min(stop.spp - spp).min(options.max_batch_spp.max(1));
+        if let (Some(limit), Some(r)) = (stop.time_s, rate) {
+            let left = limit - elapsed;
+            let one = pixels / r;
+            if left < 0.5 * one {
+                break StoppedBy::Time;
+            }
+            k = k.min(((left / one).floor() as u32).max(1));
+        }
+        if let (Some(e), Some(now)) = (stop.target_error, error) {
+            // The error falls like 1/sqrt(spp): ask for what that predicts.
+            let needed = (spp as f64 * (now / e) * (now / e)).ceil() as u32;
+            k = k.min(needed.saturating_sub(spp).max(1));
+        }
+        let (s0, s1) = (spp, spp + k);
+        let mut row = 0u32;
+        while row < height {
+            let rows = match rate {
+                Some(r) => ((r * target / (width as f64 * k as f64)).floor() as u32).clamp(1, height - row),
+                None => (16_384 / width).clamp(1, height - row),
+            };
+            let batch = Batch { row0: row, rows, s0, s1 };
+            let t = Instant::now();
+            let submitted = ctx.submit(pass.name(), |rec| pass.record(rec, acc, batch))?;
+            gpu_ms += submitted.timings.iter().map(|t| t.gpu_ms).sum::<f64>();
+            pass.after_batch()?;
+            let wall = t.elapsed().as_secs_f64().max(1e-6);
+            let work = width as f64 * rows as f64 * k as f64;
+            rate = Some(work / wall);
+            samples += work;
+            batches += 1;
+            row += rows;
+            if interrupted() {
+                break 'passes StoppedBy::Interrupt;
+            }
+        }
+        spp = s1;
+        if let Some(b) = &bar {
+            b.set_position(spp as u64);
+        }
+        if stop.time_s.is_some_and(|limit| start.elapsed().as_secs_f64() >= limit) && spp < stop.spp {
+            break StoppedBy::Time;
+        }
+        if let Some(e) = stop.target_error
+            && spp >= 2
+        {
+            let now = acc.mean_std_error()?;
+            error = Some(now);
+            if now <= e {
+                break StoppedBy::TargetError;
+            }
+        }
+    };
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let render_s = start.elapsed().as_secs_f64();
+    let mean_std_error = acc.mean_std_error()?;
+    Ok(RunReport {
+        spp,
+        stopped_by,
+        render_s,
+        batches,
+        samples_per_s: samples / render_s.max(1e-9),
+        mean_std_error,
+        gpu_s: gpu_ms * 1e-3,
+    })
+}
+
+/// An indicatif bar over samples per pixel, on a terminal only.
+fn progress_bar(wanted: bool, spp: u32) -> Option<indicatif::ProgressBar> {
+    if !wanted || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(spp as u64);
+    let style = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} spp ({per_sec}, ETA {eta})",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style);
+    Some(bar)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stop_reasons_serialize_as_the_stats_names() {
+        let names: Vec<String> = [StoppedBy::Spp, StoppedBy::Time, StoppedBy::TargetError, StoppedBy::Interrupt]
+            .iter()
+            .map(|s| serde_json::to_string(s).unwrap())
+            .collect();
+        assert_eq!(names, ["\"spp\"", "\"time\"", "\"target_error\"", "\"interrupt\""]);
+    }
+}

@@ -1,0 +1,248 @@
+//! Method 1: transmissive diffusion curves by Walk-on-Spheres (paper
+//! section 3.2, eq. 4–7) as a [`Pass`] of the render runner: the
+//! streamlines' segments and grays go into a [`SegmentScene`] (rq or bvh),
+//! and `glsl/wos.comp` runs each pixel's walks. The CPU reference of the
+//! same estimator is `reference::wos`.
+//!
+//! Units: `epsilon` and `radius` are fractions of the domain width, like
+//! `d_sep`. Defaults (measured; see docs/scene.md): ε = 1e-4 W, the ball
+//! radius cap R = 2 d_sep, a step limit of 256.
+
+use std::sync::Arc;
+
+use ash::vk;
+use serde::Serialize;
+
+use crate::gpu::queries::{SegmentScene, scene_binding_kinds};
+use crate::gpu::shared::{WOS_FLAG_OPAQUE, WosCounters, WosParams};
+use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
+use crate::output::Encoding;
+use crate::render::accumulate::Accumulator;
+use crate::render::runner::{Batch, Pass};
+use crate::streamlines::Streamlines;
+
+/// wos.comp's workgroup: 8×8 pixels.
+const TILE: u32 = 8;
+
+/// The `[wos]` settings, in the scene's units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct WosSettings {
+    /// A walk ends this close to a closed boundary: a fraction of the domain width.
+    pub epsilon: f64,
+    /// The largest ball (the capsule radius R): a fraction of the domain
+    /// width; `None`: 2 d_sep.
+    pub radius: Option<f64>,
+    /// The step limit of one walk.
+    pub max_steps: u32,
+    /// Fades open the curves (eq. 6); false: every curve point is closed
+    /// (classic double-sided diffusion curves).
+    pub transmissive: bool,
+}
+
+impl Default for WosSettings {
+    fn default() -> Self {
+        WosSettings { epsilon: DEFAULT_EPSILON, radius: None, max_steps: DEFAULT_MAX_STEPS, transmissive: true }
+    }
+}
+
+/// Default ε as a fraction of the domain width.
+pub const DEFAULT_EPSILON: f64 = 1e-4;
+/// Default step limit.
+pub const DEFAULT_MAX_STEPS: u32 = 256;
+/// Default R in units of d_sep.
+pub const DEFAULT_RADIUS_D_SEP: f64 = 2.0;
+
+impl WosSettings {
+    /// Checks ranges; names the key at fault.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0 && self.epsilon <= 0.1) {
+            return Err(format!(
+                "[wos] epsilon = {}: must be in (0, 0.1] (a fraction of the domain width)",
+                self.epsilon
+            ));
+        }
+        if let Some(r) = self.radius
+            && !(r.is_finite() && r > 0.0 && r <= 10.0)
+        {
+            return Err(format!("[wos] radius = {r}: must be in (0, 10] (a fraction of the domain width)"));
+        }
+        if !(1..=1_000_000).contains(&self.max_steps) {
+            return Err(format!("[wos] max_steps = {}: must be in [1, 1000000]", self.max_steps));
+        }
+        Ok(())
+    }
+}
+
+/// The figures of a WoS run (the stats' per-method object).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct WosFigures {
+    pub walks: u64,
+    pub mean_steps: f64,
+    pub step_limit_fraction: f64,
+    /// Steps taken over the steps the subgroups' lanes could have taken
+    /// (1 = no lane ever idles waiting for others).
+    pub lane_utilization: f64,
+    /// ε in domain units.
+    pub epsilon: f64,
+    /// R in domain units.
+    pub radius_cap: f64,
+    pub max_steps: u32,
+    pub transmissive: bool,
+    pub segments: usize,
+    pub lines: usize,
+    /// The largest fade: walk heights are U[0, max_fade).
+    pub max_fade: f32,
+}
+
+pub struct WosPass {
+    ctx: Arc<Context>,
+    pipeline: ComputePipeline,
+    scene: SegmentScene,
+    counters: Buffer,
+    params: WosParams,
+    steps: u64,
+    slots: u64,
+    limited: u64,
+    walks: u64,
+    figures: WosFigures,
+}
+
+impl WosPass {
+    /// Uploads the boundary of `lines` for a `size` image; `d_sep` is in
+    /// domain units (the default R is twice it).
+    pub fn new(
+        ctx: &Arc<Context>,
+        lines: &Streamlines,
+        size: [u32; 2],
+        settings: &WosSettings,
+        d_sep: f64,
+        seed: u32,
+    ) -> Result<WosPass, crate::Error> {
+        let segments = crate::geometry::segments::boundary(lines);
+        let grays = crate::geometry::segments::line_grays(lines);
+        let d = lines.domain;
+        let w = d.width();
+        let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * w) as f32;
+        let closed = segments.iter().any(|s| s.fade_a > 0.0 || s.fade_b > 0.0);
+        if segments.is_empty() || (settings.transmissive && !closed) {
+            return Err(crate::Error::Input(
+                "wos: no streamline is closed anywhere (no segments, or every fade is 0): nothing to diffuse".into(),
+            ));
+        }
+        let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius)?;
+        let k = scene_binding_kinds(ctx.backend());
+        let pipeline = ComputePipeline::new(
+            ctx,
+            "wos",
+            &[k[0], k[1], BindingKind::StorageBuffer, BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+            std::mem::size_of::<WosParams>() as u32,
+        )?;
+        let counters = Buffer::new(
+            ctx,
+            "wos.counters",
+            std::mem::size_of::<WosCounters>() as u64,
+            MemoryKind::Device,
+            vk::BufferUsageFlags::empty(),
+        )?;
+        let epsilon = settings.epsilon * w;
+        let params = WosParams {
+            width: size[0],
+            height: size[1],
+            seed,
+            max_steps: settings.max_steps,
+            epsilon: epsilon as f32,
+            h_max: scene.max_fade,
+            flags: if settings.transmissive { 0 } else { WOS_FLAG_OPAQUE },
+            domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
+            ..Default::default()
+        };
+        let figures = WosFigures {
+            epsilon,
+            radius_cap: radius as f64,
+            max_steps: settings.max_steps,
+            transmissive: settings.transmissive,
+            segments: segments.len(),
+            lines: lines.lines.len(),
+            max_fade: scene.max_fade,
+            ..Default::default()
+        };
+        Ok(WosPass {
+            ctx: ctx.clone(),
+            pipeline,
+            scene,
+            counters,
+            params,
+            steps: 0,
+            slots: 0,
+            limited: 0,
+            walks: 0,
+            figures,
+        })
+    }
+
+    /// The figures so far.
+    pub fn figures(&self) -> WosFigures {
+        let mut f = self.figures.clone();
+        f.walks = self.walks;
+        if self.walks > 0 {
+            f.mean_steps = self.steps as f64 / self.walks as f64;
+            f.step_limit_fraction = self.limited as f64 / self.walks as f64;
+        }
+        if self.slots > 0 {
+            f.lane_utilization = self.steps as f64 / self.slots as f64;
+        }
+        f
+    }
+}
+
+impl Pass for WosPass {
+    fn name(&self) -> &'static str {
+        "wos"
+    }
+
+    fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()> {
+        if (acc.width(), acc.height()) != (self.params.width, self.params.height) {
+            return Err(GpuError::Internal("wos: accumulator size differs from the pass's".into()));
+        }
+        let params = WosParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
+        let b = self.scene.binds();
+        rec.zero_buffer(&self.counters);
+        rec.time("wos", |rec| {
+            rec.dispatch(
+                &self.pipeline,
+                &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
+                bytemuck::bytes_of(&params),
+                [self.params.width.div_ceil(TILE), batch.rows.div_ceil(TILE), 1],
+            )
+        })
+    }
+
+    fn after_batch(&mut self) -> GpuResult<()> {
+        let c: Vec<WosCounters> = self.counters.read_as()?;
+        let c = c.first().copied().unwrap_or_default();
+        self.walks += c.walks as u64;
+        self.steps += c.steps_lo as u64 | (c.steps_hi as u64) << 32;
+        self.slots += c.slots_lo as u64 | (c.slots_hi as u64) << 32;
+        self.limited += c.limited as u64;
+        Ok(())
+    }
+
+    fn encoding(&self) -> Encoding {
+        Encoding::Display
+    }
+
+    fn channels(&self) -> u32 {
+        1
+    }
+
+    fn stats(&self) -> serde_json::Value {
+        serde_json::to_value(self.figures()).unwrap_or_default()
+    }
+}
+
+impl WosPass {
+    /// The context the pass was made on.
+    pub fn context(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+}

@@ -1,0 +1,394 @@
+//! Walk-on-Spheres (wos.comp through the render runner) against the CPU
+//! reference (src/reference/wos.rs) and known answers, on both backends,
+//! with the validation layer on. Statistical checks are per-pixel z-tests
+//! with a Bonferroni correction; each is also run against a deliberately
+//! wrong reference (sides swapped, a fixed walk height) and must fail there.
+
+mod common;
+
+use common::Gpu;
+use flowmc::field::{Analytic, Domain};
+use flowmc::gpu::BackendRequest;
+use flowmc::reference::wos::{ReferenceImage, Variant};
+use flowmc::render::accumulate::{Accumulator, pixel_mean_and_error};
+use flowmc::render::runner::{RunOptions, StopRules, run};
+use flowmc::render::wos::{WosPass, WosSettings};
+use flowmc::streamlines::{LineKind, Streamline, StreamlineParams, Streamlines};
+use glam::DVec2;
+
+/// A GPU image: per-pixel mean and standard error, and the raw sums.
+struct Image {
+    mean: Vec<f64>,
+    std_error: Vec<f64>,
+    sums: Vec<[f32; 4]>,
+    sums2: Vec<f32>,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn gpu_render(
+    gpu: &Gpu,
+    lines: &Streamlines,
+    size: [u32; 2],
+    settings: &WosSettings,
+    d_sep: f64,
+    spp: u32,
+    seed: u32,
+    options: impl FnOnce(&mut RunOptions),
+) -> Image {
+    let ctx = gpu.ctx();
+    let mut pass = WosPass::new(ctx, lines, size, settings, d_sep, seed).expect("wos pass");
+    let acc = Accumulator::new(ctx, size[0], size[1]).unwrap();
+    let mut o = RunOptions::new(StopRules { spp, time_s: None, target_error: None });
+    options(&mut o);
+    let report = run(ctx, &mut pass, &acc, &o).unwrap();
+    assert_eq!(report.spp, spp);
+    let sums = acc.save().unwrap();
+    let sums2 = acc.save_squares().unwrap();
+    let (mean, std_error) = sums.iter().zip(&sums2).map(|(s, q)| pixel_mean_and_error(*s, *q)).unzip();
+    Image { mean, std_error, sums, sums2 }
+}
+
+fn line(points: &[(f64, f64)], fade: Option<&[f64]>, g_left: f64, g_right: f64) -> Streamline {
+    Streamline {
+        points: points.iter().map(|&(x, y)| DVec2::new(x, y)).collect(),
+        fade: fade.map_or(vec![1.0; points.len()], <[f64]>::to_vec),
+        g_left,
+        g_right,
+        height: 0.0,
+        kind: LineKind::Streamline,
+    }
+}
+
+fn square() -> Domain {
+    Domain::new(-1.0, -1.0, 1.0, 1.0)
+}
+
+/// For scenes of a few lines far apart: balls as large as the image, so
+/// walks in empty regions take few steps and none reaches the step limit.
+fn sparse() -> WosSettings {
+    WosSettings { radius: Some(1.0), ..WosSettings::default() }
+}
+
+/// A line from a to b in n pieces.
+fn straight(a: (f64, f64), b: (f64, f64), n: usize) -> Vec<(f64, f64)> {
+    (0..=n).map(|k| k as f64 / n as f64).map(|t| (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1))).collect()
+}
+
+/// The streamlines of a spiral source and sink (not a textbook-clean
+/// Hamiltonian field), sparse enough for the brute-force reference, faded
+/// at their ends as placed.
+fn spiral_lines() -> Streamlines {
+    let field = Analytic::new("source_sink", &Default::default(), None).unwrap();
+    let params = StreamlineParams { d_sep: 0.12, fade: 1.0, seed: 3, ..StreamlineParams::default() };
+    let lines = flowmc::streamlines::compute(&field, &params);
+    let segs = flowmc::geometry::segments::boundary(&lines);
+    assert!((20..600).contains(&segs.len()), "{} segments", segs.len());
+    assert!(segs.iter().any(|s| s.fade_a < 0.5 || s.fade_b < 0.5), "some ends are faded");
+    lines
+}
+
+/// How many pixels differ beyond the Bonferroni-corrected two-sided
+/// threshold (family-wise α = 1e-3); pixels without noise on both sides
+/// must agree to 1e-5.
+fn z_test_failures(a_mean: &[f64], a_se: &[f64], b_mean: &[f64], b_se: &[f64]) -> (usize, f64) {
+    let n = a_mean.len();
+    // Two-sided p = 1e-3 / n; z from the normal tail (n ≤ 4096: z ≤ 5.6).
+    let z_crit = normal_quantile_upper(1e-3 / (2.0 * n as f64));
+    let mut failures = 0;
+    let mut worst: f64 = 0.0;
+    for k in 0..n {
+        let d = a_mean[k] - b_mean[k];
+        let s = (a_se[k] * a_se[k] + b_se[k] * b_se[k]).sqrt();
+        let z = if s > 0.0 {
+            d.abs() / s
+        } else if d.abs() < 1e-5 {
+            0.0
+        } else {
+            f64::INFINITY
+        };
+        worst = worst.max(z);
+        if z > z_crit {
+            failures += 1;
+        }
+    }
+    (failures, worst)
+}
+
+/// The upper-tail quantile of the standard normal (bisection on erfc).
+fn normal_quantile_upper(p: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0f64, 40.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if 0.5 * erfc(mid / std::f64::consts::SQRT_2) > p { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// erfc (Numerical Recipes' Chebyshev fit, relative error < 1.2e-7).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.26551223
+            + t * (1.00002368
+                + t * (0.37409196
+                    + t * (0.09678418
+                        + t * (-0.18628806
+                            + t * (0.27886807
+                                + t * (-1.13520398 + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+fn reference(lines: &Streamlines, size: [u32; 2], s: &WosSettings, d_sep: f64, spp: u32, v: Variant) -> ReferenceImage {
+    flowmc::reference::wos::render(lines, size, s, d_sep, spp, 77, v)
+}
+
+#[test]
+fn gpu_matches_the_cpu_reference_within_noise_and_wrong_variants_fail() {
+    let lines = spiral_lines();
+    let size = [16, 16];
+    let d_sep = 0.12 * 2.0;
+    let settings = WosSettings { epsilon: 1e-3, ..WosSettings::default() };
+    let spp = 1024;
+    let cpu = reference(&lines, size, &settings, d_sep, spp, Variant::Correct);
+    let swapped = reference(&lines, size, &settings, d_sep, spp, Variant::SidesSwapped);
+    let fixed = reference(&lines, size, &settings, d_sep, spp, Variant::FixedHeight(0.5));
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let img = gpu_render(&gpu, &lines, size, &settings, d_sep, spp, 5, |_| {});
+        let (fails, worst) = z_test_failures(&img.mean, &img.std_error, &cpu.mean, &cpu.std_error);
+        eprintln!("{req:?} vs reference: {fails} pixels beyond the threshold, worst z {worst:.2}");
+        assert_eq!(fails, 0, "{req:?}: {fails} pixels differ from the reference (worst z {worst:.2})");
+        let (fails, worst) = z_test_failures(&img.mean, &img.std_error, &swapped.mean, &swapped.std_error);
+        eprintln!("{req:?} vs sides swapped: {fails} pixels beyond the threshold, worst z {worst:.2}");
+        assert!(fails >= 10, "{req:?}: the test misses swapped sides ({fails} pixels, worst z {worst:.2})");
+        let (fails, worst) = z_test_failures(&img.mean, &img.std_error, &fixed.mean, &fixed.std_error);
+        eprintln!("{req:?} vs h = 0.5: {fails} pixels beyond the threshold, worst z {worst:.2}");
+        assert!(fails >= 10, "{req:?}: the test misses a fixed height ({fails} pixels, worst z {worst:.2})");
+    }
+}
+
+#[test]
+fn full_height_line_gives_exact_halves() {
+    // x = 0 from bottom to top: left (x < 0) is 1, right is 0; Neumann
+    // borders elsewhere, so every walk ends on its own side of the line.
+    let lines =
+        Streamlines { domain: square(), lines: vec![line(&straight((0.0, -1.0), (0.0, 1.0), 40), None, 1.0, 0.0)] };
+    for req in [BackendRequest::Bvh, BackendRequest::Rq] {
+        let gpu = Gpu::new(req);
+        let img = gpu_render(&gpu, &lines, [16, 16], &sparse(), 0.05, 32, 1, |_| {});
+        for j in 0..16 {
+            for i in 0..16 {
+                let want = if i < 8 { 1.0 } else { 0.0 };
+                assert_eq!(img.mean[j * 16 + i], want, "{req:?}: pixel ({i}, {j})");
+            }
+        }
+    }
+}
+
+#[test]
+fn two_parallel_lines_give_a_linear_ramp_and_constants_outside() {
+    // x = -0.5 (upwards: left is x < -0.5) with 0.3 outside, 0 inside;
+    // x = 0.5 (upwards) with 1 inside (left), 0.7 outside (right).
+    let lines = Streamlines {
+        domain: square(),
+        lines: vec![
+            line(&straight((-0.5, -1.0), (-0.5, 1.0), 40), None, 0.3, 0.0),
+            line(&straight((0.5, -1.0), (0.5, 1.0), 40), None, 1.0, 0.7),
+        ],
+    };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let n = 32;
+    let img = gpu_render(&gpu, &lines, [n, 8], &sparse(), 0.05, 256, 2, |_| {});
+    let mut worst: f64 = 0.0;
+    for j in 0..8usize {
+        for i in 0..n as usize {
+            let x = -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+            let (m, se) = (img.mean[j * n as usize + i], img.std_error[j * n as usize + i]);
+            let want = if x < -0.5 {
+                0.3
+            } else if x > 0.5 {
+                0.7
+            } else {
+                x + 0.5
+            };
+            if !(-0.5..=0.5).contains(&x) {
+                assert!((m - want).abs() < 1e-5, "pixel ({i}, {j}) outside the lines: {m}");
+            } else {
+                // The mean over the pixel of a linear function is its centre value.
+                let z = (m - want).abs() / se.max(1e-9);
+                worst = worst.max(z);
+                assert!(z < 5.0, "pixel ({i}, {j}): {m} vs {want} (se {se})");
+            }
+        }
+    }
+    assert!(worst > 0.0, "the ramp is noisy, not exact");
+}
+
+#[test]
+fn the_same_gray_everywhere_gives_that_constant() {
+    let lines = spiral_lines();
+    let lines = Streamlines {
+        domain: lines.domain,
+        lines: lines.lines.into_iter().map(|l| Streamline { g_left: 0.37, g_right: 0.37, ..l }).collect(),
+    };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let img = gpu_render(&gpu, &lines, [16, 16], &WosSettings::default(), 0.24, 16, 3, |_| {});
+    for (k, m) in img.mean.iter().enumerate() {
+        assert!((m - 0.37).abs() < 1e-6, "pixel {k}: {m}");
+    }
+}
+
+#[test]
+fn a_closed_circle_holds_its_inside_gray_exactly() {
+    // Counter-clockwise, so its left side is the inside.
+    let n = 200;
+    let pts: Vec<(f64, f64)> =
+        (0..=n).map(|k| std::f64::consts::TAU * k as f64 / n as f64).map(|a| (0.6 * a.cos(), 0.6 * a.sin())).collect();
+    let lines = Streamlines { domain: square(), lines: vec![line(&pts, None, 0.8, 0.2)] };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let img = gpu_render(&gpu, &lines, [24, 24], &sparse(), 0.05, 32, 4, |_| {});
+    let px = 2.0 / 24.0;
+    for j in 0..24 {
+        for i in 0..24 {
+            let (x, y) = (-1.0 + (i as f64 + 0.5) * px, 1.0 - (j as f64 + 0.5) * px);
+            let r = (x * x + y * y).sqrt();
+            let m = img.mean[j * 24 + i];
+            // Exact up to the rounding of a float sum of equal values.
+            if r < 0.6 - px {
+                assert!((m - 0.8).abs() < 1e-6, "inside pixel ({i}, {j}): {m}");
+            } else if r > 0.6 + px {
+                assert!((m - 0.2).abs() < 1e-6, "outside pixel ({i}, {j}): {m}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_line_fading_out_inside_the_image_lets_colour_through_smoothly() {
+    // y = 0 from the left border to x = 0.4, fading to 0 over its last 0.6
+    // (f = 3r² − 2r³); 1 above, 0 below.
+    let pts = straight((-1.0, 0.0), (0.4, 0.0), 70);
+    let fade: Vec<f64> = pts
+        .iter()
+        .map(|&(x, _)| {
+            let r = ((0.4 - x) / 0.6).clamp(0.0, 1.0);
+            3.0 * r * r - 2.0 * r * r * r
+        })
+        .collect();
+    let lines = Streamlines { domain: square(), lines: vec![line(&pts, Some(&fade), 1.0, 0.0)] };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let n = 32usize;
+    let img = gpu_render(&gpu, &lines, [n as u32, n as u32], &sparse(), 0.05, 512, 6, |_| {});
+    let jump = |i: usize| img.mean[(n / 2 - 1) * n + i] - img.mean[(n / 2) * n + i];
+    let jump_se = |i: usize| {
+        let (a, b) = (img.std_error[(n / 2 - 1) * n + i], img.std_error[(n / 2) * n + i]);
+        (a * a + b * b).sqrt()
+    };
+    // Where the line is closed everywhere the rows above and below differ
+    // by nearly the full step; the jump shrinks as the fade opens the line,
+    // and past its end there is none.
+    let x = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+    let (left, mid, right) = (2usize, (0..n).find(|&i| x(i) > 0.05).unwrap(), n - 3);
+    assert!(jump(left) > 0.8, "closed part: jump {}", jump(left));
+    assert!(jump(mid) < jump(left) - 0.1 && jump(mid) > 0.05, "fading part: jump {}", jump(mid));
+    assert!(
+        jump(right).abs() < 5.0 * jump_se(right) + 0.03,
+        "past the end: jump {} (se {})",
+        jump(right),
+        jump_se(right)
+    );
+    // The jump never grows from left to right by more than noise: no step.
+    for i in left..right {
+        assert!(
+            jump(i + 1) < jump(i) + 5.0 * (jump_se(i) + jump_se(i + 1)) + 0.01,
+            "column {i}: {} -> {}",
+            jump(i),
+            jump(i + 1)
+        );
+    }
+}
+
+#[test]
+fn error_falls_like_one_over_sqrt_spp() {
+    let lines = spiral_lines();
+    let size = [24, 24];
+    let settings = WosSettings { epsilon: 1e-3, ..WosSettings::default() };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let truth = gpu_render(&gpu, &lines, size, &settings, 0.24, 4096, 100, |_| {});
+    let ref_var: f64 = truth.std_error.iter().map(|s| s * s).sum::<f64>() / truth.mean.len() as f64;
+    let mut points = Vec::new();
+    for (k, spp) in [16u32, 64, 256].into_iter().enumerate() {
+        let img = gpu_render(&gpu, &lines, size, &settings, 0.24, spp, 200 + k as u32, |_| {});
+        let mse: f64 =
+            img.mean.iter().zip(&truth.mean).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / img.mean.len() as f64;
+        // The reference's own noise adds to the measured error: take it out.
+        points.push(((spp as f64).ln(), (0.5 * (mse - ref_var).max(1e-30).ln())));
+    }
+    let n = points.len() as f64;
+    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+    let slope = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / points.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum::<f64>();
+    eprintln!("RMSE slope against spp: {slope:.3}");
+    assert!((slope + 0.5).abs() <= 0.1, "RMSE slope against spp: {slope:.3} (points {points:?})");
+}
+
+#[test]
+fn batch_splits_and_reruns_give_the_same_bits() {
+    let lines = spiral_lines();
+    let settings = WosSettings::default();
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let one = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
+    let again = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
+    // One sample per batch, and batches of a few rows.
+    let split = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |o| {
+        o.max_batch_spp = 1;
+        o.batch_target_s = 1e-6;
+    });
+    let other_seed = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 10, |_| {});
+    let bits = |i: &Image| {
+        (
+            i.sums.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            i.sums2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        )
+    };
+    assert_eq!(bits(&one), bits(&again), "same seed, same device");
+    assert_eq!(bits(&one), bits(&split), "another batch split");
+    assert_ne!(bits(&one), bits(&other_seed), "another seed");
+}
+
+#[test]
+fn rq_and_bvh_agree_within_noise_and_halving_epsilon_changes_nothing_beyond_noise() {
+    let lines = spiral_lines();
+    let size = [20, 20];
+    let settings = WosSettings::default();
+    let bvh = Gpu::new(BackendRequest::Bvh);
+    let a = gpu_render(&bvh, &lines, size, &settings, 0.24, 256, 11, |_| {});
+    let half = WosSettings { epsilon: settings.epsilon / 2.0, ..settings };
+    let b = gpu_render(&bvh, &lines, size, &half, 0.24, 256, 12, |_| {});
+    let (fails, worst) = z_test_failures(&a.mean, &a.std_error, &b.mean, &b.std_error);
+    assert_eq!(fails, 0, "halving epsilon: {fails} pixels differ (worst z {worst:.2})");
+    drop(bvh);
+    let rq = Gpu::new(BackendRequest::Rq);
+    let c = gpu_render(&rq, &lines, size, &settings, 0.24, 256, 13, |_| {});
+    let (fails, worst) = z_test_failures(&a.mean, &a.std_error, &c.mean, &c.std_error);
+    assert_eq!(fails, 0, "rq vs bvh: {fails} pixels differ (worst z {worst:.2})");
+}
+
+#[test]
+fn opaque_curves_and_the_step_limit_are_counted() {
+    let lines = spiral_lines();
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let ctx = gpu.ctx();
+    // A step limit of 1 ends nearly every walk at the limit.
+    let settings = WosSettings { max_steps: 1, transmissive: false, ..WosSettings::default() };
+    let mut pass = WosPass::new(ctx, &lines, [8, 8], &settings, 0.24, 1).unwrap();
+    let acc = Accumulator::new(ctx, 8, 8).unwrap();
+    run(ctx, &mut pass, &acc, &RunOptions::new(StopRules { spp: 4, time_s: None, target_error: None })).unwrap();
+    let f = pass.figures();
+    assert_eq!(f.walks, 256);
+    assert_eq!(f.mean_steps, 1.0);
+    assert!(f.step_limit_fraction > 0.9, "{f:?}");
+    assert!(f.lane_utilization > 0.0 && f.lane_utilization <= 1.0, "{f:?}");
+}
