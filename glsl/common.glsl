@@ -127,7 +127,7 @@ struct WosParams {
     float epsilon;     // a walk ends this close to a closed boundary (domain units)
     float h_max;       // h ~ U[0, h_max); WOS_FLAG_OPAQUE: every curve point closed
     uint flags;        // WOS_FLAG_*
-    uint _pad0;
+    float shrink;      // a step lands this much inside its ball (rounding never crosses a curve)
     vec4 domain;       // xmin, ymin, xmax, ymax; image row 0 at ymax
 };
 const uint WOS_FLAG_OPAQUE = 1u;   // [wos] transmissive = false
@@ -142,8 +142,8 @@ struct WosCounters {
     uint limited;
     uint slots_lo;
     uint slots_hi;
+    uint next_item;    // the work counter lanes take pixels from
     uint _pad0;
-    uint _pad1;
 };
 
 struct TriangleQueryParams {

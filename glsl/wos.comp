@@ -10,18 +10,19 @@
 // is drawn from U[0, max_fade) directly: the mean over the heights where
 // the problem is well posed.
 //
-// One invocation is one pixel and runs its samples one after another in a
-// single loop (a finished walk starts the next sample at once), so lanes of
-// a subgroup only wait for each other at the end of the batch, not at the
-// end of every walk. Samples are added to the accumulator in sample order,
-// so any split into batches gives the same sums bit for bit.
+// A lane runs its pixel's samples one after another in a single loop (a
+// finished walk starts the next sample at once) and then takes the next
+// pixel from a batch-wide counter, so lanes of a subgroup only wait for each
+// other at the end of the batch, not at the end of every walk or pixel.
+// Samples are added to the accumulator in sample order, so any split into
+// batches and any schedule gives the same sums bit for bit.
 #version 460
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_ballot : require
 #define QUERY_SEGMENT_BINDING 0
 #include "queries.glsl"
 
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = 64) in;
 
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly restrict buffer LineGrayArray { LineGray v[]; };
 // Per pixel: sum of values in .rgb, sample count in .w; sum of squares.
@@ -50,27 +51,56 @@ float side_gray(SegmentHit hit) {
 // A 64-bit add as two words (each add wraps the low word at most once).
 #define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
 
+// The pixel of work item k of this batch: 8×8 tiles of the batch's rows in
+// row order, so the lanes of a subgroup walk from nearby pixels.
+uvec2 item_pixel(uint k) {
+    uint tiles_x = (params.width + 7u) / 8u;
+    uint t = k >> 6, w = k & 63u;
+    return uvec2((t % tiles_x) * 8u + (w & 7u), params.row0 + (t / tiles_x) * 8u + (w >> 3));
+}
+
 void main() {
-    uvec2 px = gl_GlobalInvocationID.xy + uvec2(0u, params.row0);
-    bool live = px.x < params.width && px.y < min(params.height, params.row0 + params.rows);
-    uint pixel = px.y * params.width + px.x;
-    vec4 acc = live ? accum[pixel] : vec4(0.0);
-    float acc2 = live ? accum2[pixel] : 0.0;
+    uint tiles_x = (params.width + 7u) / 8u, tiles_y = (params.rows + 7u) / 8u;
+    uint items = tiles_x * tiles_y * 64u;
+    uint row_end = min(params.height, params.row0 + params.rows);
 
     vec4 dom = params.domain;
     vec2 extent = dom.zw - dom.xy;
     float radius = q_seg.radius;
     bool opaque = (params.flags & WOS_FLAG_OPAQUE) != 0u;
 
-    uint s = params.s0;
-    bool walking = live && s < params.s1;
+    // Each lane takes pixels from a batch-wide counter as it finishes the
+    // last one's samples, so lanes of a subgroup only wait for each other
+    // at the very end of the batch. A pixel's samples stay in one lane, in
+    // order: the sums do not depend on the schedule.
     uint walks = 0u, steps = 0u, limited = 0u, iterations = 0u;
+    uvec2 px = uvec2(0u);
+    uint pixel = 0u, s = params.s1;
+    vec4 acc = vec4(0.0);
+    float acc2 = 0.0;
     vec2 p = vec2(0.0);
     float h = 0.0, cap = radius;
     uint walk_steps = 0u;
     vec4 rnd = vec4(0.0);
     bool start = true;
-    while (walking) {
+    while (true) {
+        // A lane whose pixel is done writes it and takes the next.
+        bool need = s >= params.s1;
+        uvec4 ballot = subgroupBallot(need);
+        if (need) {
+            uint base = 0u;
+            if (subgroupElect()) base = atomicAdd(counters.next_item, subgroupBallotBitCount(ballot));
+            base = subgroupBroadcastFirst(base);
+            uint k = base + subgroupBallotExclusiveBitCount(ballot);
+            px = item_pixel(k);
+            if (k >= items) break;
+            if (px.x >= params.width || px.y >= row_end) continue;
+            pixel = px.y * params.width + px.x;
+            acc = accum[pixel];
+            acc2 = accum2[pixel];
+            s = params.s0;
+            start = true;
+        }
         if (start) {
             // Block 0: jitter in the pixel and the walk height.
             vec4 r0 = rand4(params.seed, pixel, s, 0u);
@@ -99,9 +129,9 @@ void main() {
             uint k = (walk_steps - 1u) & 3u;
             if (k == 0u) rnd = rand4(params.seed, pixel, s, 1u + ((walk_steps - 1u) >> 2));
             float a = TAU * rnd[k];
-            // Half an ε inside the free ball: a point rounded onto the far
-            // side of the curve would take the wrong side's gray.
-            float r = hit.dist - 0.5 * params.epsilon;
+            // A few rounding errors inside the free ball: a point rounded
+            // onto the far side of a curve would take the wrong side's gray.
+            float r = hit.dist - params.shrink;
             p += r * vec2(cos(a), sin(a));
             p = vec2(fold(p.x, dom.x, dom.z), fold(p.y, dom.y, dom.w));
             // The boundary that bounded this ball is within 2r of any point on
@@ -115,16 +145,15 @@ void main() {
             steps += walk_steps;
             ++s;
             start = true;
-            walking = s < params.s1;
+            if (s >= params.s1) {
+                accum[pixel] = acc;
+                accum2[pixel] = acc2;
+            }
         }
-    }
-    if (live) {
-        accum[pixel] = acc;
-        accum2[pixel] = acc2;
     }
     // Counters: one atomic per subgroup.
     uint sw = subgroupAdd(walks), ss = subgroupAdd(steps), sl = subgroupAdd(limited);
-    uint slots = subgroupMax(iterations) * subgroupAdd(live ? 1u : 0u);
+    uint slots = subgroupMax(iterations) * subgroupAdd(1u);
     if (subgroupElect()) {
         atomicAdd(counters.walks, sw);
         ADD64(counters.steps_lo, counters.steps_hi, ss)

@@ -1,6 +1,10 @@
 //! Every struct in `gpu::shared` against the compiled SPIR-V: same member
-//! names in the same order, same byte offsets, same size. A struct that no
-//! shader declares fails too, so the check cannot pass vacuously.
+//! names in the same order, same byte offsets and types, same size, and
+//! every runtime array of it strided by that size. Both directions: a host
+//! struct that no shader declares fails, and so does a struct of
+//! glsl/common.glsl that the host list lacks. Constants that live on both
+//! sides (flags, the traversal stack depth, the no-hit code) are compared
+//! with the GLSL source.
 
 use std::collections::HashMap;
 
@@ -12,7 +16,39 @@ use rspirv::spirv::{Decoration, Op};
 struct Found {
     names: Vec<String>,
     offsets: Vec<u32>,
+    types: Vec<String>,
     size: Option<u32>,
+}
+
+/// A SPIR-V type in GLSL words: uint, float, uvec2, vec4, uint[8], Name, Name[].
+fn type_name(m: &Module, ty: u32, names: &HashMap<u32, String>) -> String {
+    let inst = m.types_global_values.iter().find(|i| i.result_id == Some(ty)).expect("type");
+    match inst.class.opcode {
+        Op::TypeInt => if lit(&inst.operands[1]) == 0 { "uint" } else { "int" }.to_owned(),
+        Op::TypeFloat => "float".to_owned(),
+        Op::TypeBool => "bool".to_owned(),
+        Op::TypeVector => {
+            let prefix = match type_name(m, id(&inst.operands[0]), names).as_str() {
+                "uint" => "u",
+                "int" => "i",
+                _ => "",
+            };
+            format!("{prefix}vec{}", lit(&inst.operands[1]))
+        }
+        Op::TypeArray => {
+            let len_id = id(&inst.operands[1]);
+            let len = m
+                .types_global_values
+                .iter()
+                .find(|i| i.result_id == Some(len_id))
+                .map(|c| lit(&c.operands[0]))
+                .expect("array length");
+            format!("{}[{len}]", type_name(m, id(&inst.operands[0]), names))
+        }
+        Op::TypeRuntimeArray => format!("{}[]", type_name(m, id(&inst.operands[0]), names)),
+        Op::TypeStruct => names.get(&ty).cloned().unwrap_or_default(),
+        other => format!("{other:?}"),
+    }
 }
 
 fn id(o: &Operand) -> u32 {
@@ -55,7 +91,15 @@ fn size_of(m: &Module, ty: u32, offsets: &HashMap<(u32, u32), u32>, strides: &Ha
     }
 }
 
+/// The structs of a module, and the strides of runtime arrays of named structs.
 fn structs_in(words: &[u32]) -> HashMap<String, Vec<Found>> {
+    structs_and_strides(words).0
+}
+
+/// Structs by name, and (element struct name, stride) of each runtime array.
+type StructsAndStrides = (HashMap<String, Vec<Found>>, Vec<(String, u32)>);
+
+fn structs_and_strides(words: &[u32]) -> StructsAndStrides {
     let m = rspirv::dr::load_words(words).expect("valid SPIR-V");
     let mut names = HashMap::new();
     let mut member_names: HashMap<(u32, u32), String> = HashMap::new();
@@ -95,8 +139,46 @@ fn structs_in(words: &[u32]) -> HashMap<String, Vec<Found>> {
         out.entry(name.clone()).or_default().push(Found {
             names: (0..n).map(|k| member_names.get(&(ty, k)).cloned().unwrap_or_default()).collect(),
             offsets: (0..n).map(|k| offsets[&(ty, k)]).collect(),
+            types: (0..n).map(|k| type_name(&m, id(&t.operands[k as usize]), &names)).collect(),
             size: size_of(&m, ty, &offsets, &strides),
         });
+    }
+    let mut array_strides = Vec::new();
+    for t in m.types_global_values.iter().filter(|i| i.class.opcode == Op::TypeRuntimeArray) {
+        let elem = id(&t.operands[0]);
+        if let (Some(name), Some(stride)) = (names.get(&elem), strides.get(&t.result_id.expect("id"))) {
+            array_strides.push((name.clone(), *stride));
+        }
+    }
+    (out, array_strides)
+}
+
+/// `struct Name {` declarations of a GLSL file.
+fn glsl_structs(text: &str) -> Vec<String> {
+    text.lines()
+        .filter_map(|l| l.trim().strip_prefix("struct "))
+        .filter_map(|rest| rest.strip_suffix('{').map(|n| n.trim().to_owned()))
+        .collect()
+}
+
+/// `const uint NAME = VALUE;` declarations of every GLSL file (decimal or hex, `u` suffix).
+fn glsl_uint_constants() -> HashMap<String, u32> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("glsl");
+    let mut out = HashMap::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let text = std::fs::read_to_string(e.unwrap().path()).unwrap();
+        for l in text.lines() {
+            let Some(rest) = l.trim().strip_prefix("const uint ") else { continue };
+            let Some((name, value)) = rest.split_once('=') else { continue };
+            let v = value.split(';').next().unwrap().trim().trim_end_matches('u');
+            let v = match v.strip_prefix("0x") {
+                Some(hex) => u32::from_str_radix(hex, 16),
+                None => v.parse(),
+            };
+            if let Ok(v) = v {
+                out.insert(name.trim().to_owned(), v);
+            }
+        }
     }
     out
 }
@@ -104,10 +186,13 @@ fn structs_in(words: &[u32]) -> HashMap<String, Vec<Found>> {
 #[test]
 fn host_structs_match_the_compiled_shaders() {
     let mut seen = HashMap::new();
+    let mut strides: Vec<(&str, String, u32)> = Vec::new();
     for blob in SHADERS {
-        for (name, found) in structs_in(&blob.debug_words()) {
+        let (found, arrays) = structs_and_strides(&blob.debug_words());
+        for (name, found) in found {
             seen.entry(name).or_insert_with(Vec::new).extend(found.into_iter().map(|f| (blob.name, f)));
         }
+        strides.extend(arrays.into_iter().map(|(n, s)| (blob.name, n, s)));
     }
     for layout in ALL {
         let found = seen
@@ -116,10 +201,47 @@ fn host_structs_match_the_compiled_shaders() {
         for (shader, f) in found {
             let names: Vec<&str> = layout.members.iter().map(|m| m.0).collect();
             let offsets: Vec<u32> = layout.members.iter().map(|m| m.1 as u32).collect();
+            let types: Vec<&str> = layout.members.iter().map(|m| m.2).collect();
             assert_eq!(f.names, names, "{} in {shader}: member names", layout.glsl_name);
             assert_eq!(f.offsets, offsets, "{} in {shader}: offsets", layout.glsl_name);
+            assert_eq!(f.types, types, "{} in {shader}: member types", layout.glsl_name);
             assert_eq!(f.size, Some(layout.size as u32), "{} in {shader}: size", layout.glsl_name);
         }
+        for (shader, _, stride) in strides.iter().filter(|(_, n, _)| n == layout.glsl_name) {
+            assert_eq!(*stride, layout.size as u32, "{}[] in {shader}: array stride", layout.glsl_name);
+        }
+    }
+    // Arrays of the structs that are most read through addresses are really checked.
+    for name in ["Segment", "SegmentNode", "LineGray"] {
+        assert!(strides.iter().any(|(_, n, _)| n == name), "no runtime array of {name} found");
+    }
+}
+
+#[test]
+fn every_shared_glsl_struct_has_a_host_copy() {
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("glsl/common.glsl"))
+        .expect("glsl/common.glsl");
+    let declared = glsl_structs(&text);
+    assert!(declared.len() >= 10, "{declared:?}");
+    let host: Vec<&str> = ALL.iter().map(|l| l.glsl_name).collect();
+    for name in &declared {
+        assert!(host.contains(&name.as_str()), "glsl/common.glsl declares {name}, gpu::shared::ALL lacks it");
+    }
+    for name in host {
+        assert!(declared.iter().any(|d| d == name), "gpu::shared::ALL has {name}, glsl/common.glsl does not");
+    }
+}
+
+#[test]
+fn constants_shared_with_the_shaders_agree() {
+    let c = glsl_uint_constants();
+    for (name, host) in [
+        ("BVH_STACK", flowmc::gpu::bvh::MAX_DEPTH as u32),
+        ("NO_HIT", u32::MAX),
+        ("RESOLVE_FLAG_CLAMP", flowmc::gpu::shared::RESOLVE_FLAG_CLAMP),
+        ("WOS_FLAG_OPAQUE", flowmc::gpu::shared::WOS_FLAG_OPAQUE),
+    ] {
+        assert_eq!(c.get(name), Some(&host), "GLSL constant {name}");
     }
 }
 
@@ -130,4 +252,6 @@ fn the_checker_notices_a_wrong_offset() {
     let found = &structs_in(&blob.debug_words())["ResolveParams"][0];
     assert_eq!(found.offsets, [0, 4, 8, 12]);
     assert_ne!(found.offsets, [0, 4, 8, 16]);
+    assert_eq!(found.types, ["uint", "uint", "float", "uint"]);
+    assert_ne!(found.types, ["uint", "uint", "uint", "uint"]);
 }

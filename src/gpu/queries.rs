@@ -115,16 +115,23 @@ impl SegmentScene {
     /// (put segments in Morton order for lavapipe's builder); bvh stores
     /// them in leaf order.
     pub fn new(ctx: &Arc<Context>, segments: &[Segment], radius: f32) -> GpuResult<SegmentScene> {
-        Self::with_grays(ctx, segments, &[], radius)
+        Self::with_grays(ctx, segments, &[], radius, radius)
     }
 
     /// The same with the grays of every streamline, indexed by
-    /// [`Segment::line`] (diffusion curves); each line index must have one.
+    /// [`Segment::line`] (diffusion curves; each line index must have one),
+    /// and the bvh's entry grid built for caps up to `entry_radius` (≤ R):
+    /// queries with larger caps try that radius first. Walks over
+    /// evenly-spaced streamlines are nearly always within d_sep/2 of a line,
+    /// and an entry radius of R/4 = d_sep/2 (finer cells, smaller subtrees)
+    /// was measured 1.3x faster than R on the default scene (`flowmc bench
+    /// wos`).
     pub fn with_grays(
         ctx: &Arc<Context>,
         segments: &[Segment],
         grays: &[LineGray],
         radius: f32,
+        entry_radius: f32,
     ) -> GpuResult<SegmentScene> {
         check_segments(segments)?;
         if !(radius.is_finite() && radius > 0.0) {
@@ -166,7 +173,7 @@ impl SegmentScene {
                 let t = std::time::Instant::now();
                 let bvh = super::bvh::build(&super::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
                 let (nodes, frame) = super::bvh::segment_nodes(&bvh);
-                let grid = super::bvh::entry_grid(&bvh, radius);
+                let grid = super::bvh::entry_grid(&bvh, entry_radius.min(radius));
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let leaf_order: Vec<Segment> = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
                 let segs = device_buffer(ctx, "segments", &leaf_order)?;

@@ -1,14 +1,29 @@
 //! Host copies of every struct the shaders share with the host (their one
 //! GLSL home is glsl/common.glsl). `#[repr(C)]` + bytemuck, explicit `_pad`
-//! fields, const size checks; tests/layout.rs checks each member's name and
-//! offset, and the size, against the compiled SPIR-V.
+//! fields, const size checks; tests/layout.rs checks each member's name,
+//! offset and type, the size, and the stride of every runtime array of it,
+//! against the compiled SPIR-V, and that common.glsl declares no shared
+//! struct this file lacks.
 
 /// A shared struct's layout as the host sees it, for the SPIR-V check.
 pub struct StructLayout {
     pub glsl_name: &'static str,
     pub size: usize,
-    /// (member name, byte offset), in declaration order.
-    pub members: &'static [(&'static str, usize)],
+    /// (member name, byte offset, GLSL type), in declaration order.
+    pub members: &'static [(&'static str, usize, &'static str)],
+}
+
+/// The GLSL type a host field stands for (host arrays of 2–4 are vectors).
+pub trait GlslType {
+    const GLSL: &'static str;
+}
+
+macro_rules! glsl_type {
+    ($($t:ty => $g:literal),* $(,)?) => { $(impl GlslType for $t { const GLSL: &'static str = $g; })* };
+}
+
+glsl_type! {
+    u32 => "uint", f32 => "float", [u32; 2] => "uvec2", [u32; 4] => "uvec4", [f32; 2] => "vec2", [f32; 4] => "vec4",
 }
 
 /// Declares a shared struct and its [`StructLayout`].
@@ -23,7 +38,7 @@ macro_rules! gpu_struct {
             pub const LAYOUT: StructLayout = StructLayout {
                 glsl_name: stringify!($name),
                 size: std::mem::size_of::<$name>(),
-                members: &[$((stringify!($field), std::mem::offset_of!($name, $field))),*],
+                members: &[$((stringify!($field), std::mem::offset_of!($name, $field), <$ty as GlslType>::GLSL)),*],
             };
         }
     };
@@ -197,7 +212,8 @@ gpu_struct! {
         pub h_max: f32,
         /// [`WOS_FLAG_OPAQUE`].
         pub flags: u32,
-        pub _pad0: u32,
+        /// A step lands this much inside its ball (domain units).
+        pub shrink: f32,
         pub domain: [f32; 4],
     }
     size = 64;
@@ -215,8 +231,9 @@ gpu_struct! {
         pub limited: u32,
         pub slots_lo: u32,
         pub slots_hi: u32,
+        /// The work counter lanes take pixels from.
+        pub next_item: u32,
         pub _pad0: u32,
-        pub _pad1: u32,
     }
     size = 32;
 }

@@ -8,7 +8,7 @@
 //! The estimator: a jittered position in the pixel; h ~ U[0, max_fade)
 //! once per walk (heights at or above the largest fade close nothing);
 //! balls of radius min(R, distance to the nearest boundary closed at h),
-//! less ε/2 (so that rounding never puts a point across a curve);
+//! less a few rounding units (`render::wos::step_shrink`);
 //! the next point uniform on the circle, folded back into the image at its
 //! borders (Neumann); the walk ends within ε of a closed boundary with the
 //! gray of the side it stands on; at the step limit it takes the side of
@@ -71,6 +71,7 @@ pub fn render(
     let (w, h) = (size[0] as usize, size[1] as usize);
     let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * d.width()) as f32 as f64;
     let eps = (settings.epsilon * d.width()) as f32 as f64;
+    let shrink = crate::render::wos::step_shrink(&d, settings.epsilon * d.width()) as f32 as f64;
     let max_fade = segs.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
     let gray = |hit: &super::queries::NearestHit| {
         let g = grays[segs[hit.segment as usize].line as usize];
@@ -110,7 +111,7 @@ pub fn render(
                         break;
                     }
                     let dist = hit.map_or(cap, |x| x.distance);
-                    let r = dist - 0.5 * eps;
+                    let r = dist - shrink;
                     let a = std::f64::consts::TAU * rng.random::<f64>();
                     p = [fold(p[0] + r * a.cos(), d.xmin, d.xmax), fold(p[1] + r * a.sin(), d.ymin, d.ymax)];
                     cap = if hit.is_some() { radius.min(2.0 * dist) } else { radius };

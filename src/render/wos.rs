@@ -21,8 +21,13 @@ use crate::render::accumulate::Accumulator;
 use crate::render::runner::{Batch, Pass};
 use crate::streamlines::Streamlines;
 
-/// wos.comp's workgroup: 8×8 pixels.
-const TILE: u32 = 8;
+/// wos.comp's workgroup size.
+const LOCAL: u32 = 64;
+/// Pixels a lane takes on average in a batch (more balance the lanes'
+/// work better; GPUs need enough lanes in flight).
+const PIXELS_PER_LANE: u64 = 8;
+/// The most lanes one batch starts.
+const MAX_LANES: u64 = 1 << 20;
 
 /// The `[wos]` settings, in the scene's units.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -71,6 +76,17 @@ impl WosSettings {
         }
         Ok(())
     }
+}
+
+/// How far inside its ball a step lands, in domain units: 16 f32 rounding
+/// units of the largest coordinate, so that a point computed next to a curve
+/// never lands on its far side (it would take the other side's gray), and
+/// at most ε/2. Any ball inside the free region keeps WoS unbiased; half an
+/// ε was measured to cost 12% more steps per walk than this on the default
+/// scene.
+pub fn step_shrink(domain: &crate::field::Domain, epsilon: f64) -> f64 {
+    let scale = [domain.xmin, domain.xmax, domain.ymin, domain.ymax].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (16.0 * f32::EPSILON as f64 * scale).min(0.5 * epsilon)
 }
 
 /// The figures of a WoS run (the stats' per-method object).
@@ -129,7 +145,9 @@ impl WosPass {
                 "wos: no streamline is closed anywhere (no segments, or every fade is 0): nothing to diffuse".into(),
             ));
         }
-        let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius)?;
+        // Points between evenly-spaced lines are within d_sep/2 of one.
+        let entry_radius = (0.5 * d_sep) as f32;
+        let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius, entry_radius.min(radius))?;
         let k = scene_binding_kinds(ctx.backend());
         let pipeline = ComputePipeline::new(
             ctx,
@@ -145,6 +163,7 @@ impl WosPass {
             vk::BufferUsageFlags::empty(),
         )?;
         let epsilon = settings.epsilon * w;
+        let shrink = step_shrink(&d, epsilon);
         let params = WosParams {
             width: size[0],
             height: size[1],
@@ -153,6 +172,7 @@ impl WosPass {
             epsilon: epsilon as f32,
             h_max: scene.max_fade,
             flags: if settings.transmissive { 0 } else { WOS_FLAG_OPAQUE },
+            shrink: shrink as f32,
             domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
             ..Default::default()
         };
@@ -206,13 +226,15 @@ impl Pass for WosPass {
         }
         let params = WosParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
         let b = self.scene.binds();
+        let pixels = self.params.width as u64 * batch.rows as u64;
+        let lanes = (pixels / PIXELS_PER_LANE).clamp(LOCAL as u64, MAX_LANES);
         rec.zero_buffer(&self.counters);
         rec.time("wos", |rec| {
             rec.dispatch(
                 &self.pipeline,
                 &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
                 bytemuck::bytes_of(&params),
-                [self.params.width.div_ceil(TILE), batch.rows.div_ceil(TILE), 1],
+                [lanes.div_ceil(LOCAL as u64) as u32, 1, 1],
             )
         })
     }
