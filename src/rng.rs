@@ -4,6 +4,13 @@
 //! (DESIGN.md "Determinism and resumption"). The hash is pcg4d (Jarzynski &
 //! Olano, "Hash Functions for GPU Rendering", JCGT 2020). This is the exact
 //! mirror of glsl/common.glsl; tests/gpu.rs checks the two word for word.
+//!
+//! The host uses this hash, not `rand`, wherever a number must be a pure
+//! function of its indices: a line's grays and height depend on the seed and
+//! the line's index only (not on how many numbers were drawn before), and
+//! the bench's random scenes and queries are the same on every run. Numbers
+//! nobody needs to reproduce come from `rand` (the CPU reference estimators
+//! in `reference::wos` draw from `StdRng`, independent of the GPU's stream).
 
 /// pcg4d: four 32-bit words in, four well-mixed words out.
 pub fn pcg4d(v: [u32; 4]) -> [u32; 4] {

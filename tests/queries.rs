@@ -160,12 +160,12 @@ fn large_soup_matches_the_cpu_bvh_reference() {
     let bvh = flowmc::gpu::bvh::build(&boxes, 4);
     for cap in [None, Some(radius)] {
         let (got, _) = query_segments(gpu.ctx(), &scene, &qs, cap.unwrap_or(0.0), None).unwrap();
-        let mut found = 0;
+        let (mut found, mut same, mut tied) = (0, 0, 0);
         for (k, (q, g)) in qs.iter().zip(&got).enumerate() {
             let want =
                 reference::bvh_nearest_segment(&bvh, &segs, [q[0] as f64, q[1] as f64], q[2], cap.map(f64::from));
             match (want, g.segment) {
-                (Some(w), Some(_)) => {
+                (Some(w), Some(id)) => {
                     found += 1;
                     assert!(
                         (g.distance as f64 - w.distance).abs() <= 1e-5 * w.distance.max(1e-2),
@@ -173,12 +173,30 @@ fn large_soup_matches_the_cpu_bvh_reference() {
                         g.distance,
                         w.distance
                     );
+                    // The same segment and side, unless another is as near
+                    // (a tie within f32 rounding: then its side is its own).
+                    let p = [q[0] as f64, q[1] as f64];
+                    if id != w.segment {
+                        let other = reference::segment_distance(&segs[id as usize], p, q[2]);
+                        let d = other.expect("the GPU's segment is closed at h").0;
+                        assert!(
+                            (d - w.distance).abs() <= 1e-6,
+                            "cap {cap:?}, query {k}: segment {id} vs {}",
+                            w.segment
+                        );
+                        tied += 1;
+                    } else {
+                        assert_eq!(g.left, w.left, "cap {cap:?}, query {k}: side of segment {id}");
+                        same += 1;
+                    }
+                    assert_eq!(g.line, Some(segs[id as usize].line), "cap {cap:?}, query {k}: line of segment {id}");
                 }
                 (None, None) => assert!(cap.is_some(), "uncapped query {k} found nothing"),
                 (w, s) => panic!("cap {cap:?}, query {k}: reference {w:?}, GPU {s:?} at {}", g.distance),
             }
         }
         assert!(found > qs.len() / 2, "cap {cap:?}: only {found} found");
+        assert!(tied * 100 <= found, "cap {cap:?}: {tied} ties of {found} (same segment: {same})");
     }
 }
 
@@ -224,13 +242,24 @@ fn degenerate_segment_input_is_handled() {
         assert!(got[1].distance.abs() < 1e-6, "a point on a segment is at distance 0");
         // Non-finite query points find nothing, capped or not, and never
         // read outside the scene (the bvh entry grid guards its index).
-        let odd = [[f32::NAN, 0.5, 0.5], [0.5, f32::INFINITY, 0.5], [-1e30, 1e30, 0.5], [0.3, 0.5, f32::NAN]];
-        for cap in [0.2, 0.0] {
-            if cap == 0.0 && req == BackendRequest::Rq {
-                continue;
+        let odd = [
+            [f32::NAN, 0.5, 0.5],
+            [0.5, f32::INFINITY, 0.5],
+            [-1e30, 1e30, 0.5],
+            [0.3, 0.5, f32::NAN],
+            [-1e4, 1e4, 0.5],
+        ];
+        // A NaN height closes nothing.
+        let (got, _) = query_segments(ctx, &scene, &odd, 0.2, None).unwrap();
+        assert!(got.iter().all(|a| a.segment.is_none() && a.line.is_none()), "capped: {got:?}");
+        if req == BackendRequest::Bvh {
+            // Uncapped (up to 1e19): a far point finds its nearest segment;
+            // non-finite ones, one beyond 1e19 and a NaN height find nothing.
+            let (got, _) = query_segments(ctx, &scene, &odd, 0.0, None).unwrap();
+            assert_eq!(got[4].segment, Some(0), "uncapped far point: {got:?}");
+            for k in [0, 1, 2, 3] {
+                assert_eq!(got[k].segment, None, "uncapped query {k}: {got:?}");
             }
-            let (got, _) = query_segments(ctx, &scene, &odd, cap, None).unwrap();
-            assert!(got[..3].iter().all(|a| a.segment.is_none() || cap == 0.0), "cap {cap}: {got:?}");
         }
         // NaN coordinates are refused before anything reaches the GPU.
         let bad = [Segment { ax: f32::NAN, ..segs[0] }];

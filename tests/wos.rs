@@ -392,3 +392,45 @@ fn opaque_curves_and_the_step_limit_are_counted() {
     assert!(f.step_limit_fraction > 0.9, "{f:?}");
     assert!(f.lane_utilization > 0.0 && f.lane_utilization <= 1.0, "{f:?}");
 }
+
+#[test]
+fn halving_the_default_epsilon_on_the_default_scene_stays_within_noise() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let job = flowmc::scene::load_scene(&root.join("scenes/default.toml"), &Default::default()).unwrap();
+    let lines = flowmc::job::streamlines_for(&job).unwrap();
+    let d_sep = job.streamlines.d_sep * lines.domain.width();
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let size = [96, 96];
+    let a = gpu_render(&gpu, &lines, size, &job.wos, d_sep, 256, 21, |_| {});
+    let half = WosSettings { epsilon: job.wos.epsilon / 2.0, ..job.wos };
+    let b = gpu_render(&gpu, &lines, size, &half, d_sep, 256, 22, |_| {});
+    let (fails, worst) = z_test_failures(&a.mean, &a.std_error, &b.mean, &b.std_error);
+    let mean_z: f64 = a
+        .mean
+        .iter()
+        .zip(&b.mean)
+        .zip(a.std_error.iter().zip(&b.std_error))
+        .map(|((x, y), (s, t))| (x - y) / (s * s + t * t).sqrt().max(1e-12))
+        .sum::<f64>()
+        / a.mean.len() as f64;
+    eprintln!(
+        "epsilon {} vs half: {fails} pixels beyond the threshold, worst z {worst:.2}, mean z {mean_z:.3}",
+        job.wos.epsilon
+    );
+    assert_eq!(fails, 0, "halving epsilon: {fails} pixels differ (worst z {worst:.2})");
+    // A systematic shift would show as a mean z away from 0 (sd 1/96 for
+    // independent pixels; neighbours correlate, so allow 5x that).
+    assert!(mean_z.abs() < 0.05, "halving epsilon shifts the image: mean z {mean_z:.3}");
+    // With the same random numbers the walks are the same up to where they
+    // end, so the difference is the bias of ε alone: far below the noise.
+    let same = gpu_render(&gpu, &lines, size, &half, d_sep, 256, 21, |_| {});
+    let n = a.mean.len() as f64;
+    let changed = a.mean.iter().zip(&same.mean).map(|(x, y)| (x - y).abs()).sum::<f64>() / n;
+    let bias = a.mean.iter().zip(&same.mean).map(|(x, y)| x - y).sum::<f64>() / n;
+    let noise = a.std_error.iter().sum::<f64>() / n;
+    eprintln!(
+        "same seeds: mean difference {bias:.2e}, mean |difference| {changed:.2e}, mean standard error {noise:.2e}"
+    );
+    assert!(bias.abs() < 0.05 * noise, "epsilon bias {bias:.2e} is not far below the noise {noise:.2e}");
+    assert!(changed < 0.25 * noise, "halving epsilon changes {changed:.2e} per pixel, noise {noise:.2e}");
+}

@@ -4,14 +4,15 @@
 //! much of each subgroup's time its lanes spend walking rather than waiting),
 //! and where the time goes. The split between distance queries and the rest
 //! is an estimate: the same scene's capped queries are timed on their own
-//! (at uniform points, capped at R) and multiplied by the steps taken.
+//! (at uniform points in Morton order, capped at R, through the same scene
+//! and entry grid) and multiplied by the steps taken.
 //! Figures are printed, never asserted.
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::gpu::queries::{SegmentScene, query_segments};
+use crate::gpu::queries::query_segments;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions};
 use crate::render::accumulate::Accumulator;
 use crate::render::runner::{RunOptions, StopRules};
@@ -80,8 +81,7 @@ fn run_backend(
         let run = crate::render::runner::run(&ctx, &mut pass, &acc, &RunOptions::new(stop))?;
         let wos = pass.figures();
         // The same scene's capped queries on their own.
-        let segs = crate::geometry::segments::boundary(lines);
-        let scene = SegmentScene::new(&ctx, &segs, wos.radius_cap as f32)?;
+        let scene = pass.scene();
         let d = lines.domain;
         let n = 1u32 << 20;
         let queries: Vec<[f32; 3]> = (0..n)
@@ -91,7 +91,12 @@ fn run_backend(
                 [(d.xmin + r[0] as f64 * d.width()) as f32, (d.ymin + r[1] as f64 * d.height()) as f32, h]
             })
             .collect();
-        let (_, report) = query_segments(&ctx, &scene, &queries, scene.radius, None)?;
+        // In Morton order, as the walks of neighbouring pixels are.
+        let centers: Vec<[f32; 3]> = queries.iter().map(|q| [q[0], q[1], 0.0]).collect();
+        let (lo, hi) = ([d.xmin as f32, d.ymin as f32, 0.0], [d.xmax as f32, d.ymax as f32, 0.0]);
+        let queries: Vec<[f32; 3]> =
+            crate::gpu::bvh::morton_order(&centers, lo, hi).into_iter().map(|k| queries[k as usize]).collect();
+        let (_, report) = query_segments(&ctx, scene, &queries, scene.radius, None)?;
         let query_mqps = report.timings.first().filter(|t| t.gpu_ms > 0.0).map(|t| n as f64 / (t.gpu_ms * 1e-3) / 1e6);
         let steps = wos.mean_steps * wos.walks as f64;
         let time = if run.gpu_s > 0.0 { run.gpu_s } else { run.render_s };

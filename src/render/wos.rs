@@ -5,8 +5,11 @@
 //! same estimator is `reference::wos`.
 //!
 //! Units: `epsilon` and `radius` are fractions of the domain width, like
-//! `d_sep`. Defaults (measured; see docs/scene.md): ε = 1e-4 W, the ball
-//! radius cap R = 2 d_sep, a step limit of 256.
+//! `d_sep`. Defaults (measured; see docs/scene.md): ε = 5e-4 W (halving it
+//! changes the default scene's 256-spp image by far less than its noise,
+//! tests/wos.rs; 1e-4 W takes 8.0 steps a walk against 5.6), the ball radius
+//! cap R = 2 d_sep (4 d_sep changed neither steps nor time), a step limit
+//! of 256 (no walk of the default scene reaches it).
 
 use std::sync::Arc;
 
@@ -51,7 +54,7 @@ impl Default for WosSettings {
 }
 
 /// Default ε as a fraction of the domain width.
-pub const DEFAULT_EPSILON: f64 = 1e-4;
+pub const DEFAULT_EPSILON: f64 = 5e-4;
 /// Default step limit.
 pub const DEFAULT_MAX_STEPS: u32 = 256;
 /// Default R in units of d_sep.
@@ -266,5 +269,10 @@ impl WosPass {
     /// The context the pass was made on.
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
+    }
+
+    /// The boundary as the queries see it.
+    pub fn scene(&self) -> &SegmentScene {
+        &self.scene
     }
 }
