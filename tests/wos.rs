@@ -434,3 +434,103 @@ fn halving_the_default_epsilon_on_the_default_scene_stays_within_noise() {
     assert!(bias.abs() < 0.05 * noise, "epsilon bias {bias:.2e} is not far below the noise {noise:.2e}");
     assert!(changed < 0.25 * noise, "halving epsilon changes {changed:.2e} per pixel, noise {noise:.2e}");
 }
+
+/// The .npy of the finite-difference reference: float32, C order.
+fn read_npy_f32(path: &std::path::Path) -> (Vec<usize>, Vec<f32>) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..6], b"\x93NUMPY");
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
+    assert!(header.contains("'<f4'") && header.contains("'fortran_order': False"), "{header}");
+    let shape = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
+    let shape: Vec<usize> = shape.split(',').filter_map(|s| s.trim().parse().ok()).collect();
+    let data = bytes[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    (shape, data)
+}
+
+/// Renders the reference's lines at 64² (each pixel against the mean of a
+/// 4×4 block of the reference's pixel centres: for a harmonic function the
+/// block mean and the pixel mean differ by O(h⁴)) with enough walks that no
+/// pixel's variance is underestimated by all of its walks agreeing by
+/// chance; z-tests the pixels more than 3 reference pixels (plus the
+/// block's half-diagonal) from every curve, where the solver's cut cells and
+/// our pixels differ. Returns (pixels, failures, worst z, mean z, rms z).
+fn compare_with_fd_reference(settings: &WosSettings, tag: &str) -> (usize, usize, f64, f64, f64) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/look");
+    let path = dir.join("wos_test_lines.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines = flowmc::streamlines::json::from_json(&path, &text, 0.1, 0.05, 1).unwrap();
+    let (shape, fd) = read_npy_f32(&dir.join("wos_fd_reference_256.npy"));
+    assert_eq!(shape, [256, 256]);
+    let (n, b) = (64usize, 4usize);
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let img = gpu_render(&gpu, &lines, [n as u32, n as u32], settings, 0.1, 512, 31, |_| {});
+    let block = |i: usize, j: usize| {
+        let mut sum = 0.0;
+        for y in 0..b {
+            for x in 0..b {
+                sum += fd[(j * b + y) * 256 + i * b + x] as f64;
+            }
+        }
+        sum / (b * b) as f64
+    };
+    let segs = flowmc::geometry::segments::boundary(&lines);
+    let px = 2.0 / n as f64;
+    let margin = 3.0 * 2.0 / 256.0 + px * std::f64::consts::FRAC_1_SQRT_2;
+    let (mut count, mut sum_z, mut sum_z2, mut worst, mut fails) = (0usize, 0.0, 0.0, 0.0f64, 0usize);
+    let z_crit = normal_quantile_upper(1e-3 / (2.0 * (n * n) as f64));
+    let mut diff = vec![0.5f32; n * n];
+    for j in 0..n {
+        for i in 0..n {
+            let p = [-1.0 + (i as f64 + 0.5) * px, 1.0 - (j as f64 + 0.5) * px];
+            let near =
+                segs.iter().any(|s| flowmc::reference::segment_distance(s, p, -1.0).is_some_and(|(d, _)| d < margin));
+            if near {
+                continue;
+            }
+            let k = j * n + i;
+            let want = block(i, j);
+            diff[k] = 0.5 + 4.0 * (img.mean[k] - want) as f32;
+            // The reference's own error (about 1e-3) adds to the noise.
+            let se = (img.std_error[k].powi(2) + 1e-6).sqrt();
+            let z = (img.mean[k] - want) / se;
+            count += 1;
+            sum_z += z;
+            sum_z2 += z * z;
+            worst = worst.max(z.abs());
+            if z.abs() > z_crit {
+                fails += 1;
+            }
+        }
+    }
+    let (mean_z, rms_z) = (sum_z / count as f64, (sum_z2 / count as f64).sqrt());
+    eprintln!(
+        "FD reference, {tag}: {count} pixels, {fails} beyond z {z_crit:.2}, worst z {worst:.2}, mean z {mean_z:.3}, rms z {rms_z:.3}"
+    );
+    if fails > 0 {
+        // For a look: our image, and the difference (0.5 = none, ×4).
+        use flowmc::output::{Encoding, WriteOptions, write_image};
+        let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-output");
+        std::fs::create_dir_all(&out).unwrap();
+        let raster = |data: Vec<f32>| flowmc::raster::Raster { width: n as u32, height: n as u32, channels: 1, data };
+        let actual = raster(img.mean.iter().map(|&v| v as f32).collect());
+        let (a, d) = (format!("wos_fd_{tag}-actual.png"), format!("wos_fd_{tag}-diff.png"));
+        write_image(&out.join(a), &actual, Encoding::Display, WriteOptions::default()).unwrap();
+        write_image(&out.join(d), &raster(diff), Encoding::Display, WriteOptions::default()).unwrap();
+    }
+    (count, fails, worst, mean_z, rms_z)
+}
+
+#[test]
+fn matches_the_independent_finite_difference_reference_away_from_the_curves() {
+    let (count, fails, worst, mean_z, rms_z) = compare_with_fd_reference(&WosSettings::default(), "transmissive");
+    assert!(count > 64 * 64 / 2, "{count} pixels compared");
+    assert_eq!(fails, 0, "{fails} pixels differ from the finite-difference reference (worst z {worst:.2})");
+    // No systematic shift, and the scatter is the Monte Carlo noise.
+    assert!(mean_z.abs() < 0.1, "mean z {mean_z:.3}");
+    assert!((rms_z - 1.0).abs() < 0.15, "rms z {rms_z:.3}");
+    // The check notices a wrong estimator: curves closed everywhere (fades ignored).
+    let opaque = WosSettings { transmissive: false, ..WosSettings::default() };
+    let (_, fails, worst, _, _) = compare_with_fd_reference(&opaque, "opaque");
+    assert!(fails >= 10, "ignoring the fades went unnoticed ({fails} pixels, worst z {worst:.2})");
+}
