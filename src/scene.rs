@@ -540,6 +540,37 @@ output = "out.png"
     }
 
     #[test]
+    fn method_defaults_follow_the_method_wherever_it_is_set() {
+        let wos = scene("[field]\nanalytic = \"four_centers\"\n[render]\nmethod = \"wos\"\n").unwrap();
+        assert_eq!((wos.streamlines.d_sep, wos.streamlines.fade), (0.025, 5.0 * 0.025));
+        let lines = scene("[field]\nanalytic = \"four_centers\"\n").unwrap();
+        assert_eq!((lines.streamlines.d_sep, lines.streamlines.fade), (0.02, 5.0 * 0.02));
+        // --method on the command line decides too; a scene's own values win.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("s.toml");
+        std::fs::write(&p, "[field]\nanalytic = \"four_centers\"\n").unwrap();
+        let o = Overrides { method: Some(Method::Wos), ..Default::default() };
+        assert_eq!(load_scene(&p, &o).unwrap().streamlines.d_sep, 0.025);
+        std::fs::write(&p, "[field]\nanalytic = \"four_centers\"\n[streamlines]\nd_sep = 0.03\nfade = 0.2\n").unwrap();
+        let j = load_scene(&p, &o).unwrap();
+        assert_eq!((j.streamlines.d_sep, j.streamlines.fade), (0.03, 0.2));
+        // [wos] keys.
+        let w = scene("[field]\nanalytic = \"four_centers\"\n[wos]\nepsilon = 0.001\nradius = 0.1\nmax_steps = 9\ntransmissive = false\n").unwrap();
+        assert_eq!((w.wos.epsilon, w.wos.radius, w.wos.max_steps, w.wos.transmissive), (0.001, Some(0.1), 9, false));
+        for (text, needle) in [
+            ("[wos]\nepsilon = 0\n", "[wos] epsilon = 0"),
+            ("[wos]\nradius = -1\n", "[wos] radius = -1"),
+            ("[wos]\nmax_steps = 0\n", "[wos] max_steps = 0"),
+            ("[wos]\nsteps = 3\n", "unknown field `steps`"),
+            ("[render]\ntime = 0\n", "time = 0"),
+            ("[render]\ntarget_error = 2\n", "target_error = 2"),
+        ] {
+            let e = scene(&format!("[field]\nanalytic = \"four_centers\"\n{text}")).unwrap_err();
+            assert!(e.contains(needle), "{needle:?} not in {e:?}");
+        }
+    }
+
+    #[test]
     fn overrides_win_and_sizes_parse() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.toml");

@@ -188,6 +188,7 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
         spp = s1;
         if let Some(b) = &bar {
             b.set_position(spp as u64);
+            b.set_message(format!("{:.2} M samples/s", samples / start.elapsed().as_secs_f64().max(1e-9) / 1e6));
         }
         if stop.time_s.is_some_and(|limit| start.elapsed().as_secs_f64() >= limit) && spp < stop.spp {
             break StoppedBy::Time;
@@ -225,7 +226,7 @@ fn progress_bar(wanted: bool, spp: u32) -> Option<indicatif::ProgressBar> {
     }
     let bar = indicatif::ProgressBar::new(spp as u64);
     let style = indicatif::ProgressStyle::with_template(
-        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} spp ({per_sec}, ETA {eta})",
+        "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} spp ({msg}, ETA {eta})",
     )
     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
     bar.set_style(style);

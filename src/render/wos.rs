@@ -26,9 +26,14 @@ use crate::streamlines::Streamlines;
 
 /// wos.comp's workgroup size.
 const LOCAL: u32 = 64;
-/// Pixels a lane takes on average in a batch (more balance the lanes'
-/// work better; GPUs need enough lanes in flight).
-const PIXELS_PER_LANE: u64 = 8;
+/// Pixels a lane takes on average in a batch on a CPU device: more
+/// balance the lanes' work better (lavapipe runs 8 lanes in lockstep; at 8
+/// pixels a lane, 1.0 of the lane slots do work, against 0.72 with one
+/// fixed pixel a lane).
+const CPU_PIXELS_PER_LANE: u64 = 8;
+/// GPUs need many lanes in flight: at least this many where the batch has
+/// that many pixels (about what an H100 holds resident; not yet measured).
+const GPU_MIN_LANES: u64 = 1 << 18;
 /// The most lanes one batch starts.
 const MAX_LANES: u64 = 1 << 20;
 
@@ -230,7 +235,12 @@ impl Pass for WosPass {
         let params = WosParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
         let b = self.scene.binds();
         let pixels = self.params.width as u64 * batch.rows as u64;
-        let lanes = (pixels / PIXELS_PER_LANE).clamp(LOCAL as u64, MAX_LANES);
+        let lanes = if self.ctx.info().is_cpu() {
+            pixels / CPU_PIXELS_PER_LANE
+        } else {
+            (pixels / CPU_PIXELS_PER_LANE).max(pixels.min(GPU_MIN_LANES))
+        };
+        let lanes = lanes.clamp(LOCAL as u64, MAX_LANES);
         rec.zero_buffer(&self.counters);
         rec.time("wos", |rec| {
             rec.dispatch(
