@@ -113,7 +113,11 @@ fn fresh_accumulator_is_zero_and_absurd_sizes_are_refused() {
         assert!(matches!(e, GpuError::Limit(_)) && e.is_user_error(), "{e}");
     }
     let e = Accumulator::new(gpu.ctx(), 16384, 16384).err().expect("over the storage buffer range on lavapipe");
-    assert!(e.to_string().contains("bytes") || e.to_string().contains("memory"), "{e}");
+    assert!(e.is_user_error() && e.to_string().contains("16384x16384"), "{e}");
+    if gpu.ctx().info().is_cpu() {
+        // lavapipe allows 128 MiB a storage buffer: the message says how large an image fits.
+        assert!(e.to_string().contains("at most about 2896x2896"), "{e}");
+    }
 }
 
 #[test]

@@ -60,6 +60,16 @@ impl Accumulator {
             )));
         }
         let bytes = width as u64 * height as u64 * 16;
+        let max = ctx.info().max_storage_buffer_range as u64;
+        if bytes > max {
+            let side = ((max / 16) as f64).sqrt().floor() as u64;
+            return Err(GpuError::Limit(format!(
+                "image size {width}x{height}: its accumulation buffer needs {} MiB, more than the {} MiB this device \
+                 allows in one storage buffer (at most about {side}x{side} pixels here)",
+                bytes >> 20,
+                max >> 20
+            )));
+        }
         let sum = Buffer::new(ctx, "accum.sum", bytes, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         let sum2 = Buffer::new(ctx, "accum.sum2", bytes / 4, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
         let resolved = Buffer::new(ctx, "accum.resolved", bytes, MemoryKind::Device, vk::BufferUsageFlags::empty())?;
