@@ -87,6 +87,8 @@ struct SegmentSceneHeader {
     uvec2 grid_dims;
     float entry_radius; // caps up to this start at the entry grid; 0: none
     float max_fade;     // the largest fade of any segment end: nothing is closed at h >= it
+    uvec2 cell_offsets; // uint[cells + 1] (bvh): cell k's segments are cell_items[offsets[k] .. offsets[k + 1])
+    uvec2 cell_items;   // uint[]: leaf-order positions of the segments within entry_radius of each cell
 };
 
 // The grays on the two sides of one streamline (diffusion curves, eq. 6).

@@ -37,6 +37,7 @@ const uint BVH_STACK = 64u;
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentArray { Segment v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer SegmentNodeArray { SegmentNode v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer EntryArray { uvec4 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly restrict buffer UintArray { uint v[]; };
 layout(std430, binding = QUERY_SEGMENT_BINDING) readonly restrict buffer QuerySegmentScene { SegmentSceneHeader q_seg; };
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_SEGMENT_BINDING + 1) uniform accelerationStructureEXT q_segment_tlas;
@@ -123,7 +124,9 @@ void segment_leaf(SegmentArray segs, uint code, vec2 p, float h, inout SegmentHi
 //
 // The scene's entry grid (bvh::EntryGrid) answers caps up to its radius R:
 // the search starts from the subtrees of p's cell, not the root, and outside
-// the grid nothing is that close. Larger caps and uncapped queries try R
+// the grid nothing is that close. Where the host found each cell's list of
+// segments within R short (bvh::cell_lists, q_seg.cell_offsets set), the
+// cell's list is tested instead and no tree is walked at all. Larger caps and uncapped queries try R
 // first: whatever lies within R is the answer; only where nothing does is
 // the tree searched again from the root.
 SegmentHit nearest_segment(vec2 p, float h, float cap) {
@@ -152,6 +155,15 @@ SegmentHit nearest_segment(vec2 p, float h, float cap) {
                 continue;
             }
             best = near;
+            if (q_seg.cell_offsets != uvec2(0u)) {
+                uint cell = uint(c.y) * dims.x + uint(c.x);
+                UintArray offs = UintArray(q_seg.cell_offsets);
+                UintArray items = UintArray(q_seg.cell_items);
+                uint e = offs.v[cell + 1u];
+                for (uint k = offs.v[cell]; k < e; ++k) segment_test(segs, items.v[k], p, h, best);
+                if (best.seg != NO_HIT || within) return best;
+                continue;
+            }
             // Up to four subtrees, each given by the node slot with its
             // box: sorted by distance, leaves tested nearer first, interior
             // nodes pushed so the nearest pops first.

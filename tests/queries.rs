@@ -146,6 +146,31 @@ fn segment_queries_match_brute_force_on_both_backends() {
 }
 
 #[test]
+fn cell_lists_answer_like_brute_force() {
+    // A small entry radius gives short cell lists, which the bvh backend
+    // then searches instead of the entry subtrees; caps below, at and above
+    // the entry radius, and none.
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let ctx = gpu.ctx();
+    let segs = soup(10_000, 17);
+    let qs = points(4_000, 9);
+    let grays: Vec<flowmc::gpu::shared::LineGray> =
+        (0..1000).map(|_| flowmc::gpu::shared::LineGray { left: 0.0, right: 1.0 }).collect();
+    let entry = 0.004f32;
+    let scene = SegmentScene::with_grays(ctx, &segs, &grays, 0.05, entry).unwrap();
+    assert!(scene.cell_lists, "short lists are used");
+    for cap in [0.002f32, entry, 0.02, 0.05] {
+        let (got, _) = query_segments(ctx, &scene, &qs, cap, None).unwrap();
+        check_segments(&segs, &qs, Some(cap as f64), &got, &format!("cell lists, cap {cap}"), None);
+    }
+    let (got, _) = query_segments(ctx, &scene, &qs, 0.0, None).unwrap();
+    check_segments(&segs, &qs, None, &got, "cell lists, uncapped", None);
+    // The scene radius itself gives long lists here: the entry subtrees.
+    let coarse = SegmentScene::with_grays(ctx, &segs, &grays, 0.05, 0.05).unwrap();
+    assert!(!coarse.cell_lists, "long lists are not used");
+}
+
+#[test]
 fn large_soup_matches_the_cpu_bvh_reference() {
     // 100k segments: brute force is too slow here, so the reference is the CPU
     // traversal (itself tested against brute force in src/reference).

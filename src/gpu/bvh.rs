@@ -977,6 +977,47 @@ pub fn entry_grid(bvh: &Bvh, radius: f32) -> Option<EntryGrid> {
     Some(EntryGrid { origin: lo, cell: [cell as f32, cell as f32], dims, slots: out, radius })
 }
 
+/// Per cell of `grid`: the positions in `segs` of every segment whose box,
+/// grown by the grid's radius (and the same slack as the entry slots), meets
+/// the cell. Returns (offsets: cells + 1, items).
+pub fn cell_lists(segs: &[Segment], grid: &EntryGrid) -> (Vec<u32>, Vec<u32>) {
+    let cells = grid.dims[0] as usize * grid.dims[1] as usize;
+    let cell = grid.cell[0] as f64;
+    let grow = f64::from(grid.radius) * 1.001 + 0.01 * cell;
+    let range = |s: &Segment| {
+        let (x0, x1) = ((s.ax.min(s.bx)) as f64 - grow, (s.ax.max(s.bx)) as f64 + grow);
+        let (y0, y1) = ((s.ay.min(s.by)) as f64 - grow, (s.ay.max(s.by)) as f64 + grow);
+        let to = |v: f64, o: f32, n: u32| ((v - o as f64) / cell).floor().clamp(0.0, n as f64 - 1.0) as u32;
+        let o = grid.origin;
+        (to(x0, o[0], grid.dims[0]), to(x1, o[0], grid.dims[0]), to(y0, o[1], grid.dims[1]), to(y1, o[1], grid.dims[1]))
+    };
+    let mut counts = vec![0u32; cells + 1];
+    for s in segs {
+        let (i0, i1, j0, j1) = range(s);
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                counts[(j * grid.dims[0] + i) as usize + 1] += 1;
+            }
+        }
+    }
+    for k in 1..=cells {
+        counts[k] += counts[k - 1];
+    }
+    let mut fill = counts.clone();
+    let mut items = vec![0u32; counts[cells] as usize];
+    for (n, s) in segs.iter().enumerate() {
+        let (i0, i1, j0, j1) = range(s);
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let c = (j * grid.dims[0] + i) as usize;
+                items[fill[c] as usize] = n as u32;
+                fill[c] += 1;
+            }
+        }
+    }
+    (counts, items)
+}
+
 /// An [`EntryGrid`] cell's entry for region `r`, searched from `start`.
 fn cut_entry(
     bvh: &Bvh,

@@ -34,6 +34,12 @@ use super::shared::{
 
 /// Leaf size of the compute BVH.
 const MAX_LEAF: usize = 4;
+/// The longest mean cell list the bvh backend uses instead of the entry
+/// subtrees. Measured with `flowmc bench wos` / `bench queries` on lavapipe:
+/// mean 11.8 (the default scene, entry radius d_sep/2) made walks 1.24x
+/// faster; 27.7 (a 100k soup, R = 2/sqrt(N)) made capped queries 0.8x as
+/// fast, 132 (the default scene, entry radius 2 d_sep) 0.33x.
+const MAX_MEAN_CELL_LIST: usize = 16;
 
 /// A device address as the shaders' `uvec2` holds it.
 fn address(b: &Buffer) -> GpuResult<[u32; 2]> {
@@ -87,6 +93,9 @@ pub struct SegmentScene {
     pub count: usize,
     /// Build time: GPU ms (rq) or CPU ms (bvh).
     pub build_ms: Option<f64>,
+    /// bvh: queries within the entry radius test their cell's segment list
+    /// (short lists), not the entry subtrees (long ones).
+    pub cell_lists: bool,
 }
 
 /// Checks segments for NaN/infinite values and count: an error naming the first.
@@ -157,6 +166,7 @@ impl SegmentScene {
         };
         let gray_buffer = device_buffer(ctx, "segments.grays", grays)?;
         header.lines = address(&gray_buffer)?;
+        let mut cell_lists = false;
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
                 let capsules: Vec<[f32; 6]> = super::bvh::segment_boxes(segments, radius)
@@ -174,7 +184,6 @@ impl SegmentScene {
                 let bvh = super::bvh::build(&super::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
                 let (nodes, frame) = super::bvh::segment_nodes(&bvh);
                 let grid = super::bvh::entry_grid(&bvh, entry_radius.min(radius));
-                let ms = t.elapsed().as_secs_f64() * 1e3;
                 let leaf_order: Vec<Segment> = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
                 let segs = device_buffer(ctx, "segments", &leaf_order)?;
                 let node_count = nodes.len() as u32;
@@ -183,15 +192,28 @@ impl SegmentScene {
                 header.nodes = address(&nodes)?;
                 header.node_count = node_count;
                 header.frame = frame;
-                let slots = grid.as_ref().map_or(&[][..], |g| &g.slots[..]);
+                // Short cell lists beat the entry subtrees (no traversal at all);
+                // long ones lose to them.
+                let (offsets, items) =
+                    grid.as_ref().map_or((vec![], vec![]), |g| super::bvh::cell_lists(&leaf_order, g));
+                cell_lists = !items.is_empty() && items.len() <= MAX_MEAN_CELL_LIST * offsets.len();
+                let ms = t.elapsed().as_secs_f64() * 1e3;
+                let slots = grid.as_ref().filter(|_| !cell_lists).map_or(&[][..], |g| &g.slots[..]);
                 let entries = device_buffer(ctx, "segments.entry_grid", slots)?;
                 header.entries = address(&entries)?;
+                let (offsets, items) = if cell_lists { (offsets, items) } else { (vec![], vec![]) };
+                let offsets = device_buffer(ctx, "segments.cell_offsets", &offsets)?;
+                let items = device_buffer(ctx, "segments.cell_items", &items)?;
+                if cell_lists {
+                    header.cell_offsets = address(&offsets)?;
+                    header.cell_items = address(&items)?;
+                }
                 if let Some(g) = &grid {
                     header.grid = [g.origin[0], g.origin[1], 1.0 / g.cell[0], 1.0 / g.cell[1]];
                     header.grid_dims = g.dims;
                     header.entry_radius = g.radius;
                 }
-                (vec![segs, nodes, entries, gray_buffer], None, Some(ms))
+                (vec![segs, nodes, entries, offsets, items, gray_buffer], None, Some(ms))
             }
         };
         let header = device_buffer(ctx, "segments.header", &[header])?;
@@ -201,6 +223,7 @@ impl SegmentScene {
             max_fade,
             count: segments.len(),
             build_ms,
+            cell_lists,
         })
     }
 

@@ -153,8 +153,13 @@ gpu_struct! {
         pub entry_radius: f32,
         /// The largest fade of any segment end.
         pub max_fade: f32,
+        /// `uint[cells + 1]` (bvh): where each entry-grid cell's list starts.
+        pub cell_offsets: [u32; 2],
+        /// `uint[]`: leaf-order positions of the segments within
+        /// `entry_radius` of each cell.
+        pub cell_items: [u32; 2],
     }
-    size = 96;
+    size = 112;
 }
 
 gpu_struct! {
