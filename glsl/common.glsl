@@ -148,6 +148,22 @@ struct WosCounters {
     uint _pad0;
 };
 
+// lic.comp: line integral convolution of rows [row0, row0 + rows)
+// (gpu::shared::LicParams). Positions are in pixels, (0, 0) the top-left
+// image corner; the field is given per pixel centre in pixel units.
+struct LicParams {
+    uint width;
+    uint height;
+    uint row0;
+    uint rows;
+    uint half_length;  // kernel half-length L: 2L + 1 samples one pixel apart
+    uint flags;        // LIC_FLAG_*
+    float min_speed;   // |v| below this (field units) stops a streamline: a critical point
+    float max_speed;   // LIC_FLAG_SPEED: the value is scaled by |v| / max_speed at the pixel
+};
+const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
+const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude
+
 struct TriangleQueryParams {
     uint count;
     uint shadow;       // 1: any-hit (visibility) instead of closest hit

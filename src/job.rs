@@ -11,6 +11,7 @@ use crate::field::{Analytic, Expr, Grid, VectorField, loaders};
 use crate::gpu::{Backend, Context, ContextOptions, ValidationLog};
 use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
+use crate::render::lic::{LicInput, LicPass};
 use crate::render::runner::{Pass, RunOptions, StopRules, StoppedBy};
 use crate::render::wos::WosPass;
 use crate::scene::{FieldSpec, Method, RenderJob, resolve_size};
@@ -108,6 +109,10 @@ pub struct RenderReport {
     pub mean_std_error: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wos: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lic: Option<serde_json::Value>,
+    /// GPU time of the pass's batches (timestamps).
+    pub gpu_s: Option<f64>,
 }
 
 /// Fails with the validation layer's summary if it reported any error.
@@ -142,6 +147,8 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
         samples_per_s: None,
         mean_std_error: None,
         wos: None,
+        lic: None,
+        gpu_s: None,
     };
     let (raster, encoding) = match job.method {
         Method::Lines => {
@@ -169,9 +176,34 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
             check_validation(&log)?;
             out?
         }
+        Method::Lic => {
+            let spec = job.field.as_ref().ok_or_else(|| {
+                Error::Input(format!("{}: lic needs a [field] (a lines file has no vectors)", job.source.display()))
+            })?;
+            let field = build_field(spec)?;
+            let ctx = Context::new(&options.gpu)?;
+            let log = ctx.validation().clone();
+            let out = (|| {
+                report.backend = Some(ctx.backend());
+                report.device = Some(ctx.info().name.clone());
+                let t1 = Instant::now();
+                let input = LicInput::new(field.as_ref(), size, job.seed);
+                let mut pass = LicPass::new(&ctx, &input, &job.lic)?;
+                let acc = Accumulator::new(&ctx, size[0], size[1])?;
+                report.build_s = t1.elapsed().as_secs_f64();
+                // Deterministic: one sample a pixel whatever spp says.
+                let one = RenderJob { spp: 1, time_s: None, target_error: None, ..job.clone() };
+                let out = run_pass(&ctx, &mut pass, &acc, &one, options, &mut report)?;
+                report.lic = Some(pass.stats());
+                Ok::<_, Error>(out)
+            })();
+            drop(ctx);
+            check_validation(&log)?;
+            out?
+        }
         other => {
             return Err(Error::Input(format!(
-                "method '{}' is not available in this build yet (available: wos, lines)",
+                "method '{}' is not available in this build yet (available: wos, lic, lines)",
                 other.name()
             )));
         }
@@ -208,6 +240,7 @@ fn run_pass(
     report.batches = Some(run.batches);
     report.samples_per_s = Some(run.samples_per_s);
     report.mean_std_error = Some(run.mean_std_error);
+    report.gpu_s = Some(run.gpu_s);
     let raster = match pass.channels() {
         // Gray passes write the same value to r, g, b: keep it exactly.
         1 => crate::raster::Raster {

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::field::{Domain, SliceAxis};
+use crate::render::lic::{Kernel, LicSettings};
 use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
 
@@ -69,6 +70,16 @@ struct SceneFile {
     render: RenderSection,
     #[serde(default)]
     wos: WosSection,
+    #[serde(default)]
+    lic: LicSection,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct LicSection {
+    length: Option<i64>,
+    kernel: Option<Kernel>,
+    speed: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]
@@ -144,6 +155,7 @@ pub struct RenderJob {
     /// Stop when the mean per-pixel standard error falls below this.
     pub target_error: Option<f64>,
     pub wos: WosSettings,
+    pub lic: LicSettings,
 }
 
 /// What the scene said about values whose defaults depend on the method.
@@ -311,7 +323,14 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         time_s: r.time,
         target_error: r.target_error,
         wos: WosSettings::default(),
+        lic: LicSettings::default(),
     };
+    let l = &scene.lic;
+    if let Some(v) = l.length {
+        job.lic.length = check_count(path, "[lic] length", v, 1, 1000)?;
+    }
+    job.lic.kernel = l.kernel.unwrap_or(job.lic.kernel);
+    job.lic.speed = l.speed.unwrap_or(false);
     let w = &scene.wos;
     job.wos.epsilon = w.epsilon.unwrap_or(job.wos.epsilon);
     job.wos.radius = w.radius;
@@ -365,6 +384,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
         time_s: None,
         target_error: None,
         wos: WosSettings::default(),
+        lic: LicSettings::default(),
     };
     apply(job, overrides, MethodDefaults::default())
 }
@@ -424,6 +444,7 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
         return Err(format!("target_error = {e}: must be in (0, 1) (a standard error of the mean gray)"));
     }
     job.wos.check()?;
+    job.lic.check()?;
     if !(job.line_width_px.is_finite() && job.line_width_px > 0.0 && job.line_width_px <= 64.0) {
         return Err(format!("line_width = {}: must be in (0, 64] pixels", job.line_width_px));
     }

@@ -407,3 +407,56 @@ fn bad_wos_input_is_one_line_exit_2_and_writes_nothing() {
         assert!(!out.exists(), "{args:?} left an output file");
     }
 }
+
+#[test]
+fn render_lic_and_its_bad_input() {
+    let dir = workdir();
+    let out = dir.path().join("l.png");
+    let stats = dir.path().join("l.json");
+    let scene = scene_path();
+    let o = flowmc(
+        &[
+            "render",
+            &scene,
+            "--method",
+            "lic",
+            "--size",
+            "64x48",
+            "-o",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height, img.channels), (64, 48, 1));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!((v["method"].as_str(), v["spp"].as_u64()), (Some("lic"), Some(1)));
+    assert_eq!(v["lic"]["taps"].as_u64(), Some(41));
+    assert!(v["gpu_s"].as_f64().is_some(), "{v}");
+    let d = dir.path();
+    let write = |name: &str, text: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_owned()
+    };
+    let base = "[field]\nanalytic = \"center_saddle\"\n[render]\nmethod = \"lic\"\n";
+    let zero = write("zero.toml", &format!("{base}[lic]\nlength = 0\n"));
+    let kernel = write("kernel.toml", &format!("{base}[lic]\nkernel = \"tent\"\n"));
+    let json = dir.path().join("lines.json");
+    assert!(flowmc(&["streamlines", &scene, "-o", json.to_str().unwrap()], &[]).status.success());
+    let lines_only =
+        write("lines.toml", &format!("lines = {:?}\n[render]\nmethod = \"lic\"\n", json.to_str().unwrap()));
+    let bad = d.join("bad.png");
+    let b = bad.to_str().unwrap();
+    for (args, needle) in [
+        (vec!["render", &zero, "-o", b], "[lic] length = 0"),
+        (vec!["render", &kernel, "-o", b], "unknown variant `tent`"),
+        (vec!["render", &lines_only, "-o", b], "lic needs a [field]"),
+    ] {
+        assert_error(&flowmc(&args, &[]), 2, needle);
+        assert!(!bad.exists(), "{args:?} left an output file");
+    }
+}

@@ -244,6 +244,28 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// lic.comp: line integral convolution of rows `row0..row0 + rows`.
+    pub struct LicParams {
+        pub width: u32,
+        pub height: u32,
+        pub row0: u32,
+        pub rows: u32,
+        /// Kernel half-length L (2L + 1 samples one pixel apart).
+        pub half_length: u32,
+        /// [`LIC_FLAG_HANN`] | [`LIC_FLAG_SPEED`].
+        pub flags: u32,
+        pub min_speed: f32,
+        pub max_speed: f32,
+    }
+    size = 32;
+}
+
+/// `LicParams::flags`: Hann kernel (else box).
+pub const LIC_FLAG_HANN: u32 = 1;
+/// `LicParams::flags`: modulate by the velocity magnitude.
+pub const LIC_FLAG_SPEED: u32 = 2;
+
+gpu_struct! {
     /// query_triangles.comp: a batch of rays.
     pub struct TriangleQueryParams {
         pub count: u32,
@@ -265,6 +287,7 @@ pub const ALL: &[StructLayout] = &[
     LineGray::LAYOUT,
     WosParams::LAYOUT,
     WosCounters::LAYOUT,
+    LicParams::LAYOUT,
     TriangleSceneHeader::LAYOUT,
     SegmentQueryParams::LAYOUT,
     TriangleQueryParams::LAYOUT,

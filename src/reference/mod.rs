@@ -27,6 +27,7 @@
 //!   the tests check; they are the reference for the shader's traversal
 //!   logic and the check of the host-built tree.
 
+pub mod lic;
 pub mod queries;
 pub mod wos;
 

@@ -1,0 +1,101 @@
+// lic.comp — line integral convolution (Cabral & Leedom 1993), the classic
+// baseline the paper compares against. Mirrored by src/reference/lic.rs.
+//
+// Per pixel: a streamline of the normalized field from the pixel centre in
+// both directions, one sample a pixel of arc length (two midpoint sub-steps
+// of half a pixel each), each sample a bilinear lookup of the white-noise
+// texture, weighted by the kernel (box or Hann over 2L + 1 samples). A
+// streamline stops at the image border, where the field is undefined (NaN)
+// and where its speed falls below min_speed (a critical point); the kernel
+// is renormalized over the samples taken.
+#version 460
+#include "common.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(std430, binding = 0) readonly restrict buffer Field { vec2 field[]; };   // per pixel centre, pixel units, y down
+layout(std430, binding = 1) readonly restrict buffer Noise { float noise[]; };
+layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
+layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
+layout(scalar, push_constant) uniform Push { LicParams params; };
+
+// Bilinear lookup at pixel position q (pixel centres at +0.5), clamped at the borders.
+vec2 field_at(vec2 q) {
+    vec2 f = q - 0.5;
+    vec2 lo = floor(f);
+    vec2 t = f - lo;
+    ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
+    ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
+    uint w = params.width;
+    vec2 a = field[uint(i0.y) * w + uint(i0.x)], b = field[uint(i0.y) * w + uint(i1.x)];
+    vec2 c = field[uint(i1.y) * w + uint(i0.x)], d = field[uint(i1.y) * w + uint(i1.x)];
+    return mix(mix(a, b, t.x), mix(c, d, t.x), t.y);
+}
+
+float noise_at(vec2 q) {
+    vec2 f = q - 0.5;
+    vec2 lo = floor(f);
+    vec2 t = f - lo;
+    ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
+    ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
+    uint w = params.width;
+    float a = noise[uint(i0.y) * w + uint(i0.x)], b = noise[uint(i0.y) * w + uint(i1.x)];
+    float c = noise[uint(i1.y) * w + uint(i0.x)], d = noise[uint(i1.y) * w + uint(i1.x)];
+    return mix(mix(a, b, t.x), mix(c, d, t.x), t.y);
+}
+
+bool inside(vec2 q) {
+    return q.x >= 0.0 && q.y >= 0.0 && q.x <= float(params.width) && q.y <= float(params.height);
+}
+
+// The unit direction at q times `sign`, or (0, 0) where the streamline stops.
+vec2 direction(vec2 q, float sign) {
+    if (!inside(q)) return vec2(0.0);
+    vec2 v = field_at(q);
+    float s = length(v);
+    // Written so that NaN stops too.
+    if (!(s >= params.min_speed) || s == 0.0) return vec2(0.0);
+    return sign * v / s;
+}
+
+float weight(int k) {
+    if ((params.flags & LIC_FLAG_HANN) == 0u) return 1.0;
+    return 0.5 * (1.0 + cos(3.14159265358979 * float(k) / float(params.half_length + 1u)));
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy + uvec2(0u, params.row0);
+    if (px.x >= params.width || px.y >= min(params.height, params.row0 + params.rows)) return;
+    uint pixel = px.y * params.width + px.x;
+    vec2 c = vec2(px) + 0.5;
+    float sum = weight(0) * noise_at(c), wsum = weight(0);
+    for (int side = 0; side < 2; ++side) {
+        float sign = side == 0 ? 1.0 : -1.0;
+        vec2 q = c;
+        for (int k = 1; k <= int(params.half_length); ++k) {
+            vec2 d1 = direction(q, sign);
+            if (d1 == vec2(0.0)) break;
+            vec2 d2 = direction(q + 0.25 * d1, sign);
+            if (d2 == vec2(0.0)) break;
+            vec2 q1 = q + 0.5 * d2;
+            vec2 d3 = direction(q1, sign);
+            if (d3 == vec2(0.0)) break;
+            vec2 d4 = direction(q1 + 0.25 * d3, sign);
+            if (d4 == vec2(0.0)) break;
+            q = q1 + 0.5 * d4;
+            if (!inside(q)) break;
+            float w = weight(k);
+            sum += w * noise_at(q);
+            wsum += w;
+        }
+    }
+    float value = sum / wsum;
+    if ((params.flags & LIC_FLAG_SPEED) != 0u) {
+        vec2 v = field[pixel];
+        float s = length(v);
+        value *= s == s ? clamp(s / params.max_speed, 0.0, 1.0) : 0.0;
+    }
+    vec4 acc = accum[pixel];
+    accum[pixel] = acc + vec4(value, value, value, 1.0);
+    accum2[pixel] += value * value;
+}

@@ -1,0 +1,149 @@
+//! LIC (lic.comp through the render runner) against its CPU reference
+//! (src/reference/lic.rs) on the same inputs, and the properties a LIC
+//! image must have: streaks along the flow, nothing undefined at the image
+//! border or at critical points. Validation layer on.
+
+mod common;
+
+use common::Gpu;
+use flowmc::field::{Analytic, Domain, Expr, VectorField};
+use flowmc::gpu::BackendRequest;
+use flowmc::render::accumulate::Accumulator;
+use flowmc::render::lic::{Kernel, LicInput, LicPass, LicSettings};
+use flowmc::render::runner::{RunOptions, StopRules, run};
+
+fn gpu_lic(gpu: &Gpu, input: &LicInput, settings: &LicSettings) -> Vec<f64> {
+    let ctx = gpu.ctx();
+    let mut pass = LicPass::new(ctx, input, settings).unwrap();
+    let acc = Accumulator::new(ctx, input.width, input.height).unwrap();
+    // Row batches of a few rows each, as a big image would get.
+    let mut o = RunOptions::new(StopRules { spp: 1, time_s: None, target_error: None });
+    o.batch_target_s = 1e-6;
+    run(ctx, &mut pass, &acc, &o).unwrap();
+    acc.save().unwrap().iter().map(|s| (s[0] / s[3]) as f64).collect()
+}
+
+fn square() -> Domain {
+    Domain::new(-1.0, -1.0, 1.0, 1.0)
+}
+
+/// Correlation of the image with itself shifted by (dx, dy) pixels, over
+/// the pixels where both are inside a `margin` from the border.
+fn correlation(
+    img: &[f64],
+    w: usize,
+    h: usize,
+    dx: i64,
+    dy: i64,
+    margin: usize,
+    keep: impl Fn(usize, usize) -> bool,
+) -> f64 {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for j in margin..h - margin {
+        for i in margin..w - margin {
+            let (i2, j2) = (i as i64 + dx, j as i64 + dy);
+            if i2 < 0 || j2 < 0 || i2 >= w as i64 || j2 >= h as i64 || !keep(i, j) {
+                continue;
+            }
+            a.push(img[j * w + i]);
+            b.push(img[j2 as usize * w + i2 as usize]);
+        }
+    }
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov = a.iter().zip(&b).map(|(x, y)| (x - ma) * (y - mb)).sum::<f64>() / n;
+    let va = a.iter().map(|x| (x - ma) * (x - ma)).sum::<f64>() / n;
+    let vb = b.iter().map(|y| (y - mb) * (y - mb)).sum::<f64>() / n;
+    cov / (va * vb).sqrt()
+}
+
+#[test]
+fn gpu_lic_matches_the_cpu_reference() {
+    let fields: Vec<(&str, Box<dyn VectorField>)> = vec![
+        ("center_saddle", Box::new(Analytic::new("center_saddle", &Default::default(), None).unwrap())),
+        ("source_sink", Box::new(Analytic::new("source_sink", &Default::default(), None).unwrap())),
+    ];
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    for (name, field) in &fields {
+        let input = LicInput::new(field.as_ref(), [48, 40], 3);
+        for settings in [
+            LicSettings { length: 10, kernel: Kernel::Box, speed: false },
+            LicSettings { length: 7, kernel: Kernel::Hann, speed: true },
+        ] {
+            let cpu = flowmc::reference::lic::render(&input, &settings);
+            let got = gpu_lic(&gpu, &input, &settings);
+            let diffs: Vec<f64> = got.iter().zip(&cpu).map(|(a, b)| (a - b).abs()).collect();
+            let close = diffs.iter().filter(|d| **d < 1e-4).count();
+            let worst = diffs.iter().cloned().fold(0.0, f64::max);
+            // f32 against f64 streamlines part ways now and then near
+            // critical points; nearly every pixel agrees closely, none wildly.
+            assert!(close * 100 >= diffs.len() * 98, "{name} {settings:?}: {close} of {} within 1e-4", diffs.len());
+            assert!(worst < 0.1, "{name} {settings:?}: worst difference {worst}");
+            assert!(got.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "{name}: values in [0, 1]");
+        }
+        // The comparison notices a wrong kernel.
+        let box_ = LicSettings { length: 10, kernel: Kernel::Box, speed: false };
+        let hann = flowmc::reference::lic::render(&input, &LicSettings { kernel: Kernel::Hann, ..box_ });
+        let got = gpu_lic(&gpu, &input, &box_);
+        let close = got.iter().zip(&hann).filter(|(a, b)| (*a - *b).abs() < 1e-4).count();
+        assert!(close * 100 < got.len() * 50, "{name}: a Hann reference matches a box image ({close} pixels)");
+    }
+}
+
+#[test]
+fn a_uniform_field_gives_streaks_along_it() {
+    let field = Expr::new("1", "0", square()).unwrap();
+    let input = LicInput::new(&field, [64, 64], 5);
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let img = gpu_lic(&gpu, &input, &LicSettings { length: 10, ..Default::default() });
+    let along = correlation(&img, 64, 64, 3, 0, 12, |_, _| true);
+    let across = correlation(&img, 64, 64, 0, 3, 12, |_, _| true);
+    assert!(along > 0.6 && across.abs() < 0.15, "along {along:.3}, across {across:.3}");
+    // The same check on the input noise finds no streaks: it can fail.
+    let noise: Vec<f64> = input.noise.iter().map(|&n| n as f64).collect();
+    assert!(correlation(&noise, 64, 64, 3, 0, 12, |_, _| true).abs() < 0.15);
+}
+
+#[test]
+fn a_circular_field_gives_circular_streaks() {
+    // u = -y, v = x: circles about the centre. Near (0.5, 0) in the domain
+    // the flow is vertical, near (0, 0.5) horizontal.
+    let field = Expr::new("-y", "x", square()).unwrap();
+    let n = 96usize;
+    let input = LicInput::new(&field, [n as u32, n as u32], 7);
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let img = gpu_lic(&gpu, &input, &LicSettings { length: 8, ..Default::default() });
+    let at = |i: usize, j: usize| (-1.0 + (i as f64 + 0.5) * 2.0 / n as f64, 1.0 - (j as f64 + 0.5) * 2.0 / n as f64);
+    // Right of the centre (|y| small, x ≈ 0.5): the flow is vertical in the image.
+    let right = |i: usize, j: usize| {
+        let (x, y) = at(i, j);
+        (x - 0.5).abs() < 0.2 && y.abs() < 0.2
+    };
+    let vertical = correlation(&img, n, n, 0, 2, 4, right);
+    let horizontal = correlation(&img, n, n, 2, 0, 4, right);
+    assert!(vertical > horizontal + 0.3, "right of the centre: vertical {vertical:.3}, horizontal {horizontal:.3}");
+    // Above the centre the flow is horizontal.
+    let above = |i: usize, j: usize| {
+        let (x, y) = at(i, j);
+        x.abs() < 0.2 && (y - 0.5).abs() < 0.2
+    };
+    let vertical = correlation(&img, n, n, 0, 2, 4, above);
+    let horizontal = correlation(&img, n, n, 2, 0, 4, above);
+    assert!(horizontal > vertical + 0.3, "above the centre: vertical {vertical:.3}, horizontal {horizontal:.3}");
+}
+
+#[test]
+fn borders_critical_points_and_undefined_regions_stay_finite() {
+    // A field that vanishes on both axes (lines of critical points), one
+    // undefined on half the domain (sqrt of a negative is NaN), and a
+    // saddle at the centre.
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    for (u, v) in [("x * y * y", "x * x * y"), ("sqrt(x)", "1"), ("x", "-y")] {
+        let field = Expr::new(u, v, square()).unwrap();
+        let input = LicInput::new(&field, [32, 32], 1);
+        for speed in [false, true] {
+            let img = gpu_lic(&gpu, &input, &LicSettings { length: 12, kernel: Kernel::Hann, speed });
+            assert!(img.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "({u}, {v}) speed {speed}: {img:?}");
+        }
+    }
+}
