@@ -160,6 +160,8 @@ struct LicParams {
     uint flags;        // LIC_FLAG_*
     float min_speed;   // |v| below this (field units) stops a streamline: a critical point
     float max_speed;   // LIC_FLAG_SPEED: the value is scaled by |v| / max_speed at the pixel
+    uvec2 field;       // vec2[] per pixel centre, pixel units, y down (a device address)
+    uvec2 noise;       // float[] per pixel (a device address)
 };
 const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
 const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude

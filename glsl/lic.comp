@@ -13,10 +13,16 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, binding = 0) readonly restrict buffer Field { vec2 field[]; };   // per pixel centre, pixel units, y down
-layout(std430, binding = 1) readonly restrict buffer Noise { float noise[]; };
-layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
-layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
+#extension GL_EXT_buffer_reference : require
+#extension GL_EXT_buffer_reference_uvec2 : require
+
+// The field and the noise are read through device addresses: on lavapipe a
+// storage-buffer load at a per-lane offset is a loop over the lanes, a
+// buffer-reference load one gather (src/gpu/queries.rs).
+layout(buffer_reference, std430, buffer_reference_align = 8) readonly restrict buffer FieldArray { vec2 v[]; };
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly restrict buffer NoiseArray { float v[]; };
+layout(std430, binding = 0) restrict buffer Accum { vec4 accum[]; };
+layout(std430, binding = 1) restrict buffer Accum2 { float accum2[]; };
 layout(scalar, push_constant) uniform Push { LicParams params; };
 
 // Bilinear lookup at pixel position q (pixel centres at +0.5), clamped at the borders.
@@ -27,8 +33,9 @@ vec2 field_at(vec2 q) {
     ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
     ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
     uint w = params.width;
-    vec2 a = field[uint(i0.y) * w + uint(i0.x)], b = field[uint(i0.y) * w + uint(i1.x)];
-    vec2 c = field[uint(i1.y) * w + uint(i0.x)], d = field[uint(i1.y) * w + uint(i1.x)];
+    FieldArray field = FieldArray(params.field);
+    vec2 a = field.v[uint(i0.y) * w + uint(i0.x)], b = field.v[uint(i0.y) * w + uint(i1.x)];
+    vec2 c = field.v[uint(i1.y) * w + uint(i0.x)], d = field.v[uint(i1.y) * w + uint(i1.x)];
     return mix(mix(a, b, t.x), mix(c, d, t.x), t.y);
 }
 
@@ -39,8 +46,9 @@ float noise_at(vec2 q) {
     ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
     ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
     uint w = params.width;
-    float a = noise[uint(i0.y) * w + uint(i0.x)], b = noise[uint(i0.y) * w + uint(i1.x)];
-    float c = noise[uint(i1.y) * w + uint(i0.x)], d = noise[uint(i1.y) * w + uint(i1.x)];
+    NoiseArray noise = NoiseArray(params.noise);
+    float a = noise.v[uint(i0.y) * w + uint(i0.x)], b = noise.v[uint(i0.y) * w + uint(i1.x)];
+    float c = noise.v[uint(i1.y) * w + uint(i0.x)], d = noise.v[uint(i1.y) * w + uint(i1.x)];
     return mix(mix(a, b, t.x), mix(c, d, t.x), t.y);
 }
 
@@ -91,7 +99,7 @@ void main() {
     }
     float value = sum / wsum;
     if ((params.flags & LIC_FLAG_SPEED) != 0u) {
-        vec2 v = field[pixel];
+        vec2 v = FieldArray(params.field).v[pixel];
         float s = length(v);
         value *= s == s ? clamp(s / params.max_speed, 0.0, 1.0) : 0.0;
     }

@@ -256,8 +256,11 @@ gpu_struct! {
         pub flags: u32,
         pub min_speed: f32,
         pub max_speed: f32,
+        /// Device addresses of the field (`vec2[]`) and the noise (`float[]`).
+        pub field: [u32; 2],
+        pub noise: [u32; 2],
     }
-    size = 32;
+    size = 48;
 }
 
 /// `LicParams::flags`: Hann kernel (else box).

@@ -125,14 +125,17 @@ impl LicInput {
             flags,
             min_speed: self.min_speed,
             max_speed: self.max_speed,
+            field: [0; 2],
+            noise: [0; 2],
         }
     }
 }
 
 pub struct LicPass {
     pipeline: ComputePipeline,
-    field: Buffer,
-    noise: Buffer,
+    /// Kept alive for the addresses in `params`.
+    _field: Buffer,
+    _noise: Buffer,
     params: LicParams,
     settings: LicSettings,
 }
@@ -146,10 +149,12 @@ impl LicPass {
         let pipeline = ComputePipeline::new(
             ctx,
             "lic",
-            &[BindingKind::StorageBuffer; 4],
+            &[BindingKind::StorageBuffer; 2],
             std::mem::size_of::<LicParams>() as u32,
         )?;
-        Ok(LicPass { pipeline, field, noise, params: input.params(settings), settings: *settings })
+        let address = |b: &Buffer| b.device_address().map(|a| [a as u32, (a >> 32) as u32]);
+        let params = LicParams { field: address(&field)?, noise: address(&noise)?, ..input.params(settings) };
+        Ok(LicPass { pipeline, _field: field, _noise: noise, params, settings: *settings })
     }
 }
 
@@ -170,12 +175,7 @@ impl Pass for LicPass {
         rec.time("lic", |rec| {
             rec.dispatch(
                 &self.pipeline,
-                &[
-                    Bind::Buffer(&self.field),
-                    Bind::Buffer(&self.noise),
-                    Bind::Buffer(acc.sum()),
-                    Bind::Buffer(acc.sum2()),
-                ],
+                &[Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2())],
                 bytemuck::bytes_of(&params),
                 [self.params.width.div_ceil(8), batch.rows.div_ceil(8), 1],
             )
