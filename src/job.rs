@@ -113,6 +113,8 @@ pub struct RenderReport {
     pub lic: Option<serde_json::Value>,
     /// GPU time of the pass's batches (timestamps).
     pub gpu_s: Option<f64>,
+    /// The contrast enhancement and the RMS contrast before and after.
+    pub contrast: Option<crate::render::post::ContrastReport>,
 }
 
 /// Fails with the validation layer's summary if it reported any error.
@@ -149,6 +151,7 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
         wos: None,
         lic: None,
         gpu_s: None,
+        contrast: None,
     };
     let (raster, encoding) = match job.method {
         Method::Lines => {
@@ -208,6 +211,11 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
             )));
         }
     };
+    let mut raster = raster;
+    let contrast = crate::render::post::enhance(&mut raster, job.contrast);
+    if job.contrast != crate::render::post::Contrast::None || options.stats.is_some() {
+        report.contrast = Some(contrast);
+    }
     write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
     report.total_s = t0.elapsed().as_secs_f64();
     if let Some(path) = &options.stats {

@@ -77,6 +77,10 @@ struct JobArgs {
     /// Line width in pixels (lines method).
     #[arg(long, value_name = "PX")]
     line_width: Option<f64>,
+    /// Contrast enhancement of the output: a 1–99 percentile stretch,
+    /// histogram equalization or CLAHE.
+    #[arg(long, value_enum)]
+    contrast: Option<flowmc::render::post::Contrast>,
     /// Write 16-bit PNG.
     #[arg(long)]
     png16: bool,
@@ -100,6 +104,7 @@ impl JobArgs {
             linear: self.linear,
             time_s: self.time,
             target_error: self.target_error,
+            contrast: self.contrast,
         };
         let is_scene = self.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let job = if is_scene {

@@ -13,6 +13,7 @@ use serde::Deserialize;
 
 use crate::field::{Domain, SliceAxis};
 use crate::render::lic::{Kernel, LicSettings};
+use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
 
@@ -114,6 +115,7 @@ struct RenderSection {
     linear: Option<bool>,
     time: Option<f64>,
     target_error: Option<f64>,
+    contrast: Option<Contrast>,
 }
 
 /// Command-line overrides (the same meaning as the scene keys).
@@ -131,6 +133,7 @@ pub struct Overrides {
     pub linear: bool,
     pub time_s: Option<f64>,
     pub target_error: Option<f64>,
+    pub contrast: Option<Contrast>,
 }
 
 /// A validated render: everything checked, paths resolved.
@@ -156,6 +159,8 @@ pub struct RenderJob {
     pub target_error: Option<f64>,
     pub wos: WosSettings,
     pub lic: LicSettings,
+    /// Contrast enhancement of the output.
+    pub contrast: Contrast,
 }
 
 /// What the scene said about values whose defaults depend on the method.
@@ -324,6 +329,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         target_error: r.target_error,
         wos: WosSettings::default(),
         lic: LicSettings::default(),
+        contrast: r.contrast.unwrap_or_default(),
     };
     let l = &scene.lic;
     if let Some(v) = l.length {
@@ -385,6 +391,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
         target_error: None,
         wos: WosSettings::default(),
         lic: LicSettings::default(),
+        contrast: Contrast::None,
     };
     apply(job, overrides, MethodDefaults::default())
 }
@@ -411,6 +418,9 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     if o.target_error.is_some() {
         job.target_error = o.target_error;
+    }
+    if let Some(c) = o.contrast {
+        job.contrast = c;
     }
     if let Some(v) = o.line_width {
         job.line_width_px = v;

@@ -436,6 +436,29 @@ fn render_lic_and_its_bad_input() {
     assert_eq!((v["method"].as_str(), v["spp"].as_u64()), (Some("lic"), Some(1)));
     assert_eq!(v["lic"]["taps"].as_u64(), Some(41));
     assert!(v["gpu_s"].as_f64().is_some(), "{v}");
+    assert_eq!(v["contrast"]["method"], "none");
+    // Equalized LIC has far more contrast than plain LIC.
+    let o = flowmc(
+        &[
+            "render",
+            &scene,
+            "--method",
+            "lic",
+            "--size",
+            "64x48",
+            "--contrast",
+            "histeq",
+            "-o",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let (before, after) = (v["contrast"]["rms_before"].as_f64().unwrap(), v["contrast"]["rms_after"].as_f64().unwrap());
+    assert!(after > 3.0 * before, "{v}");
     let d = dir.path();
     let write = |name: &str, text: &str| {
         let p = d.join(name);
@@ -455,6 +478,7 @@ fn render_lic_and_its_bad_input() {
         (vec!["render", &zero, "-o", b], "[lic] length = 0"),
         (vec!["render", &kernel, "-o", b], "unknown variant `tent`"),
         (vec!["render", &lines_only, "-o", b], "lic needs a [field]"),
+        (vec!["render", &scene, "--contrast", "foo", "-o", b], "--contrast"),
     ] {
         assert_error(&flowmc(&args, &[]), 2, needle);
         assert!(!bad.exists(), "{args:?} left an output file");

@@ -6,5 +6,6 @@
 pub mod accumulate;
 pub mod lic;
 pub mod lines;
+pub mod post;
 pub mod runner;
 pub mod wos;
