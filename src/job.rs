@@ -262,10 +262,18 @@ fn run_pass(
     Ok((raster, pass.encoding()))
 }
 
-/// Writes the job's streamlines as an interchange file (atomically).
+/// Writes the job's streamlines as an interchange file (atomically): JSON,
+/// or VTK XML PolyData for ParaView (`.vtp`).
 /// Returns the line count and the time spent building the field and placing
 /// the lines (not writing them).
 pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, StreamlineTimes), Error> {
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if !matches!(ext.as_str(), "json" | "vtp") {
+        return Err(Error::Input(format!(
+            "{}: unsupported streamline format {ext:?} (use .json, or .vtp for ParaView)",
+            out.display()
+        )));
+    }
     let (lines, times) = streamlines_timed(job)?;
     let params = serde_json::json!({
         "d_sep": job.streamlines.d_sep,
@@ -276,10 +284,13 @@ pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, Streamli
         "seed": job.seed,
         "source": job.source.display().to_string(),
     });
-    let text = streamlines::json::to_json(&lines, params);
+    let (what, text) = match ext.as_str() {
+        "vtp" => ("VTP", streamlines::vtp::to_vtp(&lines)),
+        _ => ("JSON", streamlines::json::to_json(&lines, params)),
+    };
     crate::output::write_atomic(out, |f| {
         use std::io::Write;
-        f.write_all(text.as_bytes()).map_err(|e| ("JSON", e.to_string()))
+        f.write_all(text.as_bytes()).map_err(|e| (what, e.to_string()))
     })?;
     Ok((lines.lines.len(), times))
 }

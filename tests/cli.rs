@@ -484,3 +484,59 @@ fn render_lic_and_its_bad_input() {
         assert!(!bad.exists(), "{args:?} left an output file");
     }
 }
+
+#[test]
+fn streamlines_as_vtp_hold_what_the_json_holds() {
+    let dir = workdir();
+    let (json, vtp) = (dir.path().join("l.json"), dir.path().join("l.vtp"));
+    let scene = scene_path();
+    for out in [&json, &vtp] {
+        let o = flowmc(&["streamlines", &scene, "--d-sep", "0.05", "-o", out.to_str().unwrap()], &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let text = std::fs::read_to_string(&vtp).unwrap();
+    let doc = roxmltree::Document::parse(&text).expect("well-formed VTP");
+    let array = |parent: &str, name: &str| -> Vec<f64> {
+        let a = doc
+            .descendants()
+            .find(|n| {
+                n.has_tag_name("DataArray")
+                    && n.attribute("Name") == Some(name)
+                    && n.parent().is_some_and(|p| p.has_tag_name(parent))
+            })
+            .unwrap_or_else(|| panic!("{parent}/{name}"));
+        a.text().unwrap().split_whitespace().map(|v| v.parse().unwrap()).collect()
+    };
+    let lines = j["lines"].as_array().unwrap();
+    let points = array("Points", "Points");
+    let offsets = array("Lines", "offsets");
+    let fade = array("PointData", "fade");
+    assert_eq!(offsets.len(), lines.len());
+    let mut k = 0;
+    for (i, l) in lines.iter().enumerate() {
+        let pts = l["points"].as_array().unwrap();
+        assert_eq!(offsets[i] as usize, k + pts.len(), "line {i}");
+        for (p, f) in pts.iter().zip(l["fade"].as_array().unwrap()) {
+            assert_eq!(
+                [points[3 * k], points[3 * k + 1], points[3 * k + 2]],
+                [p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), 0.0]
+            );
+            assert_eq!(fade[k], f.as_f64().unwrap());
+            k += 1;
+        }
+        for key in ["g_left", "g_right", "height"] {
+            assert_eq!(array("CellData", key)[i], l[key].as_f64().unwrap(), "line {i} {key}");
+        }
+        let kind = if l["kind"] == "separatrix" { 1.0 } else { 0.0 };
+        assert_eq!(array("CellData", "kind")[i], kind, "line {i} kind");
+    }
+    assert_eq!(array("FieldData", "domain"), [-1.0, -1.0, 1.0, 1.0]);
+    let bad = dir.path().join("l.csv");
+    assert_error(
+        &flowmc(&["streamlines", &scene, "-o", bad.to_str().unwrap()], &[]),
+        2,
+        "unsupported streamline format",
+    );
+    assert!(!bad.exists());
+}

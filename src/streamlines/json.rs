@@ -142,7 +142,9 @@ mod tests {
     fn round_trip_is_exact_and_missing_attributes_are_generated() {
         let d = Domain::new(-1.0, -1.0, 1.0, 1.0);
         let l = Streamline {
-            points: vec![DVec2::new(-1.0, 0.1), DVec2::new(0.0, 0.2), DVec2::new(0.5, 0.3)],
+            // The middle y needs serde_json's float_roundtrip to come back
+            // exactly (its fast parser was an ulp off here: a regression test).
+            points: vec![DVec2::new(-1.0, 0.1), DVec2::new(0.0, 0.012315052829470473), DVec2::new(0.5, 0.3)],
             fade: vec![1.0, 0.7, 0.0],
             g_left: 0.25,
             g_right: 0.75,
@@ -154,7 +156,7 @@ mod tests {
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["domain"], serde_json::json!([-1.0, -1.0, 1.0, 1.0]));
         assert_eq!(v["lines"][0]["kind"], "separatrix");
-        assert_eq!(v["lines"][0]["points"][1], serde_json::json!([0.0, 0.2]));
+        assert_eq!(v["lines"][0]["points"][1], serde_json::json!([0.0, 0.012315052829470473]));
         let back = from_json(Path::new("l.json"), &text, 0.1, 0.02, 1).unwrap();
         assert_eq!(back, s);
 

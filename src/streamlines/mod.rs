@@ -12,6 +12,7 @@ pub mod fading;
 pub mod index;
 pub mod json;
 pub mod placement;
+pub mod vtp;
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
