@@ -115,6 +115,8 @@ pub struct RenderReport {
     pub gpu_s: Option<f64>,
     /// The contrast enhancement and the RMS contrast before and after.
     pub contrast: Option<crate::render::post::ContrastReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub color: Option<crate::render::color::ColorBy>,
 }
 
 /// Fails with the validation layer's summary if it reported any error.
@@ -152,6 +154,7 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
         lic: None,
         gpu_s: None,
         contrast: None,
+        color: None,
     };
     let (raster, encoding) = match job.method {
         Method::Lines => {
@@ -215,6 +218,11 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
     let contrast = crate::render::post::enhance(&mut raster, job.contrast);
     if job.contrast != crate::render::post::Contrast::None || options.stats.is_some() {
         report.contrast = Some(contrast);
+    }
+    if job.color != crate::render::color::ColorBy::None {
+        let spec = job.field.as_ref().ok_or_else(|| Error::Input("--color needs a [field]".into()))?;
+        raster = crate::render::color::colorize(&raster, build_field(spec)?.as_ref(), job.color);
+        report.color = Some(job.color);
     }
     write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
     report.total_s = t0.elapsed().as_secs_f64();

@@ -81,6 +81,10 @@ struct JobArgs {
     /// histogram equalization or CLAHE.
     #[arg(long, value_enum)]
     contrast: Option<flowmc::render::post::Contrast>,
+    /// A second attribute in colour, modulating the gray image: speed
+    /// (viridis) or vorticity (red counter-clockwise, blue clockwise).
+    #[arg(long, value_enum)]
+    color: Option<flowmc::render::color::ColorBy>,
     /// Write 16-bit PNG.
     #[arg(long)]
     png16: bool,
@@ -105,6 +109,7 @@ impl JobArgs {
             time_s: self.time,
             target_error: self.target_error,
             contrast: self.contrast,
+            color: self.color,
         };
         let is_scene = self.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let job = if is_scene {

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::field::{Domain, SliceAxis};
+use crate::render::color::ColorBy;
 use crate::render::lic::{Kernel, LicSettings};
 use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
@@ -116,6 +117,7 @@ struct RenderSection {
     time: Option<f64>,
     target_error: Option<f64>,
     contrast: Option<Contrast>,
+    color: Option<ColorBy>,
 }
 
 /// Command-line overrides (the same meaning as the scene keys).
@@ -134,6 +136,7 @@ pub struct Overrides {
     pub time_s: Option<f64>,
     pub target_error: Option<f64>,
     pub contrast: Option<Contrast>,
+    pub color: Option<ColorBy>,
 }
 
 /// A validated render: everything checked, paths resolved.
@@ -161,6 +164,8 @@ pub struct RenderJob {
     pub lic: LicSettings,
     /// Contrast enhancement of the output.
     pub contrast: Contrast,
+    /// A second attribute in colour.
+    pub color: ColorBy,
 }
 
 /// What the scene said about values whose defaults depend on the method.
@@ -330,6 +335,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         wos: WosSettings::default(),
         lic: LicSettings::default(),
         contrast: r.contrast.unwrap_or_default(),
+        color: r.color.unwrap_or_default(),
     };
     let l = &scene.lic;
     if let Some(v) = l.length {
@@ -392,6 +398,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
         wos: WosSettings::default(),
         lic: LicSettings::default(),
         contrast: Contrast::None,
+        color: ColorBy::None,
     };
     apply(job, overrides, MethodDefaults::default())
 }
@@ -421,6 +428,12 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     if let Some(c) = o.contrast {
         job.contrast = c;
+    }
+    if let Some(c) = o.color {
+        job.color = c;
+    }
+    if job.color != ColorBy::None && job.field.is_none() {
+        return Err(format!("--color {}: needs a [field] (a lines file has no vectors)", job.color.name()));
     }
     if let Some(v) = o.line_width {
         job.line_width_px = v;

@@ -459,6 +459,13 @@ fn render_lic_and_its_bad_input() {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
     let (before, after) = (v["contrast"]["rms_before"].as_f64().unwrap(), v["contrast"]["rms_after"].as_f64().unwrap());
     assert!(after > 3.0 * before, "{v}");
+    // Colour: an RGB image.
+    let o = flowmc(
+        &["render", &scene, "--method", "lic", "--size", "32x32", "--color", "speed", "-o", out.to_str().unwrap()],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(flowmc::output::read_image(&out).unwrap().channels, 3);
     let d = dir.path();
     let write = |name: &str, text: &str| {
         let p = d.join(name);
@@ -479,6 +486,8 @@ fn render_lic_and_its_bad_input() {
         (vec!["render", &kernel, "-o", b], "unknown variant `tent`"),
         (vec!["render", &lines_only, "-o", b], "lic needs a [field]"),
         (vec!["render", &scene, "--contrast", "foo", "-o", b], "--contrast"),
+        (vec!["render", &scene, "--color", "foo", "-o", b], "--color"),
+        (vec!["render", &lines_only, "--method", "wos", "--color", "speed", "-o", b], "--color speed: needs a [field]"),
     ] {
         assert_error(&flowmc(&args, &[]), 2, needle);
         assert!(!bad.exists(), "{args:?} left an output file");

@@ -4,6 +4,7 @@
 //! `gpu::command`; no `unsafe` here.
 
 pub mod accumulate;
+pub mod color;
 pub mod lic;
 pub mod lines;
 pub mod post;
