@@ -130,7 +130,36 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
 /// Runs the job and writes its image (and, if asked, its stats).
 pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, Error> {
     let t0 = Instant::now();
-    let lines = streamlines_for(job)?;
+    let (raster, encoding, mut report) = render_raster(job, options, None)?;
+    write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
+    report.total_s = t0.elapsed().as_secs_f64();
+    if let Some(path) = &options.stats {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        crate::output::write_atomic(path, |f| {
+            use std::io::Write;
+            f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
+        })?;
+    }
+    Ok(report)
+}
+
+/// Runs the job into an image (post-processed, not written): with `lines`,
+/// those streamlines instead of the job's own (the compare sheet draws
+/// every method from one set).
+pub fn render_raster(
+    job: &RenderJob,
+    options: &RenderOptions,
+    lines: Option<&Streamlines>,
+) -> Result<(crate::raster::Raster, Encoding, RenderReport), Error> {
+    let t0 = Instant::now();
+    let owned;
+    let lines = match lines {
+        Some(l) => l,
+        None => {
+            owned = streamlines_for(job)?;
+            &owned
+        }
+    };
     let streamlines_s = t0.elapsed().as_secs_f64();
     let size = resolve_size(job.size, &lines.domain);
     let mut report = RenderReport {
@@ -159,7 +188,7 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
     let (raster, encoding) = match job.method {
         Method::Lines => {
             let t1 = Instant::now();
-            let r = crate::render::lines::render_lines(&lines, size[0], size[1], job.line_width_px);
+            let r = crate::render::lines::render_lines(lines, size[0], size[1], job.line_width_px);
             report.render_s = t1.elapsed().as_secs_f64();
             (r, Encoding::Display)
         }
@@ -171,7 +200,7 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
                 report.device = Some(ctx.info().name.clone());
                 let t1 = Instant::now();
                 let d_sep = job.streamlines.d_sep * lines.domain.width();
-                let mut pass = WosPass::new(&ctx, &lines, size, &job.wos, d_sep, job.seed)?;
+                let mut pass = WosPass::new(&ctx, lines, size, &job.wos, d_sep, job.seed)?;
                 let acc = Accumulator::new(&ctx, size[0], size[1])?;
                 report.build_s = t1.elapsed().as_secs_f64();
                 let out = run_pass(&ctx, &mut pass, &acc, job, options, &mut report)?;
@@ -224,16 +253,8 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
         raster = crate::render::color::colorize(&raster, build_field(spec)?.as_ref(), job.color);
         report.color = Some(job.color);
     }
-    write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
     report.total_s = t0.elapsed().as_secs_f64();
-    if let Some(path) = &options.stats {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?;
-        crate::output::write_atomic(path, |f| {
-            use std::io::Write;
-            f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
-        })?;
-    }
-    Ok(report)
+    Ok((raster, encoding, report))
 }
 
 /// Runs a GPU pass through the runner and resolves its image.

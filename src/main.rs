@@ -140,6 +140,32 @@ enum Command {
         #[arg(short, long)]
         quiet: bool,
     },
+    /// Render several methods of a scene side by side on one labelled sheet
+    /// (the paper's Fig. 1), from one streamline set.
+    Compare {
+        /// A scene file (.toml).
+        input: PathBuf,
+        /// The sheet (.png or .exr).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// The methods, in order (pt is not in this build yet).
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = flowmc::compare::ALL)]
+        methods: Vec<Method>,
+        /// Each panel's size, WIDTHxHEIGHT.
+        #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+        size: Option<[u32; 2]>,
+        /// Samples per pixel of the Monte Carlo methods.
+        #[arg(long)]
+        spp: Option<u32>,
+        #[arg(long)]
+        seed: Option<u32>,
+        /// Contrast enhancement of every panel (the paper enhances its LIC).
+        #[arg(long, value_enum)]
+        contrast: Option<flowmc::render::post::Contrast>,
+        /// Print a JSON report instead of a line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Place the streamlines of a scene or field file and write them as JSON.
     Streamlines {
         #[command(flatten)]
@@ -271,6 +297,18 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             if report.stopped_by == Some(flowmc::render::runner::StoppedBy::Interrupt) {
                 eprintln!("flowmc: interrupted: wrote the image so far ({} spp)", report.spp.unwrap_or(0));
                 return Ok(ExitCode::from(EXIT_INTERRUPTED));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Compare { input, output, methods, size, spp, seed, contrast, json } => {
+            let o = Overrides { size, spp, seed, contrast, ..Default::default() };
+            let render_options = flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, interrupt: None };
+            let report = flowmc::compare::compare(&input, &o, &methods, &render_options, &output)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+            } else {
+                let labels: Vec<&str> = report.panels.iter().map(|p| p.label.as_str()).collect();
+                println!("{}: {}x{}, {}", report.output, report.size[0], report.size[1], labels.join(", "));
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -549,3 +549,52 @@ fn streamlines_as_vtp_hold_what_the_json_holds() {
     );
     assert!(!bad.exists());
 }
+
+#[test]
+fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
+    let dir = workdir();
+    let out = dir.path().join("sheet.png");
+    let scene = scene_path();
+    let o = flowmc(
+        &[
+            "compare",
+            &scene,
+            "-o",
+            out.to_str().unwrap(),
+            "--methods",
+            "lines,lic,wos",
+            "--size",
+            "64x64",
+            "--spp",
+            "4",
+            "--json",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let panels = v["panels"].as_array().unwrap();
+    assert_eq!(panels.len(), 3);
+    for (p, m) in panels.iter().zip(["lines", "lic", "wos"]) {
+        assert_eq!(p["method"], m);
+        assert!(p["label"].as_str().unwrap().starts_with(&format!("{m} — ")), "{p}");
+    }
+    // 8 px gaps around three 64 px panels, a 28 px label strip under them.
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height), (8 + 3 * (64 + 8), 8 + 64 + 28 + 8));
+    assert_eq!(v["size"], serde_json::json!([img.width, img.height]));
+    // Each label strip has ink (dark text on white), the gaps none.
+    for k in 0..3u32 {
+        let x0 = 8 + k * 72;
+        let ink = (x0..x0 + 64)
+            .flat_map(|x| (8 + 64..8 + 64 + 28).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.at(x, y, 0) < 0.5)
+            .count();
+        assert!(ink > 20, "panel {k}: {ink} dark label pixels");
+    }
+    assert!((0..img.height).all(|y| img.at(0, y, 0) == 1.0), "the left gap is blank");
+    // The full sheet needs pt, which this build lacks: an error, not a blank panel.
+    let missing = dir.path().join("full.png");
+    assert_error(&flowmc(&["compare", &scene, "-o", missing.to_str().unwrap()], &[]), 2, "'pt' is not available");
+    assert!(!missing.exists());
+}

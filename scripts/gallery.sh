@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Regenerates the README's pictures under docs/img/ (release build first).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release --bin flowmc
+flowmc=target/release/flowmc
+"$flowmc" render scenes/default.toml -q -o docs/img/default.wos.png
+"$flowmc" compare scenes/default.toml -o docs/img/compare.png --methods lines,lic,wos --size 256x256 --contrast histeq
