@@ -192,49 +192,33 @@ pub fn render_raster(
             report.render_s = t1.elapsed().as_secs_f64();
             (r, Encoding::Display)
         }
-        Method::Wos => {
-            let ctx = Context::new(&options.gpu)?;
-            let log = ctx.validation().clone();
-            let out = (|| {
-                report.backend = Some(ctx.backend());
-                report.device = Some(ctx.info().name.clone());
-                let t1 = Instant::now();
-                let d_sep = job.streamlines.d_sep * lines.domain.width();
-                let mut pass = WosPass::new(&ctx, lines, size, &job.wos, d_sep, job.seed)?;
-                let acc = Accumulator::new(&ctx, size[0], size[1])?;
-                report.build_s = t1.elapsed().as_secs_f64();
-                let out = run_pass(&ctx, &mut pass, &acc, job, options, &mut report)?;
-                report.wos = Some(pass.stats());
-                Ok::<_, Error>(out)
-            })();
-            drop(ctx);
-            check_validation(&log)?;
-            out?
-        }
+        Method::Wos => on_gpu(options, &mut report, |ctx, report| {
+            let t1 = Instant::now();
+            let d_sep = job.streamlines.d_sep * lines.domain.width();
+            let mut pass = WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed)?;
+            let acc = Accumulator::new(ctx, size[0], size[1])?;
+            report.build_s = t1.elapsed().as_secs_f64();
+            let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
+            report.wos = Some(pass.stats());
+            Ok(out)
+        })?,
         Method::Lic => {
             let spec = job.field.as_ref().ok_or_else(|| {
                 Error::Input(format!("{}: lic needs a [field] (a lines file has no vectors)", job.source.display()))
             })?;
             let field = build_field(spec)?;
-            let ctx = Context::new(&options.gpu)?;
-            let log = ctx.validation().clone();
-            let out = (|| {
-                report.backend = Some(ctx.backend());
-                report.device = Some(ctx.info().name.clone());
+            on_gpu(options, &mut report, |ctx, report| {
                 let t1 = Instant::now();
                 let input = LicInput::new(field.as_ref(), size, job.seed);
-                let mut pass = LicPass::new(&ctx, &input, &job.lic)?;
-                let acc = Accumulator::new(&ctx, size[0], size[1])?;
+                let mut pass = LicPass::new(ctx, &input, &job.lic)?;
+                let acc = Accumulator::new(ctx, size[0], size[1])?;
                 report.build_s = t1.elapsed().as_secs_f64();
                 // Deterministic: one sample a pixel whatever spp says.
                 let one = RenderJob { spp: 1, time_s: None, target_error: None, ..job.clone() };
-                let out = run_pass(&ctx, &mut pass, &acc, &one, options, &mut report)?;
+                let out = run_pass(ctx, &mut pass, &acc, &one, options, report)?;
                 report.lic = Some(pass.stats());
-                Ok::<_, Error>(out)
-            })();
-            drop(ctx);
-            check_validation(&log)?;
-            out?
+                Ok(out)
+            })?
         }
         other => {
             return Err(Error::Input(format!(
@@ -255,6 +239,23 @@ pub fn render_raster(
     }
     report.total_s = t0.elapsed().as_secs_f64();
     Ok((raster, encoding, report))
+}
+
+/// Runs `f` on a new context, with the device and backend in the report;
+/// a validation error (leaks at device destruction included) fails it.
+fn on_gpu<T>(
+    options: &RenderOptions,
+    report: &mut RenderReport,
+    f: impl FnOnce(&Arc<Context>, &mut RenderReport) -> Result<T, Error>,
+) -> Result<T, Error> {
+    let ctx = Context::new(&options.gpu)?;
+    let log = ctx.validation().clone();
+    report.backend = Some(ctx.backend());
+    report.device = Some(ctx.info().name.clone());
+    let out = f(&ctx, report);
+    drop(ctx);
+    check_validation(&log)?;
+    out
 }
 
 /// Runs a GPU pass through the runner and resolves its image.

@@ -20,6 +20,16 @@ struct Found {
     size: Option<u32>,
 }
 
+/// The length of an OpTypeArray (its length operand is a constant's id).
+fn array_len(m: &Module, array: &rspirv::dr::Instruction) -> u32 {
+    let len_id = id(&array.operands[1]);
+    m.types_global_values
+        .iter()
+        .find(|i| i.result_id == Some(len_id))
+        .map(|c| lit(&c.operands[0]))
+        .expect("array length")
+}
+
 /// A SPIR-V type in GLSL words: uint, float, uvec2, vec4, uint[8], Name, Name[].
 fn type_name(m: &Module, ty: u32, names: &HashMap<u32, String>) -> String {
     let inst = m.types_global_values.iter().find(|i| i.result_id == Some(ty)).expect("type");
@@ -35,16 +45,7 @@ fn type_name(m: &Module, ty: u32, names: &HashMap<u32, String>) -> String {
             };
             format!("{prefix}vec{}", lit(&inst.operands[1]))
         }
-        Op::TypeArray => {
-            let len_id = id(&inst.operands[1]);
-            let len = m
-                .types_global_values
-                .iter()
-                .find(|i| i.result_id == Some(len_id))
-                .map(|c| lit(&c.operands[0]))
-                .expect("array length");
-            format!("{}[{len}]", type_name(m, id(&inst.operands[0]), names))
-        }
+        Op::TypeArray => format!("{}[{}]", type_name(m, id(&inst.operands[0]), names), array_len(m, inst)),
         Op::TypeRuntimeArray => format!("{}[]", type_name(m, id(&inst.operands[0]), names)),
         Op::TypeStruct => names.get(&ty).cloned().unwrap_or_default(),
         other => format!("{other:?}"),
@@ -73,16 +74,7 @@ fn size_of(m: &Module, ty: u32, offsets: &HashMap<(u32, u32), u32>, strides: &Ha
         Op::TypeInt | Op::TypeFloat => Some(lit(&inst.operands[0]) / 8),
         Op::TypeVector => Some(size_of(m, id(&inst.operands[0]), offsets, strides)? * lit(&inst.operands[1])),
         Op::TypeRuntimeArray => None,
-        Op::TypeArray => {
-            let len_id = id(&inst.operands[1]);
-            let len = m
-                .types_global_values
-                .iter()
-                .find(|i| i.result_id == Some(len_id))
-                .map(|c| lit(&c.operands[0]))
-                .expect("array length");
-            Some(strides[&ty] * len)
-        }
+        Op::TypeArray => Some(strides[&ty] * array_len(m, inst)),
         Op::TypeStruct => {
             let last = inst.operands.len() as u32 - 1;
             Some(offsets[&(ty, last)] + size_of(m, id(&inst.operands[last as usize]), offsets, strides)?)
