@@ -40,6 +40,18 @@ pub fn build_field(spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
     })
 }
 
+/// [`build_field`] for a job: bad input names the scene file too (a data
+/// file's own errors already name that file, and a field file given
+/// directly is the job's source).
+pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
+    build_field(spec).map_err(|e| match e {
+        Error::Input(m) if !m.starts_with(&job.source.display().to_string()) => {
+            Error::Input(format!("{}: {m}", job.source.display()))
+        }
+        other => other,
+    })
+}
+
 /// The job's streamlines: read from its lines file, or placed in its field.
 pub fn streamlines_for(job: &RenderJob) -> Result<Streamlines, Error> {
     streamlines_timed(job).map(|(s, _)| s)
@@ -65,7 +77,7 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
         return Ok((lines, StreamlineTimes { field_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
     }
     let spec = job.field.as_ref().ok_or_else(|| Error::Input("no field and no lines file".into()))?;
-    let field = build_field(spec)?;
+    let field = build_field_of(job, spec)?;
     let field_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let lines = streamlines::compute(field.as_ref(), &job.streamlines);
@@ -206,7 +218,7 @@ pub fn render_raster(
             let spec = job.field.as_ref().ok_or_else(|| {
                 Error::Input(format!("{}: lic needs a [field] (a lines file has no vectors)", job.source.display()))
             })?;
-            let field = build_field(spec)?;
+            let field = build_field_of(job, spec)?;
             on_gpu(options, &mut report, |ctx, report| {
                 let t1 = Instant::now();
                 let input = LicInput::new(field.as_ref(), size, job.seed);
@@ -234,7 +246,7 @@ pub fn render_raster(
     }
     if job.color != crate::render::color::ColorBy::None {
         let spec = job.field.as_ref().ok_or_else(|| Error::Input("--color needs a [field]".into()))?;
-        raster = crate::render::color::colorize(&raster, build_field(spec)?.as_ref(), job.color);
+        raster = crate::render::color::colorize(&raster, build_field_of(job, spec)?.as_ref(), job.color);
         report.color = Some(job.color);
     }
     report.total_s = t0.elapsed().as_secs_f64();

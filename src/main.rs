@@ -381,10 +381,16 @@ fn main() -> ExitCode {
             e.exit()
         }
         Err(e) => {
-            // One line, like every other error: clap's first line without its prefix.
+            // One line, like every other error: clap's first line without its
+            // prefix, with the indented lines under it (the missing
+            // arguments) joined on.
             let text = e.to_string();
-            let first = text.lines().next().unwrap_or("bad arguments").trim_start_matches("error: ");
-            eprintln!("flowmc: error: {first} (see flowmc --help)");
+            let mut lines = text.lines();
+            let first = lines.next().unwrap_or("bad arguments").trim_start_matches("error: ").to_owned();
+            let more: Vec<&str> =
+                lines.take_while(|l| l.starts_with("  ")).map(str::trim).filter(|l| !l.is_empty()).collect();
+            let line = if more.is_empty() { first } else { format!("{} {}", first, more.join(", ")) };
+            eprintln!("flowmc: error: {line} (see flowmc --help)");
             return ExitCode::from(2);
         }
     };

@@ -598,3 +598,19 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
     assert_error(&flowmc(&["compare", &scene, "-o", missing.to_str().unwrap()], &[]), 2, "'pt' is not available");
     assert!(!missing.exists());
 }
+
+#[test]
+fn errors_name_the_scene_file_and_the_missing_arguments() {
+    // Regressions: an unknown analytic field did not name the scene file,
+    // and a missing argument was cut to "were not provided:".
+    let dir = workdir();
+    let scene = dir.path().join("af.toml");
+    std::fs::write(&scene, "[field]\nanalytic = \"foo\"\n").unwrap();
+    let s = scene.to_str().unwrap();
+    let out = dir.path().join("o.png");
+    let o = flowmc(&["render", s, "-o", out.to_str().unwrap()], &[]);
+    assert_error(&o, 2, &format!("{s}: [field] analytic = \"foo\": unknown field"));
+    assert_error(&flowmc(&["render"], &[]), 2, "were not provided: <INPUT>");
+    assert_error(&flowmc(&["compare", s], &[]), 2, "were not provided: --output <OUTPUT>");
+    assert!(!out.exists());
+}
