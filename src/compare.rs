@@ -1,7 +1,9 @@
 //! `flowmc compare SCENE -o sheet.png`: the paper's Fig. 1 as a sheet — the
 //! methods side by side from one streamline set (the scene's, at the
 //! diffusion-curve density unless the scene sets d_sep), each panel
-//! labelled with its method and render time. Labels are drawn with
+//! labelled with its method and render time; with `--series 1,4,16,64`, a
+//! convergence sheet of the Monte Carlo methods, each panel labelled with
+//! its RMSE against the row's last. Labels are drawn with
 //! `ab_glyph` and the bundled DejaVu Sans (assets/fonts, with its licence).
 //! A method this build lacks is a clear error, not a blank panel.
 
@@ -30,6 +32,8 @@ pub const ALL: [Method; 4] = [Method::Lines, Method::Lic, Method::Wos, Method::P
 #[derive(Debug, Serialize)]
 pub struct Panel {
     pub method: Method,
+    /// The sample count of a `--series` panel.
+    pub spp: Option<u32>,
     pub label: String,
     /// Top-left corner of the image in the sheet.
     pub x: u32,
@@ -47,10 +51,16 @@ pub struct CompareReport {
     pub panels: Vec<Panel>,
 }
 
-/// Draws `text` in black with its left end at `x` and its baseline at `y`.
-fn draw_text(sheet: &mut Raster, text: &str, x: f32, y: f32) -> Result<(), Error> {
+/// Draws `text` in black with its left end at `x` and its baseline at `y`,
+/// smaller than [`TEXT_PX`] where it would be wider than `max_width`.
+fn draw_text(sheet: &mut Raster, text: &str, x: f32, y: f32, max_width: f32) -> Result<(), Error> {
     let font = FontRef::try_from_slice(FONT).map_err(|e| Error::Input(format!("bundled font: {e}")))?;
-    let scaled = font.as_scaled(PxScale::from(TEXT_PX));
+    let width = {
+        let s = font.as_scaled(PxScale::from(TEXT_PX));
+        text.chars().map(|c| s.h_advance(s.glyph_id(c))).sum::<f32>()
+    };
+    let px = if width > max_width { (TEXT_PX * max_width / width).max(6.0) } else { TEXT_PX };
+    let scaled = font.as_scaled(PxScale::from(px));
     let mut caret = x;
     for ch in text.chars() {
         let glyph = scaled.scaled_glyph(ch);
@@ -73,11 +83,23 @@ fn draw_text(sheet: &mut Raster, text: &str, x: f32, y: f32) -> Result<(), Error
     Ok(())
 }
 
-/// Renders `methods` of the scene at `scene` side by side into `out`.
+/// One rendered panel before it is placed.
+struct Rendered {
+    method: Method,
+    spp: Option<u32>,
+    image: Raster,
+    label: String,
+    render_s: f64,
+}
+
+/// Renders `methods` of the scene at `scene` side by side into `out`; with
+/// `series`, one row per (Monte Carlo) method and one column per spp count,
+/// each labelled with its RMSE against the row's last (highest) count.
 pub fn compare(
     scene: &Path,
     overrides: &Overrides,
     methods: &[Method],
+    series: Option<&[u32]>,
     options: &RenderOptions,
     out: &Path,
 ) -> Result<CompareReport, Error> {
@@ -91,36 +113,68 @@ pub fn compare(
     if methods.is_empty() {
         return Err(Error::Input("compare: --methods names no method".into()));
     }
+    if let Some(s) = series {
+        if let Some(m) = methods.iter().find(|m| !matches!(m, Method::Wos | Method::Pt)) {
+            return Err(Error::Input(format!(
+                "compare --series: '{}' is not a Monte Carlo method (use --methods wos)",
+                m.name()
+            )));
+        }
+        if s.is_empty() || s.iter().any(|&n| n == 0 || n > crate::scene::MAX_SPP) || s.windows(2).any(|w| w[1] <= w[0])
+        {
+            return Err(Error::Input(format!(
+                "compare --series {s:?}: increasing sample counts in [1, {}]",
+                crate::scene::MAX_SPP
+            )));
+        }
+    }
     // One streamline set for all: the scene's at the diffusion-curve density.
     let base = Overrides { method: Some(Method::Wos), ..overrides.clone() };
     let job = crate::scene::load_scene(scene, &base).map_err(Error::Input)?;
     let lines = crate::job::streamlines_for(&job)?;
     let [w, h] = crate::scene::resolve_size(job.size, &lines.domain);
-    let n = methods.len() as u32;
-    let mut sheet = Raster {
-        width: GAP + n * (w + GAP),
-        height: GAP + h + LABEL + GAP,
-        channels: 3,
-        data: vec![BACKGROUND; ((GAP + n * (w + GAP)) * (GAP + h + LABEL + GAP) * 3) as usize],
-    };
-    let mut panels = Vec::new();
-    for (k, &m) in methods.iter().enumerate() {
-        let mjob = crate::scene::RenderJob { method: m, ..job.clone() };
+    let render = |m: Method, spp: Option<u32>| -> Result<Rendered, Error> {
+        let mjob = crate::scene::RenderJob { method: m, spp: spp.unwrap_or(job.spp), ..job.clone() };
         let (img, encoding, report) = render_raster(&mjob, options, Some(&lines))?;
-        let img = img.with_channels(3);
-        let (x0, y0) = (GAP + k as u32 * (w + GAP), GAP);
-        for j in 0..h {
-            for i in 0..w {
-                for c in 0..3 {
-                    let v = img.at(i, j, c);
-                    let v = if encoding == Encoding::Radiometric { crate::output::srgb_encode(v) } else { v };
-                    sheet.data[(((y0 + j) * sheet.width + x0 + i) * 3 + c) as usize] = v.clamp(0.0, 1.0);
-                }
-            }
+        let mut image = img.with_channels(3);
+        if encoding == Encoding::Radiometric {
+            image.data.iter_mut().for_each(|v| *v = crate::output::srgb_encode(*v));
         }
+        image.data.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
         let label = format!("{} — {:.2} s", m.name(), report.render_s);
-        draw_text(&mut sheet, &label, x0 as f32, (y0 + h + LABEL - 8) as f32)?;
-        panels.push(Panel { method: m, label, x: x0, y: y0, render_s: report.render_s });
+        Ok(Rendered { method: m, spp, image, label, render_s: report.render_s })
+    };
+    let rows: Vec<Vec<Rendered>> = match series {
+        None => vec![methods.iter().map(|&m| render(m, None)).collect::<Result<_, _>>()?],
+        Some(s) => methods
+            .iter()
+            .map(|&m| {
+                let mut row: Vec<Rendered> = s.iter().map(|&n| render(m, Some(n))).collect::<Result<_, _>>()?;
+                let last = row.last().map(|r| r.image.data.clone()).unwrap_or_default();
+                for r in &mut row {
+                    let mse = r.image.data.iter().zip(&last).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>()
+                        / last.len().max(1) as f64;
+                    r.label = format!("{} spp — RMSE {:.4}", r.spp.unwrap_or(0), mse.sqrt());
+                }
+                Ok(row)
+            })
+            .collect::<Result<_, Error>>()?,
+    };
+    let (cols, nrows) = (rows[0].len() as u32, rows.len() as u32);
+    let (sw, sh) = (GAP + cols * (w + GAP), GAP + nrows * (h + LABEL + GAP));
+    let mut sheet = Raster { width: sw, height: sh, channels: 3, data: vec![BACKGROUND; (sw * sh * 3) as usize] };
+    let mut panels = Vec::new();
+    for (r, row) in rows.into_iter().enumerate() {
+        for (k, p) in row.into_iter().enumerate() {
+            let (x0, y0) = (GAP + k as u32 * (w + GAP), GAP + r as u32 * (h + LABEL + GAP));
+            for j in 0..h {
+                let src = (j * w * 3) as usize;
+                let dst = (((y0 + j) * sw + x0) * 3) as usize;
+                sheet.data[dst..dst + (w * 3) as usize].copy_from_slice(&p.image.data[src..src + (w * 3) as usize]);
+            }
+            draw_text(&mut sheet, &p.label, x0 as f32, (y0 + h + LABEL - 8) as f32, w as f32)?;
+            panels.push(Panel { method: p.method, spp: p.spp, label: p.label, x: x0, y: y0, render_s: p.render_s });
+        }
     }
     write_image(out, &sheet, Encoding::Display, WriteOptions::default())?;
     Ok(CompareReport {

@@ -159,6 +159,10 @@ enum Command {
         spp: Option<u32>,
         #[arg(long)]
         seed: Option<u32>,
+        /// A convergence sheet instead: each method (wos) at these sample
+        /// counts, each panel with its RMSE against the last.
+        #[arg(long, value_delimiter = ',', value_name = "SPP,SPP,...")]
+        series: Option<Vec<u32>>,
         /// Contrast enhancement of every panel (the paper enhances its LIC).
         #[arg(long, value_enum)]
         contrast: Option<flowmc::render::post::Contrast>,
@@ -300,10 +304,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { input, output, methods, size, spp, seed, contrast, json } => {
+        Command::Compare { input, output, methods, size, spp, seed, series, contrast, json } => {
             let o = Overrides { size, spp, seed, contrast, ..Default::default() };
             let render_options = flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, interrupt: None };
-            let report = flowmc::compare::compare(&input, &o, &methods, &render_options, &output)?;
+            let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
             } else {

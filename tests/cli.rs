@@ -614,3 +614,50 @@ fn errors_name_the_scene_file_and_the_missing_arguments() {
     assert_error(&flowmc(&["compare", s], &[]), 2, "were not provided: --output <OUTPUT>");
     assert!(!out.exists());
 }
+
+#[test]
+fn compare_series_is_a_convergence_sheet() {
+    let dir = workdir();
+    let out = dir.path().join("series.png");
+    let scene = scene_path();
+    let o = flowmc(
+        &[
+            "compare",
+            &scene,
+            "-o",
+            out.to_str().unwrap(),
+            "--methods",
+            "wos",
+            "--series",
+            "1,4,16",
+            "--size",
+            "48x48",
+            "--json",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let panels = v["panels"].as_array().unwrap();
+    assert_eq!(panels.len(), 3);
+    let rmse: Vec<f64> =
+        panels.iter().map(|p| p["label"].as_str().unwrap().rsplit("RMSE ").next().unwrap().parse().unwrap()).collect();
+    // The error against the last falls with spp, and the last is 0.
+    assert!(rmse[0] > rmse[1] && rmse[1] > rmse[2] && rmse[2] == 0.0, "{rmse:?}");
+    assert_eq!(panels.iter().map(|p| p["spp"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 4, 16]);
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height), (8 + 3 * (48 + 8), 8 + 48 + 28 + 8));
+    let bad = dir.path().join("bad.png");
+    let b = bad.to_str().unwrap();
+    assert_error(
+        &flowmc(&["compare", &scene, "-o", b, "--methods", "lic", "--series", "1,4"], &[]),
+        2,
+        "not a Monte Carlo method",
+    );
+    assert_error(
+        &flowmc(&["compare", &scene, "-o", b, "--methods", "wos", "--series", "4,1"], &[]),
+        2,
+        "increasing sample counts",
+    );
+    assert!(!bad.exists());
+}
