@@ -139,6 +139,13 @@ impl Buffer {
         Ok(unsafe { self.ctx.device.get_buffer_device_address(&info) })
     }
 
+    /// The device address as shaders hold it (`uvec2`: low, high word), for
+    /// arrays read through buffer references.
+    pub fn shader_address(&self) -> GpuResult<[u32; 2]> {
+        let a = self.device_address()?;
+        Ok([a as u32, (a >> 32) as u32])
+    }
+
     /// Overwrites the start of the buffer with `data`: a memcpy for host-visible
     /// memory, a staging copy for device memory.
     pub fn write(&mut self, data: &[u8]) -> GpuResult<()> {

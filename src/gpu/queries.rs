@@ -41,12 +41,6 @@ const MAX_LEAF: usize = 4;
 /// fast, 132 (the default scene, entry radius 2 d_sep) 0.33x.
 const MAX_MEAN_CELL_LIST: usize = 16;
 
-/// A device address as the shaders' `uvec2` holds it.
-fn address(b: &Buffer) -> GpuResult<[u32; 2]> {
-    let a = b.device_address()?;
-    Ok([a as u32, (a >> 32) as u32])
-}
-
 /// What backs a scene: its header (binding +0) and the arrays it points to,
 /// plus for `rq` the acceleration structure (binding +1).
 struct Backing {
@@ -165,7 +159,7 @@ impl SegmentScene {
             ..Default::default()
         };
         let gray_buffer = device_buffer(ctx, "segments.grays", grays)?;
-        header.lines = address(&gray_buffer)?;
+        header.lines = gray_buffer.shader_address()?;
         let mut cell_lists = false;
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
@@ -176,7 +170,7 @@ impl SegmentScene {
                 let accel = Accel::build(ctx, "segments", Geometry::Aabbs(&capsules))?;
                 let ms = accel.build_ms;
                 let segs = device_buffer(ctx, "segments", &(0..segments.len()).map(with_id).collect::<Vec<_>>())?;
-                header.segments = address(&segs)?;
+                header.segments = segs.shader_address()?;
                 (vec![segs, gray_buffer], Some(accel), ms)
             }
             Backend::Bvh => {
@@ -188,8 +182,8 @@ impl SegmentScene {
                 let segs = device_buffer(ctx, "segments", &leaf_order)?;
                 let node_count = nodes.len() as u32;
                 let nodes = device_buffer(ctx, "segments.bvh_nodes", &nodes)?;
-                header.segments = address(&segs)?;
-                header.nodes = address(&nodes)?;
+                header.segments = segs.shader_address()?;
+                header.nodes = nodes.shader_address()?;
                 header.node_count = node_count;
                 header.frame = frame;
                 // Short cell lists beat the entry subtrees (no traversal at all);
@@ -200,13 +194,13 @@ impl SegmentScene {
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let slots = grid.as_ref().filter(|_| !cell_lists).map_or(&[][..], |g| &g.slots[..]);
                 let entries = device_buffer(ctx, "segments.entry_grid", slots)?;
-                header.entries = address(&entries)?;
+                header.entries = entries.shader_address()?;
                 let (offsets, items) = if cell_lists { (offsets, items) } else { (vec![], vec![]) };
                 let offsets = device_buffer(ctx, "segments.cell_offsets", &offsets)?;
                 let items = device_buffer(ctx, "segments.cell_items", &items)?;
                 if cell_lists {
-                    header.cell_offsets = address(&offsets)?;
-                    header.cell_items = address(&items)?;
+                    header.cell_offsets = offsets.shader_address()?;
+                    header.cell_items = items.shader_address()?;
                 }
                 if let Some(g) = &grid {
                     header.grid = [g.origin[0], g.origin[1], 1.0 / g.cell[0], 1.0 / g.cell[1]];
@@ -257,7 +251,7 @@ impl TriangleScene {
                 let accel = Accel::build(ctx, "triangles", Geometry::Triangles(vertices))?;
                 let ms = accel.build_ms;
                 let verts = device_buffer(ctx, "triangles.vertices", vertices)?;
-                header.vertices = address(&verts)?;
+                header.vertices = verts.shader_address()?;
                 (vec![verts], Some(accel), ms)
             }
             Backend::Bvh => {
@@ -273,8 +267,8 @@ impl TriangleScene {
                 let verts = device_buffer(ctx, "triangles.vertices", &leaf_order)?;
                 let node_count = bvh.nodes.len() as u32;
                 let nodes = device_buffer(ctx, "triangles.bvh_nodes", &bvh.nodes)?;
-                header.vertices = address(&verts)?;
-                header.nodes = address(&nodes)?;
+                header.vertices = verts.shader_address()?;
+                header.nodes = nodes.shader_address()?;
                 header.node_count = node_count;
                 (vec![verts, nodes], None, Some(ms))
             }

@@ -152,8 +152,8 @@ impl LicPass {
             &[BindingKind::StorageBuffer; 2],
             std::mem::size_of::<LicParams>() as u32,
         )?;
-        let address = |b: &Buffer| b.device_address().map(|a| [a as u32, (a >> 32) as u32]);
-        let params = LicParams { field: address(&field)?, noise: address(&noise)?, ..input.params(settings) };
+        let params =
+            LicParams { field: field.shader_address()?, noise: noise.shader_address()?, ..input.params(settings) };
         Ok(LicPass { pipeline, _field: field, _noise: noise, params, settings: *settings })
     }
 }
