@@ -166,12 +166,68 @@ struct LicParams {
 const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
 const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude
 
+// pt.comp: path tracing the strips (paper section 3.3) for samples [s0, s1)
+// of rows [row0, row0 + rows) (gpu::shared::PtParams). Everything is in the
+// rescaled frame: the film covers [-film.x, film.x] × [-film.y, film.y].
+struct PtParams {
+    uint width;
+    uint height;
+    uint row0;
+    uint rows;
+    uint s0;
+    uint s1;
+    uint seed;
+    uint max_depth;    // Mitsuba's max_depth: 2 = direct light only
+    uint rr_depth;     // Russian roulette from this depth on
+    uint flags;        // PT_MATERIAL_* | PT_FLAG_*
+    uint _pad0;
+    uint _pad1;
+    vec4 film;         // half width, half height, slab top, ground reflectance
+    vec4 light;        // half width, half height, z, radiance
+    vec4 material;     // alpha, eta (int/ext IOR), diffuse reflectance, specular reflectance
+    vec4 plastic;      // specular sampling weight, internal reflectance, 1/eta², table size
+    uvec2 normals;     // vec4[] unit normal per triangle (a device address)
+    uvec2 table;       // float[] plastic external transmittance over cos θ (a device address)
+};
+const uint PT_MATERIAL_MASK = 3u;
+const uint PT_MATERIAL_PLASTIC = 0u;    // Mitsuba roughplastic (GGX)
+const uint PT_MATERIAL_CONDUCTOR = 1u;  // Mitsuba roughconductor, material "none" (F = 1)
+const uint PT_MATERIAL_DIFFUSE = 2u;    // Lambertian
+const uint PT_FLAG_AREA_SAMPLING = 4u;  // light samples uniform by area (else by solid angle)
+
+// pt.comp's counters over a batch (64-bit ones as lo, hi words).
+struct PtCounters {
+    uint paths;
+    uint rays_lo;      // closest-hit and shadow rays traced against the strips
+    uint rays_hi;
+    uint vertices_lo;  // surface interactions
+    uint vertices_hi;
+    uint slots_lo;     // loop iterations the subgroups' lanes could have run
+    uint slots_hi;
+    uint next_item;    // the work counter lanes take pixels from
+};
+
+// bsdf_test.comp: one BSDF query per record (gpu::shared::BsdfTestParams).
+struct BsdfTestParams {
+    uint count;
+    uint flags;        // PT_MATERIAL_*
+    uint _pad0;
+    uint _pad1;
+    vec4 material;     // as PtParams.material
+    vec4 plastic;      // as PtParams.plastic
+    uvec2 table;       // as PtParams.table
+    uvec2 _pad2;
+};
+
 struct TriangleQueryParams {
     uint count;
     uint shadow;       // 1: any-hit (visibility) instead of closest hit
     uint _pad0;
     uint _pad1;
 };
+
+// A 64-bit add as two words (each add wraps the low word at most once).
+#define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
 
 // ---- dispatch ------------------------------------------------------------------
 // 1D index of a dispatch folded into y past 65535 groups (gpu::groups_1d).

@@ -48,9 +48,6 @@ float side_gray(SegmentHit hit) {
     return hit.left ? g.left : g.right;
 }
 
-// A 64-bit add as two words (each add wraps the low word at most once).
-#define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
-
 // The pixel of work item k of this batch: 8×8 tiles of the batch's rows in
 // row order, so the lanes of a subgroup walk from nearby pixels.
 uvec2 item_pixel(uint k) {

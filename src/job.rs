@@ -12,6 +12,7 @@ use crate::gpu::{Backend, Context, ContextOptions, ValidationLog};
 use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
 use crate::render::lic::{LicInput, LicPass};
+use crate::render::pathtrace::PtPass;
 use crate::render::runner::{Pass, RunOptions, StopRules, StoppedBy};
 use crate::render::wos::WosPass;
 use crate::scene::{FieldSpec, Method, RenderJob, resolve_size};
@@ -123,6 +124,8 @@ pub struct RenderReport {
     pub wos: Option<serde_json::Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lic: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pt: Option<serde_json::Value>,
     /// GPU time of the pass's batches (timestamps).
     pub gpu_s: Option<f64>,
     /// The contrast enhancement and the RMS contrast before and after.
@@ -193,6 +196,7 @@ pub fn render_raster(
         mean_std_error: None,
         wos: None,
         lic: None,
+        pt: None,
         gpu_s: None,
         contrast: None,
         color: None,
@@ -232,12 +236,16 @@ pub fn render_raster(
                 Ok(out)
             })?
         }
-        other => {
-            return Err(Error::Input(format!(
-                "method '{}' is not available in this build yet (available: wos, lic, lines)",
-                other.name()
-            )));
-        }
+        Method::Pt => on_gpu(options, &mut report, |ctx, report| {
+            let t1 = Instant::now();
+            let d_sep = job.streamlines.d_sep * lines.domain.width();
+            let mut pass = PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed)?;
+            let acc = Accumulator::new(ctx, size[0], size[1])?;
+            report.build_s = t1.elapsed().as_secs_f64();
+            let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
+            report.pt = Some(serde_json::to_value(pass.figures(report.render_s)).unwrap_or_default());
+            Ok(out)
+        })?,
     };
     let mut raster = raster;
     let contrast = crate::render::post::enhance(&mut raster, job.contrast);

@@ -10,6 +10,7 @@
 pub mod bench;
 pub mod compare;
 pub mod error;
+pub mod export;
 pub mod field;
 pub mod geometry;
 pub mod gpu;

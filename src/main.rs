@@ -178,6 +178,15 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Write the path tracer's strip scene for Mitsuba 3 (DIR/scene.xml +
+    /// DIR/strips.ply): `mitsuba -m scalar_rgb DIR/scene.xml` renders it.
+    ExportMitsuba {
+        #[command(flatten)]
+        job: JobArgs,
+        /// Output directory (created if missing).
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+    },
     /// Benchmarks, printed as figures (never asserted).
     Bench {
         #[command(subcommand)]
@@ -320,6 +329,22 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let job = job.job(None)?;
             let (n, t) = flowmc::job::write_streamlines(&job, &output)?;
             println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::ExportMitsuba { mut job, output } => {
+            job.method = Some(job.method.unwrap_or(Method::Pt));
+            let job = job.job(None)?;
+            let r = flowmc::export::export_mitsuba(&job, &output)?;
+            println!(
+                "{}: {}x{}, {} spp, {} lines, {} triangles (+ {})",
+                r.scene.display(),
+                r.size[0],
+                r.size[1],
+                r.spp,
+                r.lines,
+                r.triangles,
+                r.ply.display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { what: BenchWhat::Wos { scene, size, spp, opaque, epsilon, only, json } } => {

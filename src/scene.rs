@@ -14,6 +14,7 @@ use serde::Deserialize;
 use crate::field::{Domain, SliceAxis};
 use crate::render::color::ColorBy;
 use crate::render::lic::{Kernel, LicSettings};
+use crate::render::pathtrace::{LineMaterial, PtSettings};
 use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
@@ -39,6 +40,7 @@ impl Method {
     pub fn default_d_sep(self) -> f64 {
         match self {
             Method::Wos => 0.025,
+            Method::Pt => 0.01,
             _ => 0.02,
         }
     }
@@ -74,6 +76,34 @@ struct SceneFile {
     wos: WosSection,
     #[serde(default)]
     lic: LicSection,
+    #[serde(default)]
+    pt: PtSection,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct PtSection {
+    half_width: Option<f64>,
+    height: Option<[f64; 2]>,
+    material: Option<LineMaterial>,
+    alpha: Option<f64>,
+    diffuse: Option<f64>,
+    specular: Option<f64>,
+    int_ior: Option<f64>,
+    ext_ior: Option<f64>,
+    ground: Option<f64>,
+    radiance: Option<f64>,
+    max_depth: Option<i64>,
+    rr_depth: Option<i64>,
+    light_sampling: Option<LightSampling>,
+}
+
+/// `[pt] light_sampling`.
+#[derive(Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum LightSampling {
+    SolidAngle,
+    Area,
 }
 
 #[derive(Deserialize, Default)]
@@ -162,6 +192,7 @@ pub struct RenderJob {
     pub target_error: Option<f64>,
     pub wos: WosSettings,
     pub lic: LicSettings,
+    pub pt: PtSettings,
     /// Contrast enhancement of the output.
     pub contrast: Contrast,
     /// A second attribute in colour.
@@ -334,6 +365,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         target_error: r.target_error,
         wos: WosSettings::default(),
         lic: LicSettings::default(),
+        pt: PtSettings::default(),
         contrast: r.contrast.unwrap_or_default(),
         color: r.color.unwrap_or_default(),
     };
@@ -343,6 +375,25 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     }
     job.lic.kernel = l.kernel.unwrap_or(job.lic.kernel);
     job.lic.speed = l.speed.unwrap_or(false);
+    let p = &scene.pt;
+    let pt = &mut job.pt;
+    pt.half_width = p.half_width.unwrap_or(pt.half_width);
+    pt.height = p.height.unwrap_or(pt.height);
+    pt.material = p.material.unwrap_or(pt.material);
+    pt.alpha = p.alpha.unwrap_or(pt.alpha);
+    pt.diffuse = p.diffuse.unwrap_or(pt.diffuse);
+    pt.specular = p.specular.unwrap_or(pt.specular);
+    pt.int_ior = p.int_ior.unwrap_or(pt.int_ior);
+    pt.ext_ior = p.ext_ior.unwrap_or(pt.ext_ior);
+    pt.ground = p.ground.unwrap_or(pt.ground);
+    pt.radiance = p.radiance.unwrap_or(pt.radiance);
+    if let Some(v) = p.max_depth {
+        pt.max_depth = check_count(path, "[pt] max_depth", v, 1, 1024)?;
+    }
+    if let Some(v) = p.rr_depth {
+        pt.rr_depth = check_count(path, "[pt] rr_depth", v, 1, 1024)?;
+    }
+    pt.area_sampling = p.light_sampling == Some(LightSampling::Area);
     let w = &scene.wos;
     job.wos.epsilon = w.epsilon.unwrap_or(job.wos.epsilon);
     job.wos.radius = w.radius;
@@ -397,6 +448,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
         target_error: None,
         wos: WosSettings::default(),
         lic: LicSettings::default(),
+        pt: PtSettings::default(),
         contrast: Contrast::None,
         color: ColorBy::None,
     };
@@ -468,6 +520,7 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     job.wos.check()?;
     job.lic.check()?;
+    job.pt.check()?;
     if !(job.line_width_px.is_finite() && job.line_width_px > 0.0 && job.line_width_px <= 64.0) {
         return Err(format!("line_width = {}: must be in (0, 64] pixels", job.line_width_px));
     }

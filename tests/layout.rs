@@ -234,6 +234,10 @@ fn constants_shared_with_the_shaders_agree() {
         ("WOS_FLAG_OPAQUE", flowmc::gpu::shared::WOS_FLAG_OPAQUE),
         ("LIC_FLAG_HANN", flowmc::gpu::shared::LIC_FLAG_HANN),
         ("LIC_FLAG_SPEED", flowmc::gpu::shared::LIC_FLAG_SPEED),
+        ("PT_MATERIAL_PLASTIC", flowmc::gpu::shared::PT_MATERIAL_PLASTIC),
+        ("PT_MATERIAL_CONDUCTOR", flowmc::gpu::shared::PT_MATERIAL_CONDUCTOR),
+        ("PT_MATERIAL_DIFFUSE", flowmc::gpu::shared::PT_MATERIAL_DIFFUSE),
+        ("PT_FLAG_AREA_SAMPLING", flowmc::gpu::shared::PT_FLAG_AREA_SAMPLING),
     ] {
         assert_eq!(c.get(name), Some(&host), "GLSL constant {name}");
     }

@@ -1,5 +1,6 @@
 //! Geometry: what the render passes draw, built from the streamlines
-//! (DESIGN.md pipeline): the WoS boundary segments with fades and grays;
-//! later the path tracer's extruded strips.
+//! (DESIGN.md pipeline): the WoS boundary segments with fades and grays,
+//! and the path tracer's extruded strips.
 
 pub mod segments;
+pub mod strips;

@@ -244,6 +244,78 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// pt.comp: one batch, samples `s0..s1` of rows `row0..row0 + rows`, in
+    /// the rescaled frame of `geometry::strips`.
+    pub struct PtParams {
+        pub width: u32,
+        pub height: u32,
+        pub row0: u32,
+        pub rows: u32,
+        pub s0: u32,
+        pub s1: u32,
+        pub seed: u32,
+        /// Mitsuba's `max_depth` (2: direct light only).
+        pub max_depth: u32,
+        pub rr_depth: u32,
+        /// `PT_MATERIAL_*` | `PT_FLAG_*`.
+        pub flags: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        /// Half width, half height, slab top, ground reflectance.
+        pub film: [f32; 4],
+        /// Half width, half height, z, radiance.
+        pub light: [f32; 4],
+        /// alpha, eta, diffuse reflectance, specular reflectance.
+        pub material: [f32; 4],
+        /// Specular sampling weight, internal reflectance, 1/eta², table size.
+        pub plastic: [f32; 4],
+        /// `vec4[]` unit normal per triangle.
+        pub normals: [u32; 2],
+        /// `float[]` external transmittance over cos θ.
+        pub table: [u32; 2],
+    }
+    size = 128;
+}
+
+/// `PtParams::flags`: the line material.
+pub const PT_MATERIAL_PLASTIC: u32 = 0;
+pub const PT_MATERIAL_CONDUCTOR: u32 = 1;
+pub const PT_MATERIAL_DIFFUSE: u32 = 2;
+/// `PtParams::flags`: light samples uniform by area, as Mitsuba's.
+pub const PT_FLAG_AREA_SAMPLING: u32 = 4;
+
+gpu_struct! {
+    /// pt.comp's counters over a batch (64-bit ones as lo, hi words).
+    pub struct PtCounters {
+        pub paths: u32,
+        pub rays_lo: u32,
+        pub rays_hi: u32,
+        pub vertices_lo: u32,
+        pub vertices_hi: u32,
+        pub slots_lo: u32,
+        pub slots_hi: u32,
+        /// The work counter lanes take pixels from.
+        pub next_item: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
+    /// bsdf_test.comp: one BSDF query per record.
+    pub struct BsdfTestParams {
+        pub count: u32,
+        pub flags: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub material: [f32; 4],
+        pub plastic: [f32; 4],
+        pub table: [u32; 2],
+        pub _pad2: [u32; 2],
+    }
+    size = 64;
+}
+
+gpu_struct! {
     /// lic.comp: line integral convolution of rows `row0..row0 + rows`.
     pub struct LicParams {
         pub width: u32,
@@ -291,6 +363,9 @@ pub const ALL: &[StructLayout] = &[
     WosParams::LAYOUT,
     WosCounters::LAYOUT,
     LicParams::LAYOUT,
+    PtParams::LAYOUT,
+    PtCounters::LAYOUT,
+    BsdfTestParams::LAYOUT,
     TriangleSceneHeader::LAYOUT,
     SegmentQueryParams::LAYOUT,
     TriangleQueryParams::LAYOUT,

@@ -7,6 +7,7 @@ pub mod accumulate;
 pub mod color;
 pub mod lic;
 pub mod lines;
+pub mod pathtrace;
 pub mod post;
 pub mod runner;
 pub mod wos;

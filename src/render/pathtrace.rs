@@ -1,0 +1,616 @@
+//! Method 2: path-traced extruded strips (paper section 3.3, eq. 9–11) as a
+//! [`Pass`] of the render runner. The streamlines become a
+//! [`StripMesh`] in the rescaled frame (geometry::strips) inside a
+//! [`TriangleScene`] (rq or bvh); glsl/pt.comp traces paths through it with
+//! the ground and the light analytic. The scene is exactly the one
+//! `export::mitsuba` writes for Mitsuba 3, which is this method's reference
+//! (scripts/compare_mitsuba.py, tests/pt.rs).
+//!
+//! The host half of the roughplastic material lives here: the tabulated
+//! external transmittance T(cos θ) = 1 − R(cos θ) of the rough interface and
+//! its internal reflectance 2∫R'(c) c dc (R' from inside, η → 1/η), which
+//! Mitsuba precomputes the same way (roughplastic.cpp); they are computed
+//! by quadrature over the visible normals, where the integrand is smooth.
+
+use std::sync::Arc;
+
+use ash::vk;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::strips::{Frame, StripMesh};
+use crate::gpu::queries::{TriangleScene, scene_binding_kinds};
+use crate::gpu::shared::{
+    PT_FLAG_AREA_SAMPLING, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC, PtCounters, PtParams,
+};
+use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
+use crate::output::Encoding;
+use crate::render::accumulate::Accumulator;
+use crate::render::runner::{Batch, Pass};
+use crate::streamlines::{MAX_HEIGHT, Streamlines};
+
+const LOCAL: u32 = 64;
+/// As for WoS: pixels a lane takes on average in a CPU batch.
+const CPU_PIXELS_PER_LANE: u64 = 8;
+const GPU_MIN_LANES: u64 = 1 << 18;
+const MAX_LANES: u64 = 1 << 20;
+/// Entries of the plastic's transmittance table over cos θ ∈ [0, 1]
+/// (Mitsuba's MI_ROUGH_TRANSMITTANCE_RES).
+pub const TRANSMITTANCE_RES: usize = 64;
+
+/// The line material (`[pt] material`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LineMaterial {
+    /// Mitsuba's roughplastic, GGX.
+    Plastic,
+    /// Mitsuba's roughconductor with material "none" (a perfect reflector
+    /// under a GGX surface), times `specular`.
+    Conductor,
+    /// Lambertian with reflectance `diffuse`.
+    Diffuse,
+}
+
+impl LineMaterial {
+    pub fn name(self) -> &'static str {
+        match self {
+            LineMaterial::Plastic => "plastic",
+            LineMaterial::Conductor => "conductor",
+            LineMaterial::Diffuse => "diffuse",
+        }
+    }
+}
+
+/// The `[pt]` settings (docs/scene.md).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct PtSettings {
+    /// Strip half-width at fade 1, in units of d_sep.
+    pub half_width: f64,
+    /// Heights: a line's h ∈ [0, 0.1] (from the seed or lines.json) maps
+    /// linearly onto this range, in the rescaled frame.
+    pub height: [f64; 2],
+    pub material: LineMaterial,
+    /// GGX roughness.
+    pub alpha: f64,
+    /// The lines' diffuse reflectance (plastic, diffuse).
+    pub diffuse: f64,
+    /// The lines' specular reflectance (plastic, conductor).
+    pub specular: f64,
+    pub int_ior: f64,
+    pub ext_ior: f64,
+    /// The ground's reflectance.
+    pub ground: f64,
+    /// The light's radiance.
+    pub radiance: f64,
+    /// Mitsuba's max_depth: the longest path has max_depth − 1 bounces
+    /// before it reaches the light (2: direct light only).
+    pub max_depth: u32,
+    /// Russian roulette from this depth on (Mitsuba's rr_depth).
+    pub rr_depth: u32,
+    /// Light samples uniform by area, as Mitsuba's (else by solid angle).
+    pub area_sampling: bool,
+}
+
+impl Default for PtSettings {
+    fn default() -> Self {
+        PtSettings {
+            half_width: 0.35,
+            height: [0.0, MAX_HEIGHT],
+            material: LineMaterial::Plastic,
+            alpha: 0.2,
+            diffuse: 0.5,
+            specular: 1.0,
+            int_ior: 1.49,
+            ext_ior: 1.000277,
+            ground: 0.3,
+            radiance: 3.0,
+            max_depth: 8,
+            rr_depth: 5,
+            area_sampling: false,
+        }
+    }
+}
+
+/// The light's size relative to the domain, and its height.
+pub const LIGHT_SCALE: f64 = 1.3;
+pub const LIGHT_Z: f64 = 1.0;
+
+impl PtSettings {
+    /// Checks ranges; names the key at fault.
+    pub fn check(&self) -> Result<(), String> {
+        let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
+        if !(self.half_width.is_finite() && self.half_width > 0.0 && self.half_width <= 10.0) {
+            return Err(format!("[pt] half_width = {}: must be in (0, 10] (units of d_sep)", self.half_width));
+        }
+        let [lo, hi] = self.height;
+        if !(unit(lo) && unit(hi) && lo <= hi && hi > 0.0) {
+            return Err(format!(
+                "[pt] height = [{lo}, {hi}]: must be a range [lo, hi] inside [0, 1] with lo <= hi and hi > 0"
+            ));
+        }
+        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(format!("[pt] alpha = {}: must be in (0, 1]", self.alpha));
+        }
+        for (key, v) in [("diffuse", self.diffuse), ("specular", self.specular), ("ground", self.ground)] {
+            if !unit(v) {
+                return Err(format!("[pt] {key} = {v}: a reflectance in [0, 1]"));
+            }
+        }
+        for (key, v) in [("int_ior", self.int_ior), ("ext_ior", self.ext_ior)] {
+            if !(v.is_finite() && (1.0..=4.0).contains(&v)) {
+                return Err(format!("[pt] {key} = {v}: must be in [1, 4]"));
+            }
+        }
+        if self.int_ior == self.ext_ior {
+            return Err("[pt] int_ior = ext_ior: the plastic's coating needs two different indices".into());
+        }
+        if !(self.radiance.is_finite() && self.radiance > 0.0 && self.radiance <= 1e6) {
+            return Err(format!("[pt] radiance = {}: must be in (0, 1e6]", self.radiance));
+        }
+        if !(1..=1024).contains(&self.max_depth) {
+            return Err(format!("[pt] max_depth = {}: must be in [1, 1024] (2: direct light only)", self.max_depth));
+        }
+        if !(1..=1024).contains(&self.rr_depth) {
+            return Err(format!("[pt] rr_depth = {}: must be in [1, 1024]", self.rr_depth));
+        }
+        Ok(())
+    }
+
+    /// eta of the plastic's interface.
+    pub fn eta(&self) -> f64 {
+        (self.int_ior as f32 / self.ext_ior as f32) as f64
+    }
+
+    /// Mitsuba's specular sampling weight s / (d + s).
+    pub fn specular_sampling_weight(&self) -> f64 {
+        let (d, s) = (self.diffuse, self.specular);
+        if d + s > 0.0 { s / (d + s) } else { 0.5 }
+    }
+}
+
+// ---- the plastic's tables ------------------------------------------------------
+// Mitsuba 3.9.1 builds them in roughplastic.cpp with the quadratures of
+// microfacet.h: T(μ) = ∫ (1 − F) G1(wt) over the visible normals (wt the
+// refracted direction), 32×32 Gauss–Legendre points of the visible-normal
+// sample square, at μ_j = max(1e-6, j/63); the internal reflectance is
+// 2·mean_j(μ_j R(μ_j, 1/η)), R = ∫ F G1(wr) over the visible normals on
+// 128×128 points (the plain mean over the 64 table points, not an exact
+// integral: the exact one is 1.3% higher, which would shift the diffuse
+// level by as much). Matching these keeps flowmc's expectation on
+// Mitsuba's; tests check the numbers against values read off Mitsuba.
+
+/// GGX Smith masking of v (local frame) by m.
+fn ggx_g1(v: DVec3, m: DVec3, alpha: f64) -> f64 {
+    if v.dot(m) * v.z <= 0.0 {
+        return 0.0;
+    }
+    let xy2 = v.x * v.x + v.y * v.y;
+    if xy2 == 0.0 {
+        return 1.0;
+    }
+    let t2 = alpha * alpha * xy2 / (v.z * v.z);
+    2.0 / (1.0 + (1.0 + t2).sqrt())
+}
+
+/// Unpolarized dielectric Fresnel, eta = η_t/η_i for cos_i > 0: the
+/// reflectance and the signed cosine of the refracted direction.
+pub fn fresnel_dielectric(cos_i: f64, eta: f64) -> (f64, f64) {
+    let eta_it = if cos_i >= 0.0 { eta } else { 1.0 / eta };
+    let eta_ti = 1.0 / eta_it;
+    let cos_t2 = 1.0 - (1.0 - cos_i * cos_i) * eta_ti * eta_ti;
+    let ci = cos_i.abs();
+    let ct = cos_t2.max(0.0).sqrt();
+    let a_s = (ci - eta_it * ct) / (ci + eta_it * ct);
+    let a_p = (ct - eta_it * ci) / (ct + eta_it * ci);
+    let r = if ci == 0.0 { 1.0 } else { 0.5 * (a_s * a_s + a_p * a_p) };
+    (r, -cos_i.signum() * ct)
+}
+
+/// Shirley–Chiu's concentric map of the unit square onto the unit disk.
+fn concentric_disk(u: [f64; 2]) -> (f64, f64) {
+    let (x, y) = (2.0 * u[0] - 1.0, 2.0 * u[1] - 1.0);
+    if x == 0.0 && y == 0.0 {
+        return (0.0, 0.0);
+    }
+    let q = std::f64::consts::FRAC_PI_4;
+    let (r, phi) = if x.abs() < y.abs() { (y, 2.0 * q - q * (x / y)) } else { (x, q * (y / x)) };
+    (r * phi.cos(), r * phi.sin())
+}
+
+/// A GGX visible normal for wi from the square point u (the stretch,
+/// sample, unstretch construction on a concentric disk).
+fn ggx_visible_normal(wi: DVec3, alpha: f64, u: [f64; 2]) -> DVec3 {
+    let wp = DVec3::new(alpha * wi.x, alpha * wi.y, wi.z).normalize();
+    let st2 = 1.0 - wp.z * wp.z;
+    let (sin_phi, cos_phi) = if st2 <= 4.0 * f32::EPSILON as f64 {
+        (0.0, 1.0)
+    } else {
+        let st = st2.sqrt();
+        ((wp.y / st).clamp(-1.0, 1.0), (wp.x / st).clamp(-1.0, 1.0))
+    };
+    let c = wp.z;
+    let (px, py) = concentric_disk(u);
+    let s = 0.5 * (1.0 + c);
+    let py = (1.0 - s) * (1.0 - px * px).max(0.0).sqrt() + s * py;
+    let z = (1.0 - px * px - py * py).max(0.0).sqrt();
+    let st = (1.0 - c * c).max(0.0).sqrt();
+    let norm = 1.0 / (st * py + c * z);
+    let (sx, sy) = ((c * py - st * z) * norm, px * norm);
+    let (mx, my) = ((cos_phi * sx - sin_phi * sy) * alpha, (sin_phi * sx + cos_phi * sy) * alpha);
+    DVec3::new(-mx, -my, 1.0).normalize()
+}
+
+/// Gauss–Legendre nodes and weights on [-1, 1].
+fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+    (0..n)
+        .map(|i| {
+            let mut x = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+            let mut dp = 1.0;
+            for _ in 0..100 {
+                let (mut p0, mut p1) = (1.0, x);
+                for k in 2..=n {
+                    let p2 = ((2 * k - 1) as f64 * x * p1 - (k - 1) as f64 * p0) / k as f64;
+                    p0 = p1;
+                    p1 = p2;
+                }
+                dp = n as f64 * (x * p1 - p0) / (x * x - 1.0);
+                let dx = p1 / dp;
+                x -= dx;
+                if dx.abs() < 1e-15 {
+                    break;
+                }
+            }
+            (x, 2.0 / ((1.0 - x * x) * dp * dp))
+        })
+        .collect()
+}
+
+/// ∫ over the visible-normal square of g(wi, m), on n×n Gauss–Legendre points.
+fn over_visible_normals(n: usize, wi: DVec3, alpha: f64, g: impl Fn(DVec3) -> f64) -> f64 {
+    let nodes = gauss_legendre(n);
+    let mut sum = 0.0;
+    for &(xa, wa) in &nodes {
+        for &(xb, wb) in &nodes {
+            let m = ggx_visible_normal(wi, alpha, [0.5 * xa + 0.5, 0.5 * xb + 0.5]);
+            sum += 0.25 * wa * wb * g(m);
+        }
+    }
+    sum
+}
+
+/// The specular albedo of the rough interface lit from cos θ = `mu`.
+pub fn rough_reflectance(mu: f64, eta: f64, alpha: f64) -> f64 {
+    let wi = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
+    let n = if eta > 1.0 { 32 } else { 128 };
+    over_visible_normals(n, wi, alpha, |m| {
+        let wo = 2.0 * wi.dot(m) * m - wi;
+        if wo.z <= 0.0 || wi.z <= 0.0 { 0.0 } else { ggx_g1(wo, m, alpha) * fresnel_dielectric(wi.dot(m), eta).0 }
+    })
+}
+
+/// The transmittance of the rough interface lit from cos θ = `mu`.
+pub fn rough_transmittance(mu: f64, eta: f64, alpha: f64) -> f64 {
+    let wi = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
+    let n = if eta > 1.0 { 32 } else { 128 };
+    over_visible_normals(n, wi, alpha, |m| {
+        let cos_im = wi.dot(m);
+        let (f, cos_t) = fresnel_dielectric(cos_im, eta);
+        let eta_ti = if cos_im >= 0.0 { 1.0 / eta } else { eta };
+        let wt = m * (cos_im * eta_ti + cos_t) - wi * eta_ti;
+        if wt.z * wi.z >= 0.0 { 0.0 } else { ggx_g1(wt, m, alpha) * (1.0 - f) }
+    })
+}
+
+/// The directional albedo ∫ f cos dωo of the line material lit from
+/// cos θ = `mu`, by quadrature on the host (tests hold the GPU's BSDF to it):
+/// conductor ∫ G1(wo) over the visible normals; plastic its specular
+/// albedo plus ρd/(1 − Fdr)/η² · T(μ) · 2∫T(μo) μo dμo; diffuse ρd.
+pub fn albedo(settings: &PtSettings, mu: f64) -> f64 {
+    let alpha = settings.alpha;
+    match settings.material {
+        LineMaterial::Diffuse => settings.diffuse,
+        LineMaterial::Conductor => {
+            let wi = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
+            let a = over_visible_normals(128, wi, alpha, |m| {
+                let wo = 2.0 * wi.dot(m) * m - wi;
+                if wo.z <= 0.0 { 0.0 } else { ggx_g1(wo, m, alpha) }
+            });
+            a * settings.specular
+        }
+        LineMaterial::Plastic => {
+            let eta = settings.eta();
+            let (table, internal) = plastic_tables(settings);
+            let lerp = |c: f64| {
+                let x = c.clamp(0.0, 1.0) * (table.len() - 1) as f64;
+                let i = (x as usize).min(table.len() - 2);
+                table[i] as f64 + (table[i + 1] as f64 - table[i] as f64) * (x - i as f64)
+            };
+            let t_mean: f64 = gauss_legendre(64)
+                .iter()
+                .map(|&(x, w)| {
+                    let c = 0.5 * x + 0.5;
+                    0.5 * w * 2.0 * c * lerp(c)
+                })
+                .sum();
+            let spec = rough_reflectance(mu, eta, alpha) * settings.specular;
+            spec + settings.diffuse / (1.0 - internal) / (eta * eta) * lerp(mu) * t_mean
+        }
+    }
+}
+
+/// The plastic's tables: T at cos θ = k/(TRANSMITTANCE_RES − 1), and the
+/// internal reflectance, as Mitsuba computes them (η in f32 as Mitsuba has it).
+pub fn plastic_tables(settings: &PtSettings) -> (Vec<f32>, f64) {
+    let eta = (settings.int_ior as f32 / settings.ext_ior as f32) as f64;
+    let mus: Vec<f64> = (0..TRANSMITTANCE_RES).map(|k| (k as f64 / (TRANSMITTANCE_RES - 1) as f64).max(1e-6)).collect();
+    let table = mus.iter().map(|&mu| rough_transmittance(mu, eta, settings.alpha).clamp(0.0, 1.0) as f32).collect();
+    let internal = 2.0 * mus.iter().map(|&mu| mu * rough_reflectance(mu, 1.0 / eta, settings.alpha)).sum::<f64>()
+        / mus.len() as f64;
+    (table, internal)
+}
+
+/// The strip scene of `lines` with `settings`: heights mapped onto the
+/// `[pt] height` range, half-width in the rescaled frame.
+pub fn strip_mesh(lines: &Streamlines, settings: &PtSettings, d_sep: f64) -> StripMesh {
+    let frame = Frame::of(&lines.domain);
+    let [lo, hi] = settings.height;
+    let mut mapped = lines.clone();
+    for l in &mut mapped.lines {
+        l.height = lo + (hi - lo) * (l.height / MAX_HEIGHT).clamp(0.0, 1.0);
+    }
+    StripMesh::build(&mapped, settings.half_width * d_sep * frame.scale)
+}
+
+/// The figures of a path-tracing run (the stats' per-method object).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct PtFigures {
+    pub paths: u64,
+    /// Rays traced against the strips (closest hit and shadow).
+    pub rays: u64,
+    /// Surface interactions per path.
+    pub mean_depth: f64,
+    pub rays_per_s: f64,
+    pub triangles: usize,
+    pub lines: usize,
+    pub material: &'static str,
+    pub max_depth: u32,
+    pub light_sampling: &'static str,
+}
+
+pub struct PtPass {
+    ctx: Arc<Context>,
+    pipeline: ComputePipeline,
+    scene: TriangleScene,
+    _normals: Buffer,
+    _table: Buffer,
+    counters: Buffer,
+    params: PtParams,
+    paths: u64,
+    rays: u64,
+    vertices: u64,
+    figures: PtFigures,
+}
+
+impl PtPass {
+    /// Uploads the strips of `lines` for a `size` image; `d_sep` is in
+    /// domain units.
+    pub fn new(
+        ctx: &Arc<Context>,
+        lines: &Streamlines,
+        size: [u32; 2],
+        settings: &PtSettings,
+        d_sep: f64,
+        seed: u32,
+    ) -> Result<PtPass, crate::Error> {
+        let mesh = strip_mesh(lines, settings, d_sep);
+        PtPass::with_mesh(ctx, &mesh, Frame::of(&lines.domain), size, settings, seed, lines.lines.len())
+    }
+
+    /// As [`PtPass::new`] with the mesh given (tests: no strips at all).
+    pub fn with_mesh(
+        ctx: &Arc<Context>,
+        mesh: &StripMesh,
+        frame: Frame,
+        size: [u32; 2],
+        settings: &PtSettings,
+        seed: u32,
+        line_count: usize,
+    ) -> Result<PtPass, crate::Error> {
+        settings.check().map_err(crate::Error::Input)?;
+        let scene = TriangleScene::new(ctx, &mesh.triangle_soup())?;
+        let normals = mesh.unit_normals();
+        let normals = upload(ctx, "pt.normals", &normals)?;
+        let (table, internal) =
+            if settings.material == LineMaterial::Plastic { plastic_tables(settings) } else { (vec![1.0; 2], 0.0) };
+        let table_len = table.len();
+        let table = upload(ctx, "pt.table", &table)?;
+        let k = scene_binding_kinds(ctx.backend());
+        let pipeline = ComputePipeline::new(
+            ctx,
+            "pt",
+            &[k[0], k[1], BindingKind::StorageBuffer, BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+            std::mem::size_of::<PtParams>() as u32,
+        )?;
+        let counters = Buffer::new(
+            ctx,
+            "pt.counters",
+            std::mem::size_of::<PtCounters>() as u64,
+            MemoryKind::Device,
+            vk::BufferUsageFlags::empty(),
+        )?;
+        let top = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p[2]));
+        let kind = match settings.material {
+            LineMaterial::Plastic => PT_MATERIAL_PLASTIC,
+            LineMaterial::Conductor => PT_MATERIAL_CONDUCTOR,
+            LineMaterial::Diffuse => PT_MATERIAL_DIFFUSE,
+        };
+        let eta = settings.eta();
+        let params = PtParams {
+            width: size[0],
+            height: size[1],
+            seed,
+            max_depth: settings.max_depth,
+            rr_depth: settings.rr_depth,
+            flags: kind | if settings.area_sampling { PT_FLAG_AREA_SAMPLING } else { 0 },
+            film: [
+                frame.half_extent.x as f32,
+                frame.half_extent.y as f32,
+                top * (1.0 + 1e-6) + 1e-6,
+                settings.ground as f32,
+            ],
+            light: [
+                (LIGHT_SCALE * frame.half_extent.x) as f32,
+                (LIGHT_SCALE * frame.half_extent.y) as f32,
+                LIGHT_Z as f32,
+                settings.radiance as f32,
+            ],
+            material: [settings.alpha as f32, eta as f32, settings.diffuse as f32, settings.specular as f32],
+            plastic: [
+                settings.specular_sampling_weight() as f32,
+                internal as f32,
+                (1.0 / (eta * eta)) as f32,
+                table_len as f32,
+            ],
+            normals: normals.shader_address()?,
+            table: table.shader_address()?,
+            ..Default::default()
+        };
+        let figures = PtFigures {
+            triangles: mesh.triangles.len(),
+            lines: line_count,
+            material: settings.material.name(),
+            max_depth: settings.max_depth,
+            light_sampling: if settings.area_sampling { "area" } else { "solid angle" },
+            ..Default::default()
+        };
+        Ok(PtPass {
+            ctx: ctx.clone(),
+            pipeline,
+            scene,
+            _normals: normals,
+            _table: table,
+            counters,
+            params,
+            paths: 0,
+            rays: 0,
+            vertices: 0,
+            figures,
+        })
+    }
+
+    /// The figures so far; `render_s` gives rays_per_s.
+    pub fn figures(&self, render_s: f64) -> PtFigures {
+        let mut f = self.figures.clone();
+        f.paths = self.paths;
+        f.rays = self.rays;
+        if self.paths > 0 {
+            f.mean_depth = self.vertices as f64 / self.paths as f64;
+        }
+        if render_s > 0.0 {
+            f.rays_per_s = self.rays as f64 / render_s;
+        }
+        f
+    }
+
+    pub fn context(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+}
+
+fn upload<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
+    let zero = [T::zeroed()];
+    let data = if data.is_empty() { &zero[..] } else { data };
+    Buffer::from_slice(ctx, name, data, MemoryKind::Device, vk::BufferUsageFlags::empty())
+}
+
+impl Pass for PtPass {
+    fn name(&self) -> &'static str {
+        "pt"
+    }
+
+    fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()> {
+        if (acc.width(), acc.height()) != (self.params.width, self.params.height) {
+            return Err(GpuError::Internal("pt: accumulator size differs from the pass's".into()));
+        }
+        let params = PtParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
+        let b = self.scene.binds();
+        let pixels = self.params.width as u64 * batch.rows as u64;
+        let lanes = if self.ctx.info().is_cpu() {
+            pixels / CPU_PIXELS_PER_LANE
+        } else {
+            (pixels / CPU_PIXELS_PER_LANE).max(pixels.min(GPU_MIN_LANES))
+        };
+        let lanes = lanes.clamp(LOCAL as u64, MAX_LANES);
+        rec.zero_buffer(&self.counters);
+        rec.time("pt", |rec| {
+            rec.dispatch(
+                &self.pipeline,
+                &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
+                bytemuck::bytes_of(&params),
+                [lanes.div_ceil(LOCAL as u64) as u32, 1, 1],
+            )
+        })
+    }
+
+    fn after_batch(&mut self) -> GpuResult<()> {
+        let c: Vec<PtCounters> = self.counters.read_as()?;
+        let c = c.first().copied().unwrap_or_default();
+        self.paths += c.paths as u64;
+        self.rays += c.rays_lo as u64 | (c.rays_hi as u64) << 32;
+        self.vertices += c.vertices_lo as u64 | (c.vertices_hi as u64) << 32;
+        Ok(())
+    }
+
+    fn encoding(&self) -> Encoding {
+        Encoding::Radiometric
+    }
+
+    fn channels(&self) -> u32 {
+        1
+    }
+
+    fn stats(&self) -> serde_json::Value {
+        serde_json::to_value(self.figures(0.0)).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plastic_tables_match_mitsuba() {
+        // Read off Mitsuba 3.9.1's roughplastic (GGX, α = 0.2, 1.49/1.000277).
+        let (t, internal) = plastic_tables(&PtSettings::default());
+        for (k, want) in [(0, 0.6545324), (1, 0.6641535), (16, 0.7974947), (32, 0.9026264), (63, 0.9585811)] {
+            assert!((t[k] as f64 - want).abs() < 2e-5, "T[{k}] = {} (Mitsuba {want})", t[k]);
+        }
+        assert!((internal - 0.4799819).abs() < 2e-5, "internal reflectance {internal}");
+    }
+
+    #[test]
+    fn fresnel_known_values() {
+        // Normal incidence: ((η − 1)/(η + 1))²; total internal reflection past the critical angle.
+        let (r, ct) = fresnel_dielectric(1.0, 1.5);
+        assert!((r - 0.04).abs() < 1e-12 && (ct + 1.0).abs() < 1e-12);
+        assert_eq!(fresnel_dielectric(0.3, 1.0 / 1.5).0, 1.0);
+        assert!(fresnel_dielectric(0.01, 1.5).0 > 0.9);
+    }
+
+    #[test]
+    fn bad_settings_name_the_key() {
+        let bad = |f: fn(&mut PtSettings), key: &str| {
+            let mut s = PtSettings::default();
+            f(&mut s);
+            let e = s.check().unwrap_err();
+            assert!(e.contains(key), "{e}");
+        };
+        bad(|s| s.half_width = -1.0, "half_width");
+        bad(|s| s.height = [0.0, 1.5], "height");
+        bad(|s| s.height = [0.5, 0.2], "height");
+        bad(|s| s.alpha = 0.0, "alpha");
+        bad(|s| s.max_depth = 0, "max_depth");
+        bad(|s| s.ground = f64::NAN, "ground");
+        assert!(PtSettings::default().check().is_ok());
+    }
+}
