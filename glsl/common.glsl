@@ -166,6 +166,36 @@ struct LicParams {
 const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
 const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude
 
+// One segment of a strip (paper eq. 9–11) for the bvh backend's strip
+// queries (gpu::shared::StripPrism): the vertical extrusion, 0 <= z <= height,
+// of the quad a_j a_{j+1} b_{j+1} b_j, whose six triangles are those of
+// geometry::strips (0, 1: the wall a_j a_{j+1}; 2 = (a_j, a_{j+1}, b_{j+1}),
+// 3 = (a_j, b_{j+1}, b_j): the top; 4, 5: the wall b_j b_{j+1}).
+struct StripPrism {
+    vec4 a;            // a_j.xy, a_{j+1}.xy: the wall at s − n f w
+    vec4 b;            // b_j.xy, b_{j+1}.xy: the wall at s + n f w
+    float height;
+    uint faces;        // bit k: triangle k kept (degenerate ones are dropped)
+    uint id;           // the segment's index in geometry::strips order
+    uint _pad0;
+};
+const uint STRIP_WALL_A = 3u;
+const uint STRIP_TOP_0 = 4u;
+const uint STRIP_TOP_1 = 8u;
+const uint STRIP_WALL_B = 48u;
+
+// The strips for pt.comp (gpu::shared::StripSceneHeader): rq: the triangles'
+// unit normals (the TLAS is bound next); bvh: StripPrism[] in leaf order and
+// the BVH over them.
+struct StripSceneHeader {
+    uvec2 prims;       // rq: vec4[] normal per triangle; bvh: StripPrism[]
+    uvec2 nodes;       // bvh: BvhNode[]
+    uint count;
+    uint node_count;
+    uint _pad0;
+    uint _pad1;
+};
+
 // pt.comp: path tracing the strips (paper section 3.3) for samples [s0, s1)
 // of rows [row0, row0 + rows) (gpu::shared::PtParams). Everything is in the
 // rescaled frame: the film covers [-film.x, film.x] × [-film.y, film.y].
@@ -186,8 +216,8 @@ struct PtParams {
     vec4 light;        // half width, half height, z, radiance
     vec4 material;     // alpha, eta (int/ext IOR), diffuse reflectance, specular reflectance
     vec4 plastic;      // specular sampling weight, internal reflectance, 1/eta², table size
-    uvec2 normals;     // vec4[] unit normal per triangle (a device address)
     uvec2 table;       // float[] plastic external transmittance over cos θ (a device address)
+    uvec2 _pad2;
 };
 const uint PT_MATERIAL_MASK = 3u;
 const uint PT_MATERIAL_PLASTIC = 0u;    // Mitsuba roughplastic (GGX)

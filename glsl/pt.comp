@@ -21,13 +21,12 @@
 #version 460
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #extension GL_KHR_shader_subgroup_ballot : require
-#define QUERY_TRIANGLE_BINDING 0
+#define QUERY_STRIP_BINDING 0
 #include "queries.glsl"
 #include "pt_bsdf.glsl"
 
 layout(local_size_x = 64) in;
 
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer NormalArray { vec4 v[]; };
 layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
 layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
 layout(std430, binding = 4) restrict buffer Counters { PtCounters counters; };
@@ -68,11 +67,11 @@ Hit intersect(vec3 org, vec3 dir) {
     }
     if (t1 > t0) {
         ++rays;
-        TriangleHit th = trace_triangles(org, dir, t0, t1, false);
-        if (th.prim != NO_HIT) {
+        StripHit sh = trace_strips(org, dir, t0, t1, false);
+        if (sh.hit) {
             hit.kind = KIND_STRIP;
-            hit.t = th.t;
-            hit.n = NormalArray(params.normals).v[th.prim].xyz;
+            hit.t = sh.t;
+            hit.n = sh.n;
             return hit;
         }
     }
@@ -97,7 +96,7 @@ bool visible(vec3 org, vec3 dir, float t) {
     if (dir.z <= 0.0 || org.z > top) return true;
     float t_slab = min(t, (top - org.z) / dir.z);
     ++rays;
-    return trace_triangles(org, dir, 0.0, t_slab, true).prim == NO_HIT;
+    return !trace_strips(org, dir, 0.0, t_slab, true).hit;
 }
 
 // ---- the light -------------------------------------------------------------------

@@ -9,12 +9,20 @@
 // "nothing closer than R" (dist == R, seg == NO_HIT) is a valid answer: the
 // WoS ball of radius R is then free of boundary.
 //
-// Triangles (path tracing): closest hit (t, primitive, barycentrics) and
-// any-hit for shadow rays; the bvh backend uses the watertight test of Woop,
-// Benthin & Wald (JCGT 2013).
+// Triangles: closest hit (t, primitive, barycentrics) and any-hit for
+// shadow rays; the bvh backend uses the watertight test of Woop, Benthin &
+// Wald (JCGT 2013).
 //
-// Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING on:
-//   +0 the scene header (SegmentSceneHeader / TriangleSceneHeader): device
+// Strips (path tracing): closest hit (t, the face's outward normal) and
+// any-hit. rq traces the strip triangles; bvh tests each segment's six
+// triangles as one prism (two vertical walls: 2D segment crossings with a
+// height check; the top: two 2D point-in-triangle tests at z = height): the
+// same surfaces, from a sixth of the primitives and an eighth of the bytes.
+//
+// Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING /
+// QUERY_STRIP_BINDING on:
+//   +0 the scene header (SegmentSceneHeader / TriangleSceneHeader /
+//      StripSceneHeader): device
 //      addresses of the scene's arrays. Loads through buffer references are
 //      plain gathers on lavapipe, where storage-buffer loads at divergent
 //      offsets are per-lane loops with bounds checks (src/gpu/queries.rs).
@@ -31,6 +39,25 @@
 
 const uint NO_HIT = 0xffffffffu;
 const uint BVH_STACK = 64u;
+
+#ifdef FLOWMC_BVH
+// Flattened 3D BVH (triangles, strips); bvh_traverse.glsl walks it.
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer BvhNodeArray { BvhNode v[]; };
+
+// Slab test; returns the entry distance or +inf.
+float box_entry(BvhNodeArray nodes, uint i, vec3 org, vec3 inv_dir, float tmin, float tmax) {
+    vec3 lo = vec3(nodes.v[i].lo_x, nodes.v[i].lo_y, nodes.v[i].lo_z);
+    vec3 hi = vec3(nodes.v[i].hi_x, nodes.v[i].hi_y, nodes.v[i].hi_z);
+    vec3 t0 = (lo - org) * inv_dir;
+    vec3 t1 = (hi - org) * inv_dir;
+    vec3 tn = min(t0, t1), tf = max(t0, t1);
+    float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
+    float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
+    // 1 + 2 gamma(3) keeps the slab test conservative (pbrt-v4).
+    return enter <= leave * 1.0000004 ? enter : 3.0e38;
+}
+
+#endif
 
 // ---------------------------------------------------------------- segments
 #ifdef QUERY_SEGMENT_BINDING
@@ -310,7 +337,6 @@ SegmentHit nearest_segment_mirrored(vec2 p, float h, float cap, vec4 domain) {
 // ---------------------------------------------------------------- triangles
 #ifdef QUERY_TRIANGLE_BINDING
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer VertexArray { vec4 v[]; };
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer BvhNodeArray { BvhNode v[]; };
 layout(std430, binding = QUERY_TRIANGLE_BINDING) readonly restrict buffer QueryTriangleScene { TriangleSceneHeader q_tri; };
 #ifdef FLOWMC_RQ
 layout(binding = QUERY_TRIANGLE_BINDING + 1) uniform accelerationStructureEXT q_triangle_tlas;
@@ -363,19 +389,6 @@ bool triangle_test(VertexArray verts, uint j, vec3 org, ivec3 k, vec3 s, float t
     return true;
 }
 
-// Slab test; returns the entry distance or +inf.
-float box_entry(BvhNodeArray nodes, uint i, vec3 org, vec3 inv_dir, float tmin, float tmax) {
-    vec3 lo = vec3(nodes.v[i].lo_x, nodes.v[i].lo_y, nodes.v[i].lo_z);
-    vec3 hi = vec3(nodes.v[i].hi_x, nodes.v[i].hi_y, nodes.v[i].hi_z);
-    vec3 t0 = (lo - org) * inv_dir;
-    vec3 t1 = (hi - org) * inv_dir;
-    vec3 tn = min(t0, t1), tf = max(t0, t1);
-    float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
-    float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
-    // 1 + 2 gamma(3) keeps the slab test conservative (pbrt-v4).
-    return enter <= leave * 1.0000004 ? enter : 3.0e38;
-}
-
 TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
     TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
     if (q_tri.node_count == 0u) return hit;
@@ -388,44 +401,110 @@ TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any
     ivec3 k = ivec3(kx, ky, kz);
     vec3 s = vec3(dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
     vec3 inv_dir = 1.0 / dir;
-    // As for segments: entries keep their entry distance.
-    uint stack[BVH_STACK];
-    float stack_t[BVH_STACK];
-    uint top = 0u;
-    uint node = 0u;
-    float node_t = box_entry(nodes, 0u, org, inv_dir, tmin, hit.t);
-    while (true) {
-        if (node_t <= hit.t) {
-            uint count = nodes.v[node].count, first = nodes.v[node].first;
-            if (count > 0u) {
-                for (uint j = 0u; j < count; ++j) {
-                    if (triangle_test(verts, first + j, org, k, s, tmin, hit) && any_hit) return hit;
-                }
-            } else {
-                uint c0 = node + 1u, c1 = first;
-                float e0 = box_entry(nodes, c0, org, inv_dir, tmin, hit.t);
-                float e1 = box_entry(nodes, c1, org, inv_dir, tmin, hit.t);
-                bool first_near = e0 <= e1;
-                float far_t = first_near ? e1 : e0;
-                if (far_t < 3.0e38 && top < BVH_STACK) {
-                    stack[top] = first_near ? c1 : c0;
-                    stack_t[top] = far_t;
-                    ++top;
-                }
-                node = first_near ? c0 : c1;
-                node_t = first_near ? e0 : e1;
-                continue;
-            }
-        }
-        bool found = false;
-        while (top > 0u && !found) {
-            --top;
-            node = stack[top];
-            node_t = stack_t[top];
-            found = node_t <= hit.t;
-        }
-        if (!found) break;
+#define BVH_LEAF_TEST(J) triangle_test(verts, J, org, k, s, tmin, hit)
+#include "bvh_traverse.glsl"
+#undef BVH_LEAF_TEST
+    return hit;
+}
+#endif
+#endif
+
+// ---------------------------------------------------------------- strips
+#ifdef QUERY_STRIP_BINDING
+layout(std430, binding = QUERY_STRIP_BINDING) readonly restrict buffer QueryStripScene { StripSceneHeader q_strip; };
+
+struct StripHit {
+    float t;       // tmax where nothing was hit
+    bool hit;
+    vec3 n;        // the face's unit normal, from its triangles' winding
+};
+
+#ifdef FLOWMC_RQ
+layout(binding = QUERY_STRIP_BINDING + 1) uniform accelerationStructureEXT q_strip_tlas;
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer StripNormalArray { vec4 v[]; };
+
+StripHit trace_strips(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
+    StripHit hit = StripHit(tmax, false, vec3(0.0, 0.0, 1.0));
+    rayQueryEXT rq;
+    uint flags = gl_RayFlagsOpaqueEXT | (any_hit ? gl_RayFlagsTerminateOnFirstHitEXT : 0u);
+    rayQueryInitializeEXT(rq, q_strip_tlas, flags, 0xffu, org, tmin, dir, tmax);
+    while (rayQueryProceedEXT(rq)) {
     }
+    if (rayQueryGetIntersectionTypeEXT(rq, true) == gl_RayQueryCommittedIntersectionTriangleEXT) {
+        hit.t = rayQueryGetIntersectionTEXT(rq, true);
+        hit.hit = true;
+        uint prim = uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, true));
+        hit.n = StripNormalArray(q_strip.prims).v[prim].xyz;
+    }
+    return hit;
+}
+#else
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer StripPrismArray { StripPrism v[]; };
+
+float cross2(vec2 a, vec2 b) { return a.x * b.y - a.y * b.x; }
+
+// Takes a face hit at t with normal n where it is closer, or as close and
+// facing the ray where the closest so far faces away (the two walls of a
+// strip where it fades to zero width lie on each other).
+bool take(float t, vec3 n, vec3 dir, inout StripHit hit) {
+    if (t < hit.t || (t == hit.t && hit.hit && dot(hit.n, dir) > 0.0 && dot(n, dir) < 0.0)) {
+        hit.t = t;
+        hit.hit = true;
+        hit.n = n;
+        return true;
+    }
+    return false;
+}
+
+// The wall over the segment p→q, 0 <= z <= h; its triangles' normal is
+// side · (e.y, −e.x) for e = q − p.
+bool wall_test(vec2 p, vec2 q, float h, float side, vec3 org, vec3 dir, float tmin, inout StripHit hit) {
+    vec2 e = q - p;
+    float den = cross2(dir.xy, e);
+    if (den == 0.0) return false;
+    vec2 w = p - org.xy;
+    float t = cross2(w, e) / den;
+    float u = cross2(w, dir.xy) / den;
+    if (!(t > tmin) || t > hit.t || u < 0.0 || u > 1.0) return false;
+    float z = org.z + t * dir.z;
+    if (z < 0.0 || z > h) return false;
+    return take(t, vec3(side * normalize(vec2(e.y, -e.x)), 0.0), dir, hit);
+}
+
+// The triangle (v0, v1, v2) at z = h, hit at t where the ray crosses z = h at q.
+bool top_test(vec2 v0, vec2 v1, vec2 v2, vec2 q, float t, vec3 dir, inout StripHit hit) {
+    float e0 = cross2(v1 - v0, q - v0), e1 = cross2(v2 - v1, q - v1), e2 = cross2(v0 - v2, q - v2);
+    bool inside = (e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0) || (e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0);
+    if (!inside) return false;
+    float area = cross2(v1 - v0, v2 - v0);
+    return take(t, vec3(0.0, 0.0, area >= 0.0 ? 1.0 : -1.0), dir, hit);
+}
+
+bool prism_test(StripPrismArray prisms, uint j, vec3 org, vec3 dir, float tmin, inout StripHit hit) {
+    StripPrism p = prisms.v[j];
+    bool any = false;
+    if ((p.faces & STRIP_WALL_A) != 0u) any = wall_test(p.a.xy, p.a.zw, p.height, 1.0, org, dir, tmin, hit) || any;
+    if ((p.faces & STRIP_WALL_B) != 0u) any = wall_test(p.b.xy, p.b.zw, p.height, -1.0, org, dir, tmin, hit) || any;
+    if (dir.z != 0.0 && (p.faces & (STRIP_TOP_0 | STRIP_TOP_1)) != 0u) {
+        float t = (p.height - org.z) / dir.z;
+        if (t > tmin && t <= hit.t) {
+            vec2 q = org.xy + t * dir.xy;
+            if ((p.faces & STRIP_TOP_0) != 0u) any = top_test(p.a.xy, p.a.zw, p.b.zw, q, t, dir, hit) || any;
+            if ((p.faces & STRIP_TOP_1) != 0u) any = top_test(p.a.xy, p.b.zw, p.b.xy, q, t, dir, hit) || any;
+        }
+    }
+    return any;
+}
+
+StripHit trace_strips(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
+    StripHit hit = StripHit(tmax, false, vec3(0.0, 0.0, 1.0));
+    if (q_strip.node_count == 0u) return hit;
+    StripPrismArray prisms = StripPrismArray(q_strip.prims);
+    BvhNodeArray nodes = BvhNodeArray(q_strip.nodes);
+    vec3 inv_dir = 1.0 / dir;
+#define BVH_LEAF_TEST(J) prism_test(prisms, J, org, dir, tmin, hit)
+#include "bvh_traverse.glsl"
+#undef BVH_LEAF_TEST
     return hit;
 }
 #endif

@@ -53,6 +53,10 @@ pub struct StripMesh {
     pub triangles: Vec<[u32; 3]>,
     /// The line each triangle belongs to.
     pub line_of: Vec<u32>,
+    /// Per segment: the index of its p1_j (its eight vertices are the next
+    /// eight) and which of its six triangles were kept (bit k: triangle k of
+    /// eq. (11) as built here).
+    pub segments: Vec<(u32, u32)>,
 }
 
 /// The unit left normals of a polyline from its central-difference tangents
@@ -115,11 +119,16 @@ impl StripMesh {
                     [v(p4, false), v(p3, true), v(p4, true)],
                     [v(p4, false), v(p3, false), v(p3, true)],
                 ];
-                for t in tris {
+                let mut faces = 0;
+                for (k, t) in tris.into_iter().enumerate() {
                     if mesh.area(t) > 0.0 {
                         mesh.triangles.push(t);
                         mesh.line_of.push(li as u32);
+                        faces |= 1 << k;
                     }
+                }
+                if faces != 0 {
+                    mesh.segments.push((v(p1, false), faces));
                 }
             }
         }
@@ -162,6 +171,31 @@ impl StripMesh {
             .map(|&t| {
                 let n = self.normal(t).normalize_or_zero();
                 [n.x as f32, n.y as f32, n.z as f32, 0.0]
+            })
+            .collect()
+    }
+
+    /// Every segment as the bvh backend's strip queries see it: a = (a_j,
+    /// a_{j+1}), b = (b_j, b_{j+1}) (the walls' ground lines), the height,
+    /// the kept triangles.
+    pub fn prisms(&self) -> Vec<crate::gpu::shared::StripPrism> {
+        let xy = |i: u32| {
+            let p = self.positions[i as usize];
+            [p[0], p[1]]
+        };
+        self.segments
+            .iter()
+            .enumerate()
+            .map(|(k, &(i, faces))| {
+                let (a0, a1, b0, b1) = (xy(i), xy(i + 4), xy(i + 3), xy(i + 7));
+                crate::gpu::shared::StripPrism {
+                    a: [a0[0], a0[1], a1[0], a1[1]],
+                    b: [b0[0], b0[1], b1[0], b1[1]],
+                    height: self.positions[i as usize + 1][2],
+                    faces,
+                    id: k as u32,
+                    _pad0: 0,
+                }
             })
             .collect()
     }
@@ -264,6 +298,9 @@ mod tests {
         // area; segment 1: f = 0 at one end: one top triangle is a line.
         assert_eq!(m.triangles.len(), 6 - 2 + 6 - 1);
         assert!(m.triangles.iter().all(|&t| m.area(t) > 0.0));
+        // The prisms say which: segment 0 lacks its top, segment 1 one top triangle.
+        let faces: Vec<u32> = m.prisms().iter().map(|p| p.faces).collect();
+        assert_eq!(faces, [0b110011, 0b110111]);
     }
 
     #[test]

@@ -244,6 +244,44 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// One segment of a strip as the bvh backend's strip queries see it: the
+    /// vertical extrusion (0 ≤ z ≤ height) of the quad a_j a_{j+1} b_{j+1} b_j
+    /// whose triangles are `geometry::strips`' (bit k of `faces`: triangle k
+    /// of the segment kept).
+    pub struct StripPrism {
+        pub a: [f32; 4],
+        pub b: [f32; 4],
+        pub height: f32,
+        pub faces: u32,
+        pub id: u32,
+        pub _pad0: u32,
+    }
+    size = 48;
+}
+
+/// `StripPrism::faces`: the wall at s − n f w (triangles 0, 1), the top's
+/// two triangles, the wall at s + n f w (triangles 4, 5).
+pub const STRIP_WALL_A: u32 = 3;
+pub const STRIP_TOP_0: u32 = 4;
+pub const STRIP_TOP_1: u32 = 8;
+pub const STRIP_WALL_B: u32 = 48;
+
+gpu_struct! {
+    /// The strips for pt.comp: rq, the triangles' unit normals (`vec4[]`;
+    /// the TLAS is bound next); bvh, `StripPrism[]` in leaf order and the
+    /// `BvhNode[]` over them.
+    pub struct StripSceneHeader {
+        pub prims: [u32; 2],
+        pub nodes: [u32; 2],
+        pub count: u32,
+        pub node_count: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 32;
+}
+
+gpu_struct! {
     /// pt.comp: one batch, samples `s0..s1` of rows `row0..row0 + rows`, in
     /// the rescaled frame of `geometry::strips`.
     pub struct PtParams {
@@ -269,10 +307,9 @@ gpu_struct! {
         pub material: [f32; 4],
         /// Specular sampling weight, internal reflectance, 1/eta², table size.
         pub plastic: [f32; 4],
-        /// `vec4[]` unit normal per triangle.
-        pub normals: [u32; 2],
         /// `float[]` external transmittance over cos θ.
         pub table: [u32; 2],
+        pub _pad2: [u32; 2],
     }
     size = 128;
 }
@@ -363,6 +400,8 @@ pub const ALL: &[StructLayout] = &[
     WosParams::LAYOUT,
     WosCounters::LAYOUT,
     LicParams::LAYOUT,
+    StripPrism::LAYOUT,
+    StripSceneHeader::LAYOUT,
     PtParams::LAYOUT,
     PtCounters::LAYOUT,
     BsdfTestParams::LAYOUT,

@@ -22,8 +22,11 @@ use crate::geometry::strips::{Frame, StripMesh};
 use crate::gpu::queries::{TriangleScene, scene_binding_kinds};
 use crate::gpu::shared::{
     PT_FLAG_AREA_SAMPLING, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC, PtCounters, PtParams,
+    StripSceneHeader,
 };
-use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
+use crate::gpu::{
+    Backend, Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder,
+};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
 use crate::render::runner::{Batch, Pass};
@@ -377,11 +380,64 @@ pub struct PtFigures {
     pub light_sampling: &'static str,
 }
 
+/// The strips on the GPU as pt.comp's strip queries read them.
+struct StripScene {
+    header: Buffer,
+    _arrays: Vec<Buffer>,
+    /// rq: the triangles' acceleration structure.
+    triangles: Option<TriangleScene>,
+}
+
+impl StripScene {
+    fn new(ctx: &Arc<Context>, mesh: &StripMesh) -> GpuResult<StripScene> {
+        let mut header = StripSceneHeader::default();
+        let (arrays, triangles) = match ctx.backend() {
+            Backend::Rq => {
+                let scene = TriangleScene::new(ctx, &mesh.triangle_soup())?;
+                let normals = upload(ctx, "pt.normals", &mesh.unit_normals())?;
+                header.prims = normals.shader_address()?;
+                header.count = mesh.triangles.len() as u32;
+                (vec![normals], Some(scene))
+            }
+            Backend::Bvh => {
+                let prisms = mesh.prisms();
+                let boxes: Vec<[f32; 6]> = prisms
+                    .iter()
+                    .map(|p| {
+                        let xs = [p.a[0], p.a[2], p.b[0], p.b[2]];
+                        let ys = [p.a[1], p.a[3], p.b[1], p.b[3]];
+                        let lo = |v: [f32; 4]| v.iter().copied().fold(f32::INFINITY, f32::min);
+                        let hi = |v: [f32; 4]| v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                        [lo(xs), lo(ys), 0.0, hi(xs), hi(ys), p.height]
+                    })
+                    .collect();
+                let bvh = crate::gpu::bvh::build(&boxes, crate::gpu::bvh::DEFAULT_MAX_LEAF);
+                let leaf_order: Vec<_> = bvh.prim_index.iter().map(|&i| prisms[i as usize]).collect();
+                let prims = upload(ctx, "pt.prisms", &leaf_order)?;
+                let nodes = upload(ctx, "pt.bvh_nodes", &bvh.nodes)?;
+                header.prims = prims.shader_address()?;
+                header.nodes = nodes.shader_address()?;
+                header.count = prisms.len() as u32;
+                header.node_count = bvh.nodes.len() as u32;
+                (vec![prims, nodes], None)
+            }
+        };
+        let header = upload(ctx, "pt.strips", &[header])?;
+        Ok(StripScene { header, _arrays: arrays, triangles })
+    }
+
+    fn binds(&self) -> [Bind<'_>; 2] {
+        match &self.triangles {
+            Some(t) => [Bind::Buffer(&self.header), t.binds()[1]],
+            None => [Bind::Buffer(&self.header), Bind::Buffer(&self.header)],
+        }
+    }
+}
+
 pub struct PtPass {
     ctx: Arc<Context>,
     pipeline: ComputePipeline,
-    scene: TriangleScene,
-    _normals: Buffer,
+    scene: StripScene,
     _table: Buffer,
     counters: Buffer,
     params: PtParams,
@@ -417,9 +473,7 @@ impl PtPass {
         line_count: usize,
     ) -> Result<PtPass, crate::Error> {
         settings.check().map_err(crate::Error::Input)?;
-        let scene = TriangleScene::new(ctx, &mesh.triangle_soup())?;
-        let normals = mesh.unit_normals();
-        let normals = upload(ctx, "pt.normals", &normals)?;
+        let scene = StripScene::new(ctx, mesh)?;
         let (table, internal) =
             if settings.material == LineMaterial::Plastic { plastic_tables(settings) } else { (vec![1.0; 2], 0.0) };
         let table_len = table.len();
@@ -471,7 +525,6 @@ impl PtPass {
                 (1.0 / (eta * eta)) as f32,
                 table_len as f32,
             ],
-            normals: normals.shader_address()?,
             table: table.shader_address()?,
             ..Default::default()
         };
@@ -487,7 +540,6 @@ impl PtPass {
             ctx: ctx.clone(),
             pipeline,
             scene,
-            _normals: normals,
             _table: table,
             counters,
             params,
