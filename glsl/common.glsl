@@ -224,6 +224,7 @@ const uint PT_MATERIAL_PLASTIC = 0u;    // Mitsuba roughplastic (GGX)
 const uint PT_MATERIAL_CONDUCTOR = 1u;  // Mitsuba roughconductor, material "none" (F = 1)
 const uint PT_MATERIAL_DIFFUSE = 2u;    // Lambertian
 const uint PT_FLAG_AREA_SAMPLING = 4u;  // light samples uniform by area (else by solid angle)
+const uint PT_FLAG_INDEPENDENT = 8u;    // independent random numbers (else Owen-scrambled Sobol')
 
 // pt.comp's counters over a batch (64-bit ones as lo, hi words).
 struct PtCounters {

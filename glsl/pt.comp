@@ -24,6 +24,7 @@
 #define QUERY_STRIP_BINDING 0
 #include "queries.glsl"
 #include "pt_bsdf.glsl"
+#include "sobol.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -176,6 +177,15 @@ float power_heuristic(float a, float b) {
     return isinf(a2) ? 1.0 : (isnan(w) ? 0.0 : w);
 }
 
+// Pair k of sample s of the pixel (see the header).
+vec2 pair(uint pixel, uint s, uint k) {
+    if ((params.flags & PT_FLAG_INDEPENDENT) != 0u) {
+        vec4 r = rand4(params.seed, pixel, s, k >> 1);
+        return (k & 1u) == 0u ? r.xy : r.zw;
+    }
+    return sobol_pair(params.seed, pixel, s, k);
+}
+
 // The pixel of work item k of this batch: 8×8 tiles of the batch's rows.
 uvec2 item_pixel(uint k) {
     uint tiles_x = (params.width + 7u) / 8u;
@@ -223,8 +233,8 @@ void main() {
             start = true;
         }
         if (start) {
-            // Block 0: the position in the pixel (a box filter).
-            vec4 r0 = rand4(params.seed, pixel, s, 0u);
+            // Pair 0: the position in the pixel (a box filter).
+            vec2 r0 = pair(pixel, s, 0u);
             vec2 film = params.film.xy;
             org = vec3(-film.x + (float(px.x) + r0.x) * 2.0 * film.x / float(params.width),
                        film.y - (float(px.y) + r0.y) * 2.0 * film.y / float(params.height),
@@ -255,10 +265,12 @@ void main() {
                 frame_of(n, tu, tv);
                 vec3 wi = vec3(dot(wi_world, tu), dot(wi_world, tv), dot(wi_world, n));
                 vec3 xo = x + OFFSET * n;
-                // Blocks 1 + 2 depth: light sample, lobe, roulette; 2 + 2 depth: direction.
-                vec4 ra = rand4(params.seed, pixel, s, 1u + 2u * depth);
-                vec4 rb = rand4(params.seed, pixel, s, 2u + 2u * depth);
-                LightSample ls = sample_light(xo, ra.xy);
+                // Pairs 1 + 3 depth: the light sample; 2 + 3 depth: the
+                // BSDF direction; 3 + 3 depth: the lobe and the roulette.
+                vec2 rl = pair(pixel, s, 1u + 3u * depth);
+                vec2 rd = pair(pixel, s, 2u + 3u * depth);
+                vec2 rr = pair(pixel, s, 3u + 3u * depth);
+                LightSample ls = sample_light(xo, rl);
                 if (ls.pdf > 0.0) {
                     vec3 wl = vec3(dot(ls.dir, tu), dot(ls.dir, tv), dot(ls.dir, n));
                     float f = bsdf_eval(mat, wi, wl);
@@ -266,7 +278,7 @@ void main() {
                         value += thr * f * radiance / ls.pdf * power_heuristic(ls.pdf, bsdf_pdf(mat, wi, wl));
                     }
                 }
-                BsdfSample bs = bsdf_sample(mat, wi, vec3(ra.z, rb.xy));
+                BsdfSample bs = bsdf_sample(mat, wi, vec3(rr.x, rd));
                 if (bs.pdf > 0.0) {
                     thr *= bs.weight;
                     pdf_prev = bs.pdf;
@@ -276,7 +288,7 @@ void main() {
                     bool alive = thr > 0.0;
                     if (depth >= params.rr_depth) {
                         float q = min(thr, 0.95);
-                        alive = alive && ra.w < q;
+                        alive = alive && rr.y < q;
                         thr /= q;
                     }
                     done = !alive;

@@ -83,6 +83,8 @@ def main():
     ap.add_argument("--workdir", help="where the renders go (default: a temporary directory)")
     ap.add_argument("--no-equal-error", action="store_true", help="skip the run at Mitsuba's RMSE")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument("--reference", help="an EXR: the reference is read from it where it exists (made with the same "
+                    "scene, size and --ref-spp), else rendered and written there")
     ap.add_argument("--check-scene", help="also render this (deliberately changed) scene with flowmc and report "
                     "its mean and RMSE against the same reference under 'check' (tests show the comparison fails)")
     a = ap.parse_args()
@@ -142,7 +144,13 @@ def main():
         with open(stats) as f:
             return dt, img, json.load(f)
 
-    ref_s, ref = mitsuba(a.ref_spp, 1000)
+    if a.reference and os.path.exists(a.reference):
+        ref_s, ref = None, np.array(mi.Bitmap(a.reference), dtype=np.float64)[..., 0]
+        notes.append(f"reference read from {a.reference}")
+    else:
+        ref_s, ref = mitsuba(a.ref_spp, 1000)
+        if a.reference:
+            mi.util.write_bitmap(a.reference, np.repeat(ref[..., None], 3, axis=2).astype(np.float32))
     mi_s, mi_img = mitsuba(a.spp, 0)
     fl_s, fl_img, fl_stats = flowmc(a.spp, "flowmc")
 

@@ -96,6 +96,15 @@ struct PtSection {
     max_depth: Option<i64>,
     rr_depth: Option<i64>,
     light_sampling: Option<LightSampling>,
+    sampler: Option<Sampler>,
+}
+
+/// `[pt] sampler`.
+#[derive(Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+enum Sampler {
+    Sobol,
+    Independent,
 }
 
 /// `[pt] light_sampling`.
@@ -394,6 +403,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         pt.rr_depth = check_count(path, "[pt] rr_depth", v, 1, 1024)?;
     }
     pt.area_sampling = p.light_sampling == Some(LightSampling::Area);
+    pt.independent = p.sampler == Some(Sampler::Independent);
     let w = &scene.wos;
     job.wos.epsilon = w.epsilon.unwrap_or(job.wos.epsilon);
     job.wos.radius = w.radius;

@@ -238,6 +238,7 @@ fn constants_shared_with_the_shaders_agree() {
         ("PT_MATERIAL_CONDUCTOR", flowmc::gpu::shared::PT_MATERIAL_CONDUCTOR),
         ("PT_MATERIAL_DIFFUSE", flowmc::gpu::shared::PT_MATERIAL_DIFFUSE),
         ("PT_FLAG_AREA_SAMPLING", flowmc::gpu::shared::PT_FLAG_AREA_SAMPLING),
+        ("PT_FLAG_INDEPENDENT", flowmc::gpu::shared::PT_FLAG_INDEPENDENT),
         ("STRIP_WALL_A", flowmc::gpu::shared::STRIP_WALL_A),
         ("STRIP_TOP_0", flowmc::gpu::shared::STRIP_TOP_0),
         ("STRIP_TOP_1", flowmc::gpu::shared::STRIP_TOP_1),

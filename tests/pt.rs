@@ -103,16 +103,16 @@ fn closed_form_irradiance_agrees_with_numerical_quadrature() {
 fn ground_without_strips_is_the_closed_form_irradiance() {
     let size = [32, 32];
     for backend in [BackendRequest::Bvh, BackendRequest::Rq] {
-        for area in [false, true] {
+        for (area, independent) in [(false, false), (true, false), (false, true)] {
             let gpu = Gpu::new(backend);
-            let settings = PtSettings { area_sampling: area, ..PtSettings::default() };
+            let settings = PtSettings { area_sampling: area, independent, ..PtSettings::default() };
             let mut pass =
                 PtPass::with_mesh(gpu.ctx(), &StripMesh::default(), unit_frame(), size, &settings, 5, 0).unwrap();
             let img = render(&gpu, &mut pass, size, 512, |_| {});
             let zero = vec![0.0; img.mean.len()];
             let exact = ground_image(size, LIGHT_SCALE, &settings);
             let (fails, worst) = z_test_failures(&img.mean, &img.std_error, &exact, &zero);
-            assert_eq!(fails, 0, "{backend:?} area={area}: worst z {worst:.2}");
+            assert_eq!(fails, 0, "{backend:?} area={area} independent={independent}: worst z {worst:.2}");
             // Wrong answers: a light 20% wider, pixel by pixel; a light 5%
             // wider and a ground 1% brighter, in the image mean.
             let wrong = ground_image(size, 1.2 * LIGHT_SCALE, &settings);
@@ -128,6 +128,38 @@ fn ground_without_strips_is_the_closed_form_irradiance() {
             assert!(z.abs() > 6.0, "a 1% brighter ground went unnoticed (z = {z:.2})");
         }
     }
+}
+
+#[test]
+fn error_falls_with_spp_like_the_sampler_promises() {
+    // The ground under the light against its closed form: RMSE over spp 16
+    // .. 1024. Independent samples: slope −½ in log-log; Owen-scrambled
+    // Sobol' pairs: faster. A sampler whose samples did not advance with
+    // the sample index would give slope 0.
+    let size = [16, 16];
+    let exact = ground_image(size, LIGHT_SCALE, &PtSettings::default());
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let slope = |independent: bool| {
+        let settings = PtSettings { independent, ..PtSettings::default() };
+        let spps = [16u32, 64, 256, 1024];
+        let mut pts = Vec::new();
+        for (k, &spp) in spps.iter().enumerate() {
+            let mut pass =
+                PtPass::with_mesh(gpu.ctx(), &StripMesh::default(), unit_frame(), size, &settings, 40 + k as u32, 0)
+                    .unwrap();
+            let img = render(&gpu, &mut pass, size, spp, |_| {});
+            let mse = img.mean.iter().zip(&exact).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / exact.len() as f64;
+            pts.push(((spp as f64).ln(), 0.5 * mse.ln()));
+        }
+        let n = pts.len() as f64;
+        let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+        pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>()
+    };
+    let independent = slope(true);
+    let sobol = slope(false);
+    eprintln!("RMSE slopes: independent {independent:.3}, sobol {sobol:.3}");
+    assert!((-0.62..=-0.38).contains(&independent), "independent sampler: slope {independent:.3}");
+    assert!(sobol < -0.65, "Sobol' sampler: slope {sobol:.3}");
 }
 
 /// The z-score of the image mean against `exact` (pixels independent).

@@ -320,6 +320,8 @@ pub const PT_MATERIAL_CONDUCTOR: u32 = 1;
 pub const PT_MATERIAL_DIFFUSE: u32 = 2;
 /// `PtParams::flags`: light samples uniform by area, as Mitsuba's.
 pub const PT_FLAG_AREA_SAMPLING: u32 = 4;
+/// `PtParams::flags`: independent random numbers (else Owen-scrambled Sobol').
+pub const PT_FLAG_INDEPENDENT: u32 = 8;
 
 gpu_struct! {
     /// pt.comp's counters over a batch (64-bit ones as lo, hi words).

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 use crate::geometry::strips::{Frame, StripMesh};
 use crate::gpu::queries::{TriangleScene, scene_binding_kinds};
 use crate::gpu::shared::{
-    PT_FLAG_AREA_SAMPLING, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC, PtCounters, PtParams,
-    StripSceneHeader,
+    PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC,
+    PtCounters, PtParams, StripSceneHeader,
 };
 use crate::gpu::{
     Backend, Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder,
@@ -92,6 +92,9 @@ pub struct PtSettings {
     pub rr_depth: u32,
     /// Light samples uniform by area, as Mitsuba's (else by solid angle).
     pub area_sampling: bool,
+    /// Independent random numbers, as Mitsuba's `independent` sampler
+    /// (else Owen-scrambled Sobol').
+    pub independent: bool,
 }
 
 impl Default for PtSettings {
@@ -110,6 +113,7 @@ impl Default for PtSettings {
             max_depth: 8,
             rr_depth: 5,
             area_sampling: false,
+            independent: false,
         }
     }
 }
@@ -378,6 +382,7 @@ pub struct PtFigures {
     pub material: &'static str,
     pub max_depth: u32,
     pub light_sampling: &'static str,
+    pub sampler: &'static str,
 }
 
 /// The strips on the GPU as pt.comp's strip queries read them.
@@ -505,7 +510,9 @@ impl PtPass {
             seed,
             max_depth: settings.max_depth,
             rr_depth: settings.rr_depth,
-            flags: kind | if settings.area_sampling { PT_FLAG_AREA_SAMPLING } else { 0 },
+            flags: kind
+                | if settings.area_sampling { PT_FLAG_AREA_SAMPLING } else { 0 }
+                | if settings.independent { PT_FLAG_INDEPENDENT } else { 0 },
             film: [
                 frame.half_extent.x as f32,
                 frame.half_extent.y as f32,
@@ -534,6 +541,7 @@ impl PtPass {
             material: settings.material.name(),
             max_depth: settings.max_depth,
             light_sampling: if settings.area_sampling { "area" } else { "solid angle" },
+            sampler: if settings.independent { "independent" } else { "sobol" },
             ..Default::default()
         };
         Ok(PtPass {
