@@ -104,12 +104,6 @@ pub fn compare(
     out: &Path,
 ) -> Result<CompareReport, Error> {
     crate::output::format_of(out)?;
-    if let Some(m) = methods.iter().find(|m| matches!(m, Method::Pt)) {
-        return Err(Error::Input(format!(
-            "compare: method '{}' is not available in this build yet (use --methods lines,lic,wos)",
-            m.name()
-        )));
-    }
     if methods.is_empty() {
         return Err(Error::Input("compare: --methods names no method".into()));
     }
@@ -128,20 +122,38 @@ pub fn compare(
             )));
         }
     }
-    // One streamline set for all: the scene's at the diffusion-curve density.
+    // One streamline set for lines, lic and wos: the scene's at the
+    // diffusion-curve density. pt has its own denser set (DESIGN.md: strips
+    // want more lines), d_sep scaled by the methods' default ratio.
     let base = Overrides { method: Some(Method::Wos), ..overrides.clone() };
     let job = crate::scene::load_scene(scene, &base).map_err(Error::Input)?;
     let lines = crate::job::streamlines_for(&job)?;
+    let pt = if methods.contains(&Method::Pt) {
+        let ratio = Method::Pt.default_d_sep() / Method::Wos.default_d_sep();
+        let o = Overrides { method: Some(Method::Pt), d_sep: Some(job.streamlines.d_sep * ratio), ..overrides.clone() };
+        let pt_job = crate::scene::load_scene(scene, &o).map_err(Error::Input)?;
+        let pt_lines = crate::job::streamlines_for(&pt_job)?;
+        Some((pt_job, pt_lines))
+    } else {
+        None
+    };
     let [w, h] = crate::scene::resolve_size(job.size, &lines.domain);
     let render = |m: Method, spp: Option<u32>| -> Result<Rendered, Error> {
-        let mjob = crate::scene::RenderJob { method: m, spp: spp.unwrap_or(job.spp), ..job.clone() };
-        let (img, encoding, report) = render_raster(&mjob, options, Some(&lines))?;
+        let (base_job, set) = match (&pt, m) {
+            (Some((j, l)), Method::Pt) => (j, l),
+            _ => (&job, &lines),
+        };
+        let mjob = crate::scene::RenderJob { method: m, spp: spp.unwrap_or(job.spp), ..base_job.clone() };
+        let (img, encoding, report) = render_raster(&mjob, options, Some(set))?;
         let mut image = img.with_channels(3);
         if encoding == Encoding::Radiometric {
             image.data.iter_mut().for_each(|v| *v = crate::output::srgb_encode(*v));
         }
         image.data.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
-        let label = format!("{} — {:.2} s", m.name(), report.render_s);
+        let label = match m {
+            Method::Pt => format!("pt, {} lines — {:.2} s", set.lines.len(), report.render_s),
+            _ => format!("{} — {:.2} s", m.name(), report.render_s),
+        };
         Ok(Rendered { method: m, spp, image, label, render_s: report.render_s })
     };
     let rows: Vec<Vec<Rendered>> = match series {

@@ -148,7 +148,7 @@ enum Command {
         /// The sheet (.png or .exr).
         #[arg(short, long)]
         output: PathBuf,
-        /// The methods, in order (pt is not in this build yet).
+        /// The methods, in order (pt renders its own, denser streamline set).
         #[arg(long, value_enum, value_delimiter = ',', default_values_t = flowmc::compare::ALL)]
         methods: Vec<Method>,
         /// Each panel's size, WIDTHxHEIGHT.

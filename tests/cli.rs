@@ -196,6 +196,15 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
     std::fs::write(d.join("zero.toml"), "[field]\nexpr = [\"0\", \"0\"]\ndomain = [0, 0, 1, 1]\n").unwrap();
     std::fs::write(d.join("param.toml"), "[field]\nanalytic = \"double_gyre\"\nomega2 = 1\n").unwrap();
     std::fs::write(d.join("lines.json"), "{\"domain\": [0, 0, 1, 1], \"lines\": [{\"points\": [[0, 0]]}]}").unwrap();
+    for (name, key) in [
+        ("ptwidth", "half_width = -1"),
+        ("ptheight", "height = [0, 1.5]"),
+        ("ptalpha", "alpha = 0"),
+        ("ptdepth", "max_depth = 0"),
+    ] {
+        let text = format!("[field]\nanalytic = \"four_centers\"\n[render]\nmethod = \"pt\"\n[pt]\n{key}\n");
+        std::fs::write(d.join(format!("{name}.toml")), text).unwrap();
+    }
     let out = d.join("out.png");
     let o = out.to_str().unwrap();
     let s = |name: &str| d.join(name).to_str().unwrap().to_owned();
@@ -213,10 +222,10 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         ),
         (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
         (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
-        (
-            vec!["render".into(), scene_path(), "--method".into(), "pt".into(), "-o".into(), o.into()],
-            "method 'pt' is not available",
-        ),
+        (vec!["render".into(), s("ptwidth.toml"), "-o".into(), o.into()], "[pt] half_width = -1"),
+        (vec!["render".into(), s("ptheight.toml"), "-o".into(), o.into()], "[pt] height = [0, 1.5]"),
+        (vec!["render".into(), s("ptalpha.toml"), "-o".into(), o.into()], "[pt] alpha = 0"),
+        (vec!["render".into(), s("ptdepth.toml"), "-o".into(), o.into()], "[pt] max_depth = 0"),
         (vec!["render".into(), s("field.xyz"), "-o".into(), o.into()], "field.xyz"),
     ];
     for (args, needle) in cases {
@@ -226,7 +235,7 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         assert!(!out.exists(), "{args:?} left an output file");
     }
     let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(names.len(), 5, "no temporary files left: {names:?}");
+    assert_eq!(names.len(), 9, "no temporary files left: {names:?}");
 }
 
 #[test]
@@ -594,10 +603,18 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
         assert!(ink > 20, "panel {k}: {ink} dark label pixels");
     }
     assert!((0..img.height).all(|y| img.at(0, y, 0) == 1.0), "the left gap is blank");
-    // The full sheet needs pt, which this build lacks: an error, not a blank panel.
-    let missing = dir.path().join("full.png");
-    assert_error(&flowmc(&["compare", &scene, "-o", missing.to_str().unwrap()], &[]), 2, "'pt' is not available");
-    assert!(!missing.exists());
+    // The full sheet: the four methods, pt from its own denser set, named on its label.
+    let full = dir.path().join("full.png");
+    let o = flowmc(&["compare", &scene, "-o", full.to_str().unwrap(), "--size", "48x48", "--spp", "2", "--json"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let panels = v["panels"].as_array().unwrap();
+    let methods: Vec<&str> = panels.iter().map(|p| p["method"].as_str().unwrap()).collect();
+    assert_eq!(methods, ["lines", "lic", "wos", "pt"]);
+    let label = panels[3]["label"].as_str().unwrap();
+    let n: usize = label.strip_prefix("pt, ").and_then(|l| l.split(' ').next()).and_then(|n| n.parse().ok()).unwrap();
+    assert!(n > v["lines"].as_u64().unwrap() as usize, "pt's set ({label}) is not denser than {}", v["lines"]);
+    assert_eq!(flowmc::output::read_image(&full).unwrap().width, 8 + 4 * (48 + 8));
 }
 
 #[test]
