@@ -33,9 +33,13 @@ layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
 layout(std430, binding = 4) restrict buffer Counters { PtCounters counters; };
 layout(scalar, push_constant) uniform Push { PtParams params; };
 
-// Spawned rays start this far off their surface (the scene spans [-1,1]²;
-// the narrowest strip feature is ~1e-3).
-const float OFFSET = 2e-5;
+// Spawned rays start (1 + max |x_i|) · RAY_EPSILON off their surface along
+// its normal, as Mitsuba's spawn_ray does: with a tenth of that offset,
+// grazing rays from walls met the neighbouring segment's wall and the
+// 512² strip scene came out 0.08% darker than Mitsuba's (0.02% brighter
+// with it, within the noise).
+const float RAY_EPSILON = 8.940697e-5;   // 2^-24 · 1500
+const float OFFSET = 2e-5;               // the camera ray above the slab
 const float FAR = 1e4;
 
 const uint KIND_NONE = 0u;
@@ -264,7 +268,8 @@ void main() {
                 vec3 tu, tv;
                 frame_of(n, tu, tv);
                 vec3 wi = vec3(dot(wi_world, tu), dot(wi_world, tv), dot(wi_world, n));
-                vec3 xo = x + OFFSET * n;
+                vec3 ax = abs(x);
+                vec3 xo = x + (1.0 + max(ax.x, max(ax.y, ax.z))) * RAY_EPSILON * n;
                 // Pairs 1 + 3 depth: the light sample; 2 + 3 depth: the
                 // BSDF direction; 3 + 3 depth: the lobe and the roulette.
                 vec2 rl = pair(pixel, s, 1u + 3u * depth);

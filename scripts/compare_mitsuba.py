@@ -5,8 +5,9 @@ high-spp Mitsuba reference:
 
   mean brightness difference, each renderer's RMSE at equal spp, both wall
   times, and the time flowmc needs to reach Mitsuba's RMSE at that spp
-  (measured: flowmc is run again at the spp its own error curve, RMSE ~
-  1/sqrt(spp), says it needs, and that run's RMSE is printed too).
+  (measured: flowmc runs again at the spp its error at equal spp suggests,
+  and at more until its RMSE against the same reference is at most
+  Mitsuba's).
 
 Needs the pip packages `mitsuba` (3.9.1) and `numpy`; it installs nothing.
 ci/setup makes a virtual environment with both:
@@ -157,12 +158,14 @@ def main():
     def rmse(x):
         return float(np.sqrt(np.mean((x - ref) ** 2)))
 
-    # The reference's own noise is in both RMSEs: Mitsuba's error at ref_spp
-    # is its error at spp times sqrt(spp / ref_spp); take it out of both.
+    # The reference's own noise is in both RMSEs. Mitsuba's squared error at
+    # spp against it is e²(1 + r), r = spp / ref_spp, with e² its error
+    # against the truth; the reference's share e² r is taken out of both.
     mi_rmse, fl_rmse = rmse(mi_img), rmse(fl_img)
-    ref_var = mi_rmse ** 2 * a.spp / a.ref_spp / (1 - a.spp / a.ref_spp)
-    mi_true = math.sqrt(max(mi_rmse ** 2 - ref_var, 1e-30))
-    fl_true = math.sqrt(max(fl_rmse ** 2 - ref_var, 1e-30))
+    r_spp = a.spp / a.ref_spp
+    ref_var = mi_rmse ** 2 * r_spp / (1 + r_spp)
+    mi_true = math.sqrt(max(mi_rmse ** 2 - ref_var, 0.0))
+    fl_true = math.sqrt(max(fl_rmse ** 2 - ref_var, 0.0))
     mean_ref = float(ref.mean())
     r = {
         "scene": a.scene,
@@ -192,14 +195,27 @@ def main():
         _, ck, _ = flowmc(a.spp, "flowmc_check", a.check_scene)
         r["check"] = {"scene": a.check_scene, "mean_diff": float(ck.mean()) / mean_ref - 1, "rmse": rmse(ck)}
     if not a.no_equal_error:
-        need = max(1, math.ceil(a.spp * (fl_true / mi_true) ** 2))
-        eq_s, eq_img, eq_stats = flowmc(need, "flowmc_equal_error")
+        # Mitsuba's RMSE at spp, both measured against the same reference:
+        # flowmc from the spp its error at spp suggests (as if RMSE fell as
+        # 1/sqrt(spp)), more until it gets there (at most four runs).
+        target = mi_rmse
+        need = max(1, math.ceil(a.spp * (max(fl_true, 1e-9) / max(mi_true, 1e-9)) ** 2))
+        tries = []
+        for _ in range(4):
+            eq_s, eq_img, eq_stats = flowmc(need, f"flowmc_{need}spp")
+            e = rmse(eq_img)
+            tries.append({"spp": need, "time_s": eq_s, "render_s": eq_stats.get("render_s"), "rmse": e})
+            if e <= target:
+                break
+            need = math.ceil(need * max(1.2, (e / target) ** 2))
         r.update({
-            "equal_error_spp": need,
-            "equal_error_time_s": eq_s,
-            "equal_error_render_s": eq_stats.get("render_s"),
-            "equal_error_rmse": rmse(eq_img),
-            "equal_error_time_ratio": eq_s / mi_s,
+            "equal_error_target_rmse": target,
+            "equal_error_runs": tries,
+            "equal_error_reached": tries[-1]["rmse"] <= target,
+            "equal_error_spp": tries[-1]["spp"],
+            "equal_error_time_s": tries[-1]["time_s"],
+            "equal_error_rmse": tries[-1]["rmse"],
+            "equal_error_time_ratio": tries[-1]["time_s"] / mi_s,
         })
     if a.json:
         print(json.dumps(r, indent=2))
@@ -213,8 +229,10 @@ def main():
           f"without the reference's noise {fl_true:.5f} vs {mi_true:.5f})")
     print(f"time at {a.spp} spp: flowmc {fl_s:.2f} s (whole process), Mitsuba {mi_s:.2f} s")
     if "equal_error_spp" in r:
-        print(f"flowmc at Mitsuba's {a.spp}-spp RMSE: {r['equal_error_spp']} spp in {r['equal_error_time_s']:.2f} s "
-              f"(RMSE {r['equal_error_rmse']:.5f}), {r['equal_error_time_ratio']:.2f}x Mitsuba's time")
+        reached = "" if r["equal_error_reached"] else " (NOT reached in four runs)"
+        print(f"flowmc at Mitsuba's {a.spp}-spp RMSE {r['equal_error_target_rmse']:.5f}: {r['equal_error_spp']} spp "
+              f"in {r['equal_error_time_s']:.2f} s (RMSE {r['equal_error_rmse']:.5f}){reached}, "
+              f"{r['equal_error_time_ratio']:.2f}x Mitsuba's time")
 
 
 if __name__ == "__main__":
