@@ -188,12 +188,25 @@ const uint STRIP_WALL_B = 48u;
 // unit normals (the TLAS is bound next); bvh: StripPrism[] in leaf order and
 // the BVH over them.
 struct StripSceneHeader {
-    uvec2 prims;       // rq: vec4[] normal per triangle; bvh: StripPrism[]
-    uvec2 nodes;       // bvh: BvhNode[]
+    uvec2 prims;       // rq: vec4[] normal per triangle; bvh: StripPrism[] in leaf order
+    uvec2 nodes;       // bvh: StripNode[]
     uint count;
     uint node_count;
     uint _pad0;
     uint _pad1;
+    vec4 origin;       // bvh: the nodes' quantization frame: origin xyz
+    vec4 quantum;      // and the size of a quantum in x, y, z
+};
+
+// A node of the strips' BVH (render::pathtrace::strip_nodes): both
+// children's 3D boxes in 16-bit quanta of the header's frame, rounded
+// outwards, so one load of eight words decides both. Child k's box: words
+// 3k .. 3k + 2 of (boxes, rest.xy) as (lo.x | lo.y << 16, hi.x | hi.y << 16,
+// lo.z | hi.z << 16); rest.zw: the children's codes (an interior node's
+// index, or LEAF_BIT | count << 28 | first).
+struct StripNode {
+    uvec4 boxes;
+    uvec4 rest;
 };
 
 // pt.comp: path tracing the strips (paper section 3.3) for samples [s0, s1)

@@ -496,15 +496,68 @@ bool prism_test(StripPrismArray prisms, uint j, vec3 org, vec3 dir, float tmin, 
     return any;
 }
 
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer StripNodeArray { StripNode v[]; };
+
+// Where the ray enters the box (lo, hi) within [tmin, tmax], or +inf.
+float quantized_entry(vec3 lo, vec3 hi, vec3 org, vec3 inv_dir, float tmin, float tmax) {
+    vec3 t0 = (lo - org) * inv_dir, t1 = (hi - org) * inv_dir;
+    vec3 tn = min(t0, t1), tf = max(t0, t1);
+    float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
+    float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
+    return enter <= leave * 1.0000004 ? enter : 3.0e38;
+}
+
+// Nearest child first, as bvh_traverse.glsl, over StripNodes: one load of
+// eight words decides both children (BvhNode's layout takes two loads of
+// eight, one a child).
 StripHit trace_strips(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
     StripHit hit = StripHit(tmax, false, vec3(0.0, 0.0, 1.0));
     if (q_strip.node_count == 0u) return hit;
     StripPrismArray prisms = StripPrismArray(q_strip.prims);
-    BvhNodeArray nodes = BvhNodeArray(q_strip.nodes);
+    StripNodeArray nodes = StripNodeArray(q_strip.nodes);
+    vec3 origin = q_strip.origin.xyz, quantum = q_strip.quantum.xyz;
     vec3 inv_dir = 1.0 / dir;
-#define BVH_LEAF_TEST(J) prism_test(prisms, J, org, dir, tmin, hit)
-#include "bvh_traverse.glsl"
-#undef BVH_LEAF_TEST
+    uint stack[BVH_STACK];
+    float stack_t[BVH_STACK];
+    uint top = 0u;
+    uint code = 0u;          // the root, an interior node
+    float code_t = tmin;
+    while (true) {
+        if (code_t <= hit.t) {
+            if ((code & 0x80000000u) != 0u) {
+                uint first = code & 0x0fffffffu, count = (code >> 28) & 7u;
+                for (uint k = 0u; k < count; ++k) {
+                    if (prism_test(prisms, first + k, org, dir, tmin, hit) && any_hit) return hit;
+                }
+            } else {
+                StripNode n = nodes.v[code];
+                uvec3 l0 = uvec3(n.boxes.x & 0xffffu, n.boxes.x >> 16, n.boxes.z & 0xffffu);
+                uvec3 h0 = uvec3(n.boxes.y & 0xffffu, n.boxes.y >> 16, n.boxes.z >> 16);
+                uvec3 l1 = uvec3(n.boxes.w & 0xffffu, n.boxes.w >> 16, n.rest.y & 0xffffu);
+                uvec3 h1 = uvec3(n.rest.x & 0xffffu, n.rest.x >> 16, n.rest.y >> 16);
+                float e0 = quantized_entry(origin + vec3(l0) * quantum, origin + vec3(h0) * quantum, org, inv_dir, tmin, hit.t);
+                float e1 = quantized_entry(origin + vec3(l1) * quantum, origin + vec3(h1) * quantum, org, inv_dir, tmin, hit.t);
+                bool first_near = e0 <= e1;
+                float far_t = first_near ? e1 : e0;
+                if (far_t < 3.0e38 && top < BVH_STACK) {
+                    stack[top] = first_near ? n.rest.w : n.rest.z;
+                    stack_t[top] = far_t;
+                    ++top;
+                }
+                code = first_near ? n.rest.z : n.rest.w;
+                code_t = first_near ? e0 : e1;
+                continue;
+            }
+        }
+        bool found = false;
+        while (top > 0u && !found) {
+            --top;
+            code = stack[top];
+            code_t = stack_t[top];
+            found = code_t <= hit.t;
+        }
+        if (!found) break;
+    }
     return hit;
 }
 #endif

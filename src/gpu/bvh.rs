@@ -828,7 +828,7 @@ pub fn segment_nodes(bvh: &Bvh) -> (Vec<super::shared::SegmentNode>, [f32; 4]) {
 
 /// The child code of every node of `bvh` in the [`segment_nodes`] layout:
 /// a leaf's [`leaf_code`], or an interior node's index among interior nodes.
-fn child_codes(bvh: &Bvh) -> Vec<u32> {
+pub fn child_codes(bvh: &Bvh) -> Vec<u32> {
     let mut interior = 0u32;
     bvh.nodes
         .iter()

@@ -277,6 +277,23 @@ gpu_struct! {
         pub node_count: u32,
         pub _pad0: u32,
         pub _pad1: u32,
+        /// bvh: the nodes' quantization frame, origin xyz (w unused).
+        pub origin: [f32; 4],
+        /// bvh: one quantum in x, y, z (w unused).
+        pub quantum: [f32; 4],
+    }
+    size = 64;
+}
+
+gpu_struct! {
+    /// A node of the strips' BVH (`render::pathtrace::strip_nodes`): both
+    /// children's 3D boxes in 16-bit quanta, rounded outwards; child k's box
+    /// is words 3k .. 3k + 2 of (`boxes`, `rest[0..2]`) as (lo.x | lo.y << 16,
+    /// hi.x | hi.y << 16, lo.z | hi.z << 16); `rest[2..4]` are the children's
+    /// codes ([`LEAF_BIT`](super::bvh::LEAF_BIT)).
+    pub struct StripNode {
+        pub boxes: [u32; 4],
+        pub rest: [u32; 4],
     }
     size = 32;
 }
@@ -404,6 +421,7 @@ pub const ALL: &[StructLayout] = &[
     LicParams::LAYOUT,
     StripPrism::LAYOUT,
     StripSceneHeader::LAYOUT,
+    StripNode::LAYOUT,
     PtParams::LAYOUT,
     PtCounters::LAYOUT,
     BsdfTestParams::LAYOUT,

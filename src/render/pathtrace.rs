@@ -22,7 +22,7 @@ use crate::geometry::strips::{Frame, StripMesh};
 use crate::gpu::queries::{TriangleScene, scene_binding_kinds};
 use crate::gpu::shared::{
     PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC,
-    PtCounters, PtParams, StripSceneHeader,
+    PtCounters, PtParams, StripNode, StripSceneHeader,
 };
 use crate::gpu::{
     Backend, Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder,
@@ -385,6 +385,44 @@ pub struct PtFigures {
     pub sampler: &'static str,
 }
 
+/// The strips' BVH as pt.comp's bvh traversal reads it (gpu::shared::
+/// StripNode): one node per interior node (or one for a tree that is a
+/// single leaf, its second child empty), both children's boxes in 16-bit
+/// quanta of the root box, rounded outwards by two quanta (bvh::quantize).
+/// Returns the nodes and the frame's origin and quantum.
+pub fn strip_nodes(bvh: &crate::gpu::bvh::Bvh) -> (Vec<StripNode>, [f32; 4], [f32; 4]) {
+    use crate::gpu::bvh::{LEAF_BIT, child_codes, quantize, segment_frame};
+    let Some(root) = bvh.nodes.first() else {
+        return (Vec::new(), [0.0; 4], [1.0, 1.0, 1.0, 0.0]);
+    };
+    // segment_frame works per axis: x and y, then z twice.
+    let fxy = segment_frame([root.lo_x, root.lo_y], [root.hi_x, root.hi_y]);
+    let fz = segment_frame([root.lo_z, root.lo_z], [root.hi_z, root.hi_z]);
+    let boxed = |c: usize| -> [u32; 3] {
+        let n = &bvh.nodes[c];
+        let xy = quantize([n.lo_x, n.lo_y, n.hi_x, n.hi_y], fxy);
+        let z = quantize([n.lo_z, n.lo_z, n.hi_z, n.hi_z], fz);
+        [xy[0], xy[1], (z[0] & 0xffff) | (z[1] & 0xffff) << 16]
+    };
+    let codes = child_codes(bvh);
+    let node = |b0: [u32; 3], c0: u32, b1: [u32; 3], c1: u32| StripNode {
+        boxes: [b0[0], b0[1], b0[2], b1[0]],
+        rest: [b1[1], b1[2], c0, c1],
+    };
+    let frame = ([fxy[0], fxy[1], fz[0], 0.0], [fxy[2], fxy[3], fz[2], 0.0]);
+    if root.count > 0 {
+        return (vec![node(boxed(0), codes[0], [0xffff, 0, 0xffff], LEAF_BIT)], frame.0, frame.1);
+    }
+    let nodes = bvh
+        .nodes
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.count == 0)
+        .map(|(i, n)| node(boxed(i + 1), codes[i + 1], boxed(n.first as usize), codes[n.first as usize]))
+        .collect();
+    (nodes, frame.0, frame.1)
+}
+
 /// The strips on the GPU as pt.comp's strip queries read them.
 struct StripScene {
     header: Buffer,
@@ -419,11 +457,14 @@ impl StripScene {
                 let bvh = crate::gpu::bvh::build(&boxes, crate::gpu::bvh::DEFAULT_MAX_LEAF);
                 let leaf_order: Vec<_> = bvh.prim_index.iter().map(|&i| prisms[i as usize]).collect();
                 let prims = upload(ctx, "pt.prisms", &leaf_order)?;
-                let nodes = upload(ctx, "pt.bvh_nodes", &bvh.nodes)?;
+                let (nodes, origin, quantum) = strip_nodes(&bvh);
+                header.node_count = nodes.len() as u32;
+                let nodes = upload(ctx, "pt.bvh_nodes", &nodes)?;
                 header.prims = prims.shader_address()?;
                 header.nodes = nodes.shader_address()?;
                 header.count = prisms.len() as u32;
-                header.node_count = bvh.nodes.len() as u32;
+                header.origin = origin;
+                header.quantum = quantum;
                 (vec![prims, nodes], None)
             }
         };
@@ -646,6 +687,53 @@ mod tests {
             assert!((t[k] as f64 - want).abs() < 2e-5, "T[{k}] = {} (Mitsuba {want})", t[k]);
         }
         assert!((internal - 0.4799819).abs() < 2e-5, "internal reflectance {internal}");
+    }
+
+    #[test]
+    fn strip_nodes_hold_every_prism_inside_its_quantized_box() {
+        use crate::gpu::bvh::{DEFAULT_MAX_LEAF, LEAF_BIT, build};
+        // 300 random boxes in a thin slab, as strips make.
+        let mut x = 12345u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let boxes: Vec<[f32; 6]> = (0..300)
+            .map(|_| {
+                let (cx, cy, h) = (2.0 * next() - 1.0, 2.0 * next() - 1.0, 0.1 * next());
+                [cx, cy, 0.0, cx + 0.01 * next(), cy + 0.01 * next(), h]
+            })
+            .collect();
+        let bvh = build(&boxes, DEFAULT_MAX_LEAF);
+        let (nodes, o, q) = strip_nodes(&bvh);
+        let deq = |w: [u32; 3]| {
+            let lo = [(w[0] & 0xffff) as f32, (w[0] >> 16) as f32, (w[2] & 0xffff) as f32];
+            let hi = [(w[1] & 0xffff) as f32, (w[1] >> 16) as f32, (w[2] >> 16) as f32];
+            let f = |v: [f32; 3]| [o[0] + v[0] * q[0], o[1] + v[1] * q[1], o[2] + v[2] * q[2]];
+            (f(lo), f(hi))
+        };
+        let mut seen = vec![0; boxes.len()];
+        let mut stack = vec![0u32];
+        while let Some(i) = stack.pop() {
+            let n = nodes[i as usize];
+            let words = [n.boxes[0], n.boxes[1], n.boxes[2], n.boxes[3], n.rest[0], n.rest[1]];
+            for (k, code) in [n.rest[2], n.rest[3]].into_iter().enumerate() {
+                let (lo, hi) = deq([words[3 * k], words[3 * k + 1], words[3 * k + 2]]);
+                if code & LEAF_BIT == 0 {
+                    stack.push(code);
+                    continue;
+                }
+                let (first, count) = (code & 0x0fff_ffff, (code >> 28) & 7);
+                for &p in &bvh.prim_index[first as usize..(first + count) as usize] {
+                    let b = boxes[p as usize];
+                    seen[p as usize] += 1;
+                    for a in 0..3 {
+                        assert!(lo[a] <= b[a] && b[3 + a] <= hi[a], "prism {p} axis {a}: {b:?} not in {lo:?}..{hi:?}");
+                    }
+                }
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1), "every prism in exactly one leaf");
     }
 
     #[test]
