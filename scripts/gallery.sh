@@ -5,5 +5,6 @@ cd "$(dirname "$0")/.."
 cargo build --release --bin flowmc
 flowmc=target/release/flowmc
 "$flowmc" render scenes/default.toml -q -o docs/img/default.wos.png
-"$flowmc" compare scenes/default.toml -o docs/img/compare.png --methods lines,lic,wos --size 256x256 --contrast histeq
-"$flowmc" compare scenes/default.toml -o docs/img/series.png --methods wos --series 1,4,16,64,256 --size 160x160
+"$flowmc" render scenes/strips.toml -q -o docs/img/strips.pt.png
+"$flowmc" compare scenes/default.toml -o docs/img/compare.png --size 256x256 --contrast histeq
+"$flowmc" compare scenes/default.toml -o docs/img/series.png --methods wos,pt --series 1,4,16,64,256 --size 160x160
