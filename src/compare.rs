@@ -16,6 +16,7 @@ use crate::Error;
 use crate::job::{RenderOptions, render_raster};
 use crate::output::{Encoding, WriteOptions, write_image};
 use crate::raster::Raster;
+use crate::render::color::{ColorBy, colormap};
 use crate::scene::{Method, Overrides};
 
 const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
@@ -49,7 +50,23 @@ pub struct CompareReport {
     pub panel_size: [u32; 2],
     pub lines: usize,
     pub panels: Vec<Panel>,
+    /// With `--color`: the attribute and the values at the colour bar's
+    /// ends (the widest of the panels'; all share one field and size).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub color_bar: Option<ColorBar>,
 }
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ColorBar {
+    pub attribute: ColorBy,
+    pub range: [f64; 2],
+    /// The bar's pixels on the sheet: x, y, width, height.
+    pub rect: [u32; 4],
+}
+
+/// The colour bar strip under the panels: the bar, then its labels.
+const BAR: u32 = 14;
+const BAR_STRIP: u32 = BAR + LABEL + GAP;
 
 /// Draws `text` in black with its left end at `x` and its baseline at `y`,
 /// smaller than [`TEXT_PX`] where it would be wider than `max_width`.
@@ -90,6 +107,7 @@ struct Rendered {
     image: Raster,
     label: String,
     render_s: f64,
+    color_range: Option<[f64; 2]>,
 }
 
 /// Renders `methods` of the scene at `scene` side by side into `out`; with
@@ -150,11 +168,12 @@ pub fn compare(
             image.data.iter_mut().for_each(|v| *v = crate::output::srgb_encode(*v));
         }
         image.data.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+        let color_range = report.color_range;
         let label = match m {
             Method::Pt => format!("pt, {} lines — {:.2} s", set.lines.len(), report.render_s),
             _ => format!("{} — {:.2} s", m.name(), report.render_s),
         };
-        Ok(Rendered { method: m, spp, image, label, render_s: report.render_s })
+        Ok(Rendered { method: m, spp, image, label, render_s: report.render_s, color_range })
     };
     let rows: Vec<Vec<Rendered>> = match series {
         None => vec![methods.iter().map(|&m| render(m, None)).collect::<Result<_, _>>()?],
@@ -173,7 +192,11 @@ pub fn compare(
             .collect::<Result<_, Error>>()?,
     };
     let (cols, nrows) = (rows[0].len() as u32, rows.len() as u32);
-    let (sw, sh) = (GAP + cols * (w + GAP), GAP + nrows * (h + LABEL + GAP));
+    let color = (overrides.color.unwrap_or(job.color) != ColorBy::None)
+        .then(|| rows.iter().flatten().find_map(|r| r.color_range))
+        .flatten();
+    let (sw, panels_h) = (GAP + cols * (w + GAP), GAP + nrows * (h + LABEL + GAP));
+    let sh = panels_h + if color.is_some() { BAR_STRIP } else { 0 };
     let mut sheet = Raster { width: sw, height: sh, channels: 3, data: vec![BACKGROUND; (sw * sh * 3) as usize] };
     let mut panels = Vec::new();
     for (r, row) in rows.into_iter().enumerate() {
@@ -188,6 +211,15 @@ pub fn compare(
             panels.push(Panel { method: p.method, spp: p.spp, label: p.label, x: x0, y: y0, render_s: p.render_s });
         }
     }
+    let color_bar = match color {
+        Some(range) => {
+            let by = overrides.color.unwrap_or(job.color);
+            let rect = [GAP, panels_h, sw - 2 * GAP, BAR];
+            draw_color_bar(&mut sheet, by, range, rect)?;
+            Some(ColorBar { attribute: by, range, rect })
+        }
+        None => None,
+    };
     write_image(out, &sheet, Encoding::Display, WriteOptions::default())?;
     Ok(CompareReport {
         output: out.display().to_string(),
@@ -195,5 +227,25 @@ pub fn compare(
         panel_size: [w, h],
         lines: lines.lines.len(),
         panels,
+        color_bar,
     })
+}
+
+/// The colormap of `by` left (range[0]) to right (range[1]) over `rect`
+/// (x, y, width, height), labelled under it.
+fn draw_color_bar(sheet: &mut Raster, by: ColorBy, range: [f64; 2], rect: [u32; 4]) -> Result<(), Error> {
+    let [x0, y0, bw, bh] = rect;
+    for i in 0..bw {
+        let c = colormap(by, (i as f64 + 0.5) / bw as f64);
+        for j in 0..bh {
+            let k = (((y0 + j) * sheet.width + x0 + i) * sheet.channels) as usize;
+            sheet.data[k..k + 3].copy_from_slice(&c);
+        }
+    }
+    let what = match by {
+        ColorBy::Vorticity => "vorticity (counter-clockwise red)",
+        _ => "speed",
+    };
+    let text = format!("{what}: {:.3} (left) to {:.3} (right), the 99th percentile of |value|", range[0], range[1]);
+    draw_text(sheet, &text, x0 as f32, (y0 + bh + LABEL - 8) as f32, bw as f32)
 }

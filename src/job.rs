@@ -132,6 +132,9 @@ pub struct RenderReport {
     pub contrast: Option<crate::render::post::ContrastReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub color: Option<crate::render::color::ColorBy>,
+    /// The attribute values at the colormap's ends.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub color_range: Option<[f64; 2]>,
 }
 
 /// Fails with the validation layer's summary if it reported any error.
@@ -200,6 +203,7 @@ pub fn render_raster(
         gpu_s: None,
         contrast: None,
         color: None,
+        color_range: None,
     };
     let (raster, encoding) = match job.method {
         Method::Lines => {
@@ -254,8 +258,11 @@ pub fn render_raster(
     }
     if job.color != crate::render::color::ColorBy::None {
         let spec = job.field.as_ref().ok_or_else(|| Error::Input("--color needs a [field]".into()))?;
-        raster = crate::render::color::colorize(&raster, build_field_of(job, spec)?.as_ref(), job.color);
+        let field = build_field_of(job, spec)?;
+        let (colored, range) = crate::render::color::colorize_with_range(&raster, field.as_ref(), job.color);
+        raster = colored;
         report.color = Some(job.color);
+        report.color_range = Some(range);
     }
     report.total_s = t0.elapsed().as_secs_f64();
     Ok((raster, encoding, report))

@@ -166,6 +166,10 @@ enum Command {
         /// Contrast enhancement of every panel (the paper enhances its LIC).
         #[arg(long, value_enum)]
         contrast: Option<flowmc::render::post::Contrast>,
+        /// A second attribute in colour on every panel, with a colour bar
+        /// under the sheet.
+        #[arg(long, value_enum)]
+        color: Option<flowmc::render::color::ColorBy>,
         /// Print a JSON report instead of a line.
         #[arg(long)]
         json: bool,
@@ -313,8 +317,8 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { input, output, methods, size, spp, seed, series, contrast, json } => {
-            let o = Overrides { size, spp, seed, contrast, ..Default::default() };
+        Command::Compare { input, output, methods, size, spp, seed, series, contrast, color, json } => {
+            let o = Overrides { size, spp, seed, contrast, color, ..Default::default() };
             let render_options = flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, interrupt: None };
             let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {

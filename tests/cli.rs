@@ -615,6 +615,33 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
     let n: usize = label.strip_prefix("pt, ").and_then(|l| l.split(' ').next()).and_then(|n| n.parse().ok()).unwrap();
     assert!(n > v["lines"].as_u64().unwrap() as usize, "pt's set ({label}) is not denser than {}", v["lines"]);
     assert_eq!(flowmc::output::read_image(&full).unwrap().width, 8 + 4 * (48 + 8));
+    // --color: every panel coloured, and a colour bar under them from
+    // viridis(0) at the left to viridis(1) at the right, with its range.
+    let colored = dir.path().join("color.png");
+    let args = ["compare", &scene, "-o", colored.to_str().unwrap(), "--methods", "lines,wos", "--size", "48x48"];
+    let o = flowmc(&[&args[..], &["--spp", "2", "--color", "speed", "--json"]].concat(), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let bar = &v["color_bar"];
+    assert_eq!(bar["attribute"], "speed");
+    assert_eq!(bar["range"][0], 0.0);
+    assert!(bar["range"][1].as_f64().unwrap() > 0.0, "{bar}");
+    let img = flowmc::output::read_image(&colored).unwrap();
+    assert_eq!(img.height, 8 + 48 + 28 + 8 + 14 + 28 + 8);
+    let r = |k: usize| bar["rect"][k].as_u64().unwrap() as u32;
+    let (x0, y, bw) = (r(0), r(1) + 7, r(2));
+    let near = |x: u32, want: [f32; 3]| (0..3u32).all(|c| (img.at(x, y, c) - want[c as usize]).abs() < 0.03);
+    assert!(near(x0, [68.0 / 255.0, 1.0 / 255.0, 84.0 / 255.0]), "bar start is not viridis(0)");
+    assert!(near(x0 + bw - 1, [253.0 / 255.0, 231.0 / 255.0, 37.0 / 255.0]), "bar end is not viridis(1)");
+    // The panels are coloured: many pixels far from gray.
+    let colourful = (8..112)
+        .flat_map(|x| (8..56).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            let c = [img.at(x, y, 0), img.at(x, y, 1), img.at(x, y, 2)];
+            c.iter().cloned().fold(0.0f32, f32::max) - c.iter().cloned().fold(1.0f32, f32::min) > 0.15
+        })
+        .count();
+    assert!(colourful > 200, "only {colourful} coloured pixels in the panels");
 }
 
 #[test]

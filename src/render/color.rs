@@ -90,11 +90,18 @@ fn scale(values: &[f64]) -> f64 {
 /// The gray image `gray` (1 channel) times the colormap of `by`; `None`
 /// gives the gray unchanged. Pixels where the field is undefined stay gray.
 pub fn colorize(gray: &Raster, field: &dyn VectorField, by: ColorBy) -> Raster {
+    colorize_with_range(gray, field, by).0
+}
+
+/// As [`colorize`], and the attribute values the colormap's ends stand for
+/// (speed: [0, s]; vorticity: [−s, s]; s the 99th percentile of |value|).
+pub fn colorize_with_range(gray: &Raster, field: &dyn VectorField, by: ColorBy) -> (Raster, [f64; 2]) {
     if by == ColorBy::None {
-        return gray.clone();
+        return (gray.clone(), [0.0, 1.0]);
     }
     let values = attribute(field, gray.width, gray.height, by);
     let s = scale(&values);
+    let range = if by == ColorBy::Vorticity { [-s, s] } else { [0.0, s] };
     let g = crate::render::post::gray(gray);
     let mut data = Vec::with_capacity(g.len() * 3);
     for (v, a) in g.iter().zip(&values) {
@@ -108,7 +115,7 @@ pub fn colorize(gray: &Raster, field: &dyn VectorField, by: ColorBy) -> Raster {
         };
         data.extend(colormap(by, t).map(|c| c * v));
     }
-    Raster { width: gray.width, height: gray.height, channels: 3, data }
+    (Raster { width: gray.width, height: gray.height, channels: 3, data }, range)
 }
 
 #[cfg(test)]
