@@ -29,14 +29,9 @@ use crate::gpu::{
 };
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
-use crate::render::runner::{Batch, Pass};
+use crate::render::runner::{Batch, Pass, persistent_groups};
 use crate::streamlines::{MAX_HEIGHT, Streamlines};
 
-const LOCAL: u32 = 64;
-/// As for WoS: pixels a lane takes on average in a CPU batch.
-const CPU_PIXELS_PER_LANE: u64 = 8;
-const GPU_MIN_LANES: u64 = 1 << 18;
-const MAX_LANES: u64 = 1 << 20;
 /// Entries of the plastic's transmittance table over cos θ ∈ [0, 1]
 /// (Mitsuba's MI_ROUGH_TRANSMITTANCE_RES).
 pub const TRANSMITTANCE_RES: usize = 64;
@@ -635,20 +630,14 @@ impl Pass for PtPass {
         }
         let params = PtParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
         let b = self.scene.binds();
-        let pixels = self.params.width as u64 * batch.rows as u64;
-        let lanes = if self.ctx.info().is_cpu() {
-            pixels / CPU_PIXELS_PER_LANE
-        } else {
-            (pixels / CPU_PIXELS_PER_LANE).max(pixels.min(GPU_MIN_LANES))
-        };
-        let lanes = lanes.clamp(LOCAL as u64, MAX_LANES);
+        let groups = persistent_groups(&self.ctx, self.params.width as u64 * batch.rows as u64);
         rec.zero_buffer(&self.counters);
         rec.time("pt", |rec| {
             rec.dispatch(
                 &self.pipeline,
                 &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
                 bytemuck::bytes_of(&params),
-                [lanes.div_ceil(LOCAL as u64) as u32, 1, 1],
+                groups,
             )
         })
     }

@@ -120,6 +120,32 @@ pub struct RunReport {
 }
 
 /// Runs `pass` into `acc` until a stop rule is met.
+/// Workgroup size of the passes whose lanes take pixels from a batch-wide
+/// counter (wos.comp, pt.comp).
+pub const PERSISTENT_LOCAL: u32 = 64;
+/// Pixels such a lane takes on average in a batch on a CPU device: more
+/// balance the lanes' work better (lavapipe runs 8 lanes in lockstep; at 8
+/// pixels a lane, 1.0 of WoS's lane slots do work, against 0.72 with one
+/// fixed pixel a lane).
+const CPU_PIXELS_PER_LANE: u64 = 8;
+/// GPUs need many lanes in flight: at least this many where the batch has
+/// that many pixels (about what an H100 holds resident; not yet measured).
+const GPU_MIN_LANES: u64 = 1 << 18;
+/// The most lanes one batch starts.
+const MAX_LANES: u64 = 1 << 20;
+
+/// The workgroups to dispatch for a batch of `pixels` of a pass whose lanes
+/// take pixels from a counter (local size [`PERSISTENT_LOCAL`]).
+pub fn persistent_groups(ctx: &Context, pixels: u64) -> [u32; 3] {
+    let lanes = if ctx.info().is_cpu() {
+        pixels / CPU_PIXELS_PER_LANE
+    } else {
+        (pixels / CPU_PIXELS_PER_LANE).max(pixels.min(GPU_MIN_LANES))
+    };
+    let lanes = lanes.clamp(PERSISTENT_LOCAL as u64, MAX_LANES);
+    [lanes.div_ceil(PERSISTENT_LOCAL as u64) as u32, 1, 1]
+}
+
 pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: &RunOptions) -> GpuResult<RunReport> {
     let (width, height) = (acc.width(), acc.height());
     let pixels = width as f64 * height as f64;

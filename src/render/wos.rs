@@ -21,21 +21,8 @@ use crate::gpu::shared::{WOS_FLAG_OPAQUE, WosCounters, WosParams};
 use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
-use crate::render::runner::{Batch, Pass};
+use crate::render::runner::{Batch, Pass, persistent_groups};
 use crate::streamlines::Streamlines;
-
-/// wos.comp's workgroup size.
-const LOCAL: u32 = 64;
-/// Pixels a lane takes on average in a batch on a CPU device: more
-/// balance the lanes' work better (lavapipe runs 8 lanes in lockstep; at 8
-/// pixels a lane, 1.0 of the lane slots do work, against 0.72 with one
-/// fixed pixel a lane).
-const CPU_PIXELS_PER_LANE: u64 = 8;
-/// GPUs need many lanes in flight: at least this many where the batch has
-/// that many pixels (about what an H100 holds resident; not yet measured).
-const GPU_MIN_LANES: u64 = 1 << 18;
-/// The most lanes one batch starts.
-const MAX_LANES: u64 = 1 << 20;
 
 /// The `[wos]` settings, in the scene's units.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -234,20 +221,14 @@ impl Pass for WosPass {
         }
         let params = WosParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
         let b = self.scene.binds();
-        let pixels = self.params.width as u64 * batch.rows as u64;
-        let lanes = if self.ctx.info().is_cpu() {
-            pixels / CPU_PIXELS_PER_LANE
-        } else {
-            (pixels / CPU_PIXELS_PER_LANE).max(pixels.min(GPU_MIN_LANES))
-        };
-        let lanes = lanes.clamp(LOCAL as u64, MAX_LANES);
+        let groups = persistent_groups(&self.ctx, self.params.width as u64 * batch.rows as u64);
         rec.zero_buffer(&self.counters);
         rec.time("wos", |rec| {
             rec.dispatch(
                 &self.pipeline,
                 &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
                 bytemuck::bytes_of(&params),
-                [lanes.div_ceil(LOCAL as u64) as u32, 1, 1],
+                groups,
             )
         })
     }
