@@ -121,7 +121,7 @@ pub fn compare(
     options: &RenderOptions,
     out: &Path,
 ) -> Result<CompareReport, Error> {
-    crate::output::format_of(out)?;
+    crate::output::check_writable(out)?;
     if methods.is_empty() {
         return Err(Error::Input("compare: --methods names no method".into()));
     }

@@ -13,7 +13,7 @@ use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
 use crate::render::lic::{LicInput, LicPass};
 use crate::render::pathtrace::PtPass;
-use crate::render::runner::{Pass, RunOptions, StopRules, StoppedBy};
+use crate::render::runner::{Pass, Progress, RunOptions, StopRules, StoppedBy};
 use crate::render::wos::WosPass;
 use crate::scene::{FieldSpec, Method, RenderJob, resolve_size};
 use crate::streamlines::{self, Streamlines};
@@ -85,6 +85,32 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
     Ok((lines, StreamlineTimes { field_s, placement_s: t.elapsed().as_secs_f64() }))
 }
 
+/// `--progress`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProgressKind {
+    /// A bar on a terminal; JSON lines when stderr is not a terminal.
+    Auto,
+    Bar,
+    Json,
+    None,
+}
+
+/// The runner's progress for `job` under `options` (`--quiet` wins).
+fn progress_of(job: &RenderJob, options: &RenderOptions) -> Progress {
+    use std::io::IsTerminal;
+    let kind = match options.progress.unwrap_or(ProgressKind::Auto) {
+        _ if options.quiet => ProgressKind::None,
+        ProgressKind::Auto if std::io::stderr().is_terminal() => ProgressKind::Bar,
+        ProgressKind::Auto => ProgressKind::Json,
+        k => k,
+    };
+    match kind {
+        ProgressKind::Bar => Progress::Bar,
+        ProgressKind::Json => Progress::Json { job: job.output.display().to_string() },
+        _ => Progress::None,
+    }
+}
+
 /// How a render runs, beyond the job itself: the device, the stats file,
 /// progress output and interruption.
 #[derive(Clone, Debug, Default)]
@@ -92,8 +118,10 @@ pub struct RenderOptions {
     pub gpu: ContextOptions,
     /// Write the run's figures here as JSON.
     pub stats: Option<PathBuf>,
-    /// No progress bar.
+    /// No progress reports (overrides `progress`).
     pub quiet: bool,
+    /// How progress is reported; `None`: a bar on a terminal, else JSON lines.
+    pub progress: Option<ProgressKind>,
     /// Set by a Ctrl-C handler: stop after the current batch.
     pub interrupt: Option<Arc<AtomicBool>>,
 }
@@ -148,6 +176,11 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
 /// Runs the job and writes its image (and, if asked, its stats).
 pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, Error> {
     let t0 = Instant::now();
+    // An output that cannot be written fails now, not after the render.
+    crate::output::check_writable(&job.output)?;
+    if let Some(stats) = &options.stats {
+        crate::output::check_writable(stats)?;
+    }
     let (raster, encoding, mut report) = render_raster(job, options, None)?;
     write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
     report.total_s = t0.elapsed().as_secs_f64();
@@ -295,8 +328,11 @@ fn run_pass(
     report: &mut RenderReport,
 ) -> Result<(crate::raster::Raster, Encoding), Error> {
     let stop = StopRules { spp: job.spp, time_s: job.time_s, target_error: job.target_error };
-    let run_options =
-        RunOptions { progress: !options.quiet, interrupt: options.interrupt.clone(), ..RunOptions::new(stop) };
+    let run_options = RunOptions {
+        progress: progress_of(job, options),
+        interrupt: options.interrupt.clone(),
+        ..RunOptions::new(stop)
+    };
     let run = crate::render::runner::run(ctx, pass, acc, &run_options)?;
     let (raster, _) = acc.resolve(ResolveOptions::default())?;
     report.spp = Some(run.spp);

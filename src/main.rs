@@ -136,9 +136,14 @@ enum Command {
         /// Write the run's figures (times, spp, errors, the method's counters) as JSON.
         #[arg(long, value_name = "FILE.json")]
         stats: Option<PathBuf>,
-        /// No progress bar.
+        /// No progress reports.
         #[arg(short, long)]
         quiet: bool,
+        /// Progress on stderr: auto (a bar on a terminal, else JSON lines:
+        /// `progress` events with spp, samples/s and ETA, then `done`), bar,
+        /// json, none.
+        #[arg(long, value_enum, value_name = "HOW")]
+        progress: Option<flowmc::job::ProgressKind>,
     },
     /// Render several methods of a scene side by side on one labelled sheet
     /// (the paper's Fig. 1), from one streamline set.
@@ -277,7 +282,7 @@ const EXIT_INTERRUPTED: u8 = 130;
 fn run(cli: Cli) -> Result<ExitCode, Error> {
     let options = cli.gpu.options()?;
     match cli.command {
-        Command::Render { job, output, json, stats, quiet } => {
+        Command::Render { job, output, json, stats, quiet, progress } => {
             let job = job.job(output)?;
             if let Some(s) = &stats {
                 flowmc::output::check_json_path(s)?;
@@ -290,8 +295,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                     std::process::exit(EXIT_INTERRUPTED as i32);
                 }
             });
+            // --json prints the report on stdout; progress only where asked for.
+            let progress = if json { progress.or(Some(flowmc::job::ProgressKind::None)) } else { progress };
             let render_options =
-                flowmc::job::RenderOptions { gpu: options, stats, quiet: quiet || json, interrupt: Some(interrupt) };
+                flowmc::job::RenderOptions { gpu: options, stats, quiet, progress, interrupt: Some(interrupt) };
             let report = flowmc::job::render(&job, &render_options)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
@@ -319,7 +326,8 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         }
         Command::Compare { input, output, methods, size, spp, seed, series, contrast, color, json } => {
             let o = Overrides { size, spp, seed, contrast, color, ..Default::default() };
-            let render_options = flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, interrupt: None };
+            let render_options =
+                flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, progress: None, interrupt: None };
             let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);

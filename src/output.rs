@@ -78,6 +78,27 @@ pub fn check_json_path(path: &Path) -> Result<(), OutputError> {
     Ok(())
 }
 
+/// Checks, before any work, that an output could be written to `path`: a
+/// known format, and a temporary file can be made (and is removed again)
+/// in its directory, as [`write_atomic`] will. Errors are those the write
+/// itself would give.
+pub fn check_writable(path: &Path) -> Result<(), OutputError> {
+    if path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+        check_json_path(path)?;
+    } else {
+        format_of(path)?;
+    }
+    let io = |source| OutputError::Io { path: path.to_owned(), source };
+    if path.is_dir() {
+        return Err(io(std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory")));
+    }
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    tempfile::Builder::new().prefix(".flowmc-").suffix(".tmp").tempfile_in(&dir).map(drop).map_err(io)
+}
+
 /// The sRGB transfer function (IEC 61966-2-1) of a linear value in [0, 1].
 pub fn srgb_encode(x: f32) -> f32 {
     if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }

@@ -293,7 +293,24 @@ fn render_wos_writes_the_image_and_its_stats() {
     args.insert(1, &scene);
     let o = flowmc(&args, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(o.stderr.is_empty(), "no progress bar without a terminal: {}", stderr(&o));
+    // Without a terminal, progress comes as JSON lines: progress events, then done.
+    let events: Vec<serde_json::Value> = stderr(&o)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not a JSON line ({e}): {l}")))
+        .collect();
+    let (last, rest) = events.split_last().expect("progress events on stderr");
+    assert_eq!(
+        (last["event"].as_str(), last["spp"].as_u64(), last["stopped_by"].as_str()),
+        (Some("done"), Some(8), Some("spp"))
+    );
+    assert_eq!(last["job"], out.to_str().unwrap());
+    assert!(!rest.is_empty() && rest.iter().all(|e| e["event"] == "progress" && e["spp_target"] == 8));
+    assert!(rest.iter().all(|e| e["samples_per_s"].as_f64().unwrap() > 0.0 && e["eta_s"].as_f64().unwrap() >= 0.0));
+    // -q: nothing at all; --progress none likewise.
+    let mut quiet = args.clone();
+    quiet.push("-q");
+    let q = flowmc(&quiet, &[]);
+    assert!(q.status.success() && q.stderr.is_empty(), "{}", stderr(&q));
     let img = flowmc::output::read_image(&out).unwrap();
     assert_eq!((img.width, img.height, img.channels), (48, 48, 1));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();

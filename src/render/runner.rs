@@ -85,11 +85,27 @@ impl StoppedBy {
     }
 }
 
+/// Progress reports on stderr.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Progress {
+    #[default]
+    None,
+    /// An indicatif bar (drawn on a terminal only).
+    Bar,
+    /// JSON lines, for logs (cluster jobs): a `progress` event after a pass
+    /// at most once a second (and after the first), and a `done` event; each
+    /// names `job`.
+    Json { job: String },
+}
+
+/// Seconds between two JSON progress events at least.
+const JSON_PROGRESS_INTERVAL_S: f64 = 1.0;
+
 #[derive(Clone, Debug)]
 pub struct RunOptions {
     pub stop: StopRules,
-    /// Show a progress bar (only drawn on a terminal).
-    pub progress: bool,
+    /// How progress is reported (on stderr).
+    pub progress: Progress,
     /// Set (by a Ctrl-C handler) to stop after the current batch.
     pub interrupt: Option<Arc<AtomicBool>>,
     /// The wall time one submission should take.
@@ -100,7 +116,7 @@ pub struct RunOptions {
 
 impl RunOptions {
     pub fn new(stop: StopRules) -> RunOptions {
-        RunOptions { stop, progress: false, interrupt: None, batch_target_s: 0.25, max_batch_spp: u32::MAX }
+        RunOptions { stop, progress: Progress::None, interrupt: None, batch_target_s: 0.25, max_batch_spp: u32::MAX }
     }
 }
 
@@ -151,7 +167,8 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
     let pixels = width as f64 * height as f64;
     let stop = options.stop;
     let start = Instant::now();
-    let bar = progress_bar(options.progress, stop.spp);
+    let bar = progress_bar(options.progress == Progress::Bar, stop.spp);
+    let mut last_event: Option<Instant> = None;
     // Pixel samples per second, measured; the first batch is small.
     let mut rate: Option<f64> = None;
     let mut spp = 0u32;
@@ -216,6 +233,21 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
             b.set_position(spp as u64);
             b.set_message(format!("{:.2} M samples/s", samples / start.elapsed().as_secs_f64().max(1e-9) / 1e6));
         }
+        if let Progress::Json { job } = &options.progress
+            && last_event.is_none_or(|t| t.elapsed().as_secs_f64() >= JSON_PROGRESS_INTERVAL_S)
+        {
+            let elapsed = start.elapsed().as_secs_f64();
+            let per_s = samples / elapsed.max(1e-9);
+            let mut eta = (stop.spp - spp.min(stop.spp)) as f64 * pixels / per_s.max(1e-9);
+            if let Some(limit) = stop.time_s {
+                eta = eta.min((limit - elapsed).max(0.0));
+            }
+            json_event(&serde_json::json!({
+                "event": "progress", "job": job, "method": pass.name(), "spp": spp, "spp_target": stop.spp,
+                "elapsed_s": elapsed, "samples_per_s": per_s, "eta_s": eta,
+            }));
+            last_event = Some(Instant::now());
+        }
         if stop.time_s.is_some_and(|limit| start.elapsed().as_secs_f64() >= limit) && spp < stop.spp {
             break StoppedBy::Time;
         }
@@ -234,6 +266,12 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
     }
     let render_s = start.elapsed().as_secs_f64();
     let mean_std_error = acc.mean_std_error()?;
+    if let Progress::Json { job } = &options.progress {
+        json_event(&serde_json::json!({
+            "event": "done", "job": job, "method": pass.name(), "spp": spp, "stopped_by": stopped_by.name(),
+            "render_s": render_s, "samples_per_s": samples / render_s.max(1e-9), "mean_std_error": mean_std_error,
+        }));
+    }
     Ok(RunReport {
         spp,
         stopped_by,
@@ -243,6 +281,13 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
         mean_std_error,
         gpu_s: gpu_ms * 1e-3,
     })
+}
+
+/// One JSON progress event, one line on stderr.
+fn json_event(v: &serde_json::Value) {
+    use std::io::Write;
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(err, "{v}");
 }
 
 /// An indicatif bar over samples per pixel, on a terminal only.
