@@ -129,11 +129,16 @@ pub struct RenderOptions {
 /// What a render did: the `--stats` file and the `--json` report.
 #[derive(Debug, serde::Serialize)]
 pub struct RenderReport {
+    /// flowmc's version (a checkpoint or a comparison names what made it).
+    pub version: &'static str,
     pub output: String,
     pub method: Method,
     /// The geometry-query backend (GPU methods).
     pub backend: Option<Backend>,
     pub device: Option<String>,
+    /// The Vulkan driver: name and version string (GPU methods).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub driver: Option<String>,
     pub size: [u32; 2],
     pub lines: usize,
     /// Samples per pixel done (Monte Carlo methods).
@@ -214,10 +219,12 @@ pub fn render_raster(
     let streamlines_s = t0.elapsed().as_secs_f64();
     let size = resolve_size(job.size, &lines.domain);
     let mut report = RenderReport {
+        version: env!("CARGO_PKG_VERSION"),
         output: job.output.display().to_string(),
         method: job.method,
         backend: None,
         device: None,
+        driver: None,
         size,
         lines: lines.lines.len(),
         spp: None,
@@ -312,6 +319,7 @@ fn on_gpu<T>(
     let log = ctx.validation().clone();
     report.backend = Some(ctx.backend());
     report.device = Some(ctx.info().name.clone());
+    report.driver = Some(format!("{} {}", ctx.info().driver_name, ctx.info().driver_info).trim().to_owned());
     let out = f(&ctx, report);
     drop(ctx);
     check_validation(&log)?;

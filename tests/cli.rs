@@ -306,7 +306,7 @@ fn render_wos_writes_the_image_and_its_stats() {
     assert_eq!(last["job"], out.to_str().unwrap());
     assert!(!rest.is_empty() && rest.iter().all(|e| e["event"] == "progress" && e["spp_target"] == 8));
     assert!(rest.iter().all(|e| e["samples_per_s"].as_f64().unwrap() > 0.0 && e["eta_s"].as_f64().unwrap() >= 0.0));
-    // -q: nothing at all; --progress none likewise.
+    // -q: nothing at all.
     let mut quiet = args.clone();
     quiet.push("-q");
     let q = flowmc(&quiet, &[]);
@@ -314,6 +314,8 @@ fn render_wos_writes_the_image_and_its_stats() {
     let img = flowmc::output::read_image(&out).unwrap();
     assert_eq!((img.width, img.height, img.channels), (48, 48, 1));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!(v["version"], env!("CARGO_PKG_VERSION"));
+    assert!(v["driver"].as_str().is_some_and(|d| !d.is_empty()), "{}", v["driver"]);
     for key in [
         "method",
         "backend",
