@@ -255,7 +255,7 @@ pub fn render_raster(
         Method::Wos => on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
-            let mut pass = WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed)?;
+            let mut pass = WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e))?;
             let acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
@@ -283,7 +283,7 @@ pub fn render_raster(
         Method::Pt => on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
-            let mut pass = PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed)?;
+            let mut pass = PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e))?;
             let acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
@@ -306,6 +306,14 @@ pub fn render_raster(
     }
     report.total_s = t0.elapsed().as_secs_f64();
     Ok((raster, encoding, report))
+}
+
+/// An input error about the job's geometry, prefixed with the scene file.
+fn in_source(job: &RenderJob, e: Error) -> Error {
+    match e {
+        Error::Input(m) => Error::Input(format!("{}: {m}", job.source.display())),
+        other => other,
+    }
 }
 
 /// Runs `f` on a new context, with the device and backend in the report;

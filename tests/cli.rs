@@ -196,6 +196,13 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
     std::fs::write(d.join("zero.toml"), "[field]\nexpr = [\"0\", \"0\"]\ndomain = [0, 0, 1, 1]\n").unwrap();
     std::fs::write(d.join("param.toml"), "[field]\nanalytic = \"double_gyre\"\nomega2 = 1\n").unwrap();
     std::fs::write(d.join("lines.json"), "{\"domain\": [0, 0, 1, 1], \"lines\": [{\"points\": [[0, 0]]}]}").unwrap();
+    std::fs::write(d.join("empty.json"), "{\"domain\": [-1, -1, 1, 1], \"lines\": []}").unwrap();
+    std::fs::write(d.join("outside.json"), "{\"domain\": [-1, -1, 1, 1], \"lines\": [{\"points\": [[5, 5], [6, 6]]}]}")
+        .unwrap();
+    for m in ["pt", "wos"] {
+        let text = format!("lines = \"empty.json\"\n[render]\nmethod = \"{m}\"\nsize = [16, 16]\n");
+        std::fs::write(d.join(format!("empty_{m}.toml")), text).unwrap();
+    }
     for (name, key) in [
         ("ptwidth", "half_width = -1"),
         ("ptheight", "height = [0, 1.5]"),
@@ -222,6 +229,12 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         ),
         (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
         (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
+        (vec!["render".into(), s("empty_pt.toml"), "-o".into(), o.into()], "empty_pt.toml: pt: no strips"),
+        (vec!["render".into(), s("empty_wos.toml"), "-o".into(), o.into()], "empty_wos.toml: wos: no streamline"),
+        (
+            vec!["render".into(), scene_path(), "--lines".into(), s("outside.json"), "-o".into(), o.into()],
+            "outside.json: every line lies outside the domain",
+        ),
         (vec!["render".into(), s("ptwidth.toml"), "-o".into(), o.into()], "[pt] half_width = -1"),
         (vec!["render".into(), s("ptheight.toml"), "-o".into(), o.into()], "[pt] height = [0, 1.5]"),
         (vec!["render".into(), s("ptalpha.toml"), "-o".into(), o.into()], "[pt] alpha = 0"),
@@ -235,7 +248,7 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         assert!(!out.exists(), "{args:?} left an output file");
     }
     let names: Vec<_> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(names.len(), 9, "no temporary files left: {names:?}");
+    assert_eq!(names.len(), 13, "no temporary files left: {names:?}");
 }
 
 #[test]

@@ -500,6 +500,12 @@ impl PtPass {
         seed: u32,
     ) -> Result<PtPass, crate::Error> {
         let mesh = strip_mesh(lines, settings, d_sep);
+        if mesh.triangles.is_empty() {
+            return Err(crate::Error::Input(format!(
+                "pt: no strips to render ({} streamlines, none with two points)",
+                lines.lines.len()
+            )));
+        }
         PtPass::with_mesh(ctx, &mesh, Frame::of(&lines.domain), size, settings, seed, lines.lines.len())
     }
 

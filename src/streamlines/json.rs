@@ -121,6 +121,18 @@ pub fn from_json(
             kind: l.kind,
         });
     }
+    // Lines may leave the domain (the renderers clip them), but a file whose
+    // lines all miss it would render nothing of them.
+    let meets_domain = |l: &Streamline| {
+        let (lo, hi) = l
+            .points
+            .iter()
+            .fold((DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)), |(a, b), p| (a.min(*p), b.max(*p)));
+        lo.x <= domain.xmax && hi.x >= domain.xmin && lo.y <= domain.ymax && hi.y >= domain.ymin
+    };
+    if !lines.is_empty() && !lines.iter().any(meets_domain) {
+        return Err(err(format!("every line lies outside the domain [{xmin}, {ymin}, {xmax}, {ymax}]")));
+    }
     // Generate missing fades with the same rules as placement.
     let fade_len = fade_fraction * domain.width();
     let refs: Vec<(&[DVec2], bool)> =
@@ -137,6 +149,18 @@ pub fn from_json(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lines_all_outside_the_domain_are_refused() {
+        let text =
+            r#"{"domain": [-1, -1, 1, 1], "lines": [{"points": [[5, 5], [6, 6]]}, {"points": [[-3, 0], [-2, 0]]}]}"#;
+        let e = from_json(Path::new("l.json"), text, 0.1, 0.02, 1).unwrap_err();
+        assert!(e.starts_with("l.json: every line lies outside the domain"), "{e}");
+        // One line crossing the domain is enough, even with no point inside it.
+        let text =
+            r#"{"domain": [-1, -1, 1, 1], "lines": [{"points": [[5, 5], [6, 6]]}, {"points": [[-3, 0], [3, 0]]}]}"#;
+        assert!(from_json(Path::new("l.json"), text, 0.1, 0.02, 1).is_ok());
+    }
 
     #[test]
     fn round_trip_is_exact_and_missing_attributes_are_generated() {
