@@ -246,8 +246,8 @@ struct PtCounters {
     uint rays_hi;
     uint vertices_lo;  // surface interactions
     uint vertices_hi;
-    uint slots_lo;     // loop iterations the subgroups' lanes could have run
-    uint slots_hi;
+    uint _pad0;
+    uint _pad1;
     uint next_item;    // the work counter lanes take pixels from
 };
 
@@ -274,6 +274,15 @@ struct TriangleQueryParams {
 #define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
 
 // ---- dispatch ------------------------------------------------------------------
+// The pixel of work item k of a batch that starts at row0 of a width-pixel
+// image (wos.comp, pt.comp): 8×8 tiles of the batch's rows in row order, so
+// the lanes of a subgroup work on nearby pixels.
+uvec2 item_pixel(uint k, uint width, uint row0) {
+    uint tiles_x = (width + 7u) / 8u;
+    uint t = k >> 6, w = k & 63u;
+    return uvec2((t % tiles_x) * 8u + (w & 7u), row0 + (t / tiles_x) * 8u + (w >> 3));
+}
+
 // 1D index of a dispatch folded into y past 65535 groups (gpu::groups_1d).
 uint linear_invocation(uint local_size) {
     return gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * local_size;

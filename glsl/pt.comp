@@ -190,13 +190,6 @@ vec2 pair(uint pixel, uint s, uint k) {
     return sobol_pair(params.seed, pixel, s, k);
 }
 
-// The pixel of work item k of this batch: 8×8 tiles of the batch's rows.
-uvec2 item_pixel(uint k) {
-    uint tiles_x = (params.width + 7u) / 8u;
-    uint t = k >> 6, w = k & 63u;
-    return uvec2((t % tiles_x) * 8u + (w & 7u), params.row0 + (t / tiles_x) * 8u + (w >> 3));
-}
-
 void main() {
     uint tiles_x = (params.width + 7u) / 8u, tiles_y = (params.rows + 7u) / 8u;
     uint items = tiles_x * tiles_y * 64u;
@@ -208,7 +201,7 @@ void main() {
                               params.plastic.z, uint(params.plastic.w), FloatArray(params.table));
     float radiance = params.light.w;
 
-    uint paths = 0u, vertices = 0u, iterations = 0u;
+    uint paths = 0u, vertices = 0u;
     uvec2 px = uvec2(0u);
     uint pixel = 0u, s = params.s1;
     vec4 acc = vec4(0.0);
@@ -227,7 +220,7 @@ void main() {
             if (subgroupElect()) base = atomicAdd(counters.next_item, subgroupBallotBitCount(ballot));
             base = subgroupBroadcastFirst(base);
             uint k = base + subgroupBallotExclusiveBitCount(ballot);
-            px = item_pixel(k);
+            px = item_pixel(k, params.width, params.row0);
             if (k >= items) break;
             if (px.x >= params.width || px.y >= row_end) continue;
             pixel = px.y * params.width + px.x;
@@ -250,7 +243,6 @@ void main() {
             depth = 0u;
             start = false;
         }
-        ++iterations;
         Hit hit = intersect(org, dir);
         bool done = true;
         if (hit.kind == KIND_LIGHT) {
@@ -313,11 +305,9 @@ void main() {
         }
     }
     uint sp = subgroupAdd(paths), sr = subgroupAdd(rays), sv = subgroupAdd(vertices);
-    uint slots = subgroupMax(iterations) * subgroupAdd(1u);
     if (subgroupElect()) {
         atomicAdd(counters.paths, sp);
         ADD64(counters.rays_lo, counters.rays_hi, sr)
         ADD64(counters.vertices_lo, counters.vertices_hi, sv)
-        ADD64(counters.slots_lo, counters.slots_hi, slots)
     }
 }

@@ -48,14 +48,6 @@ float side_gray(SegmentHit hit) {
     return hit.left ? g.left : g.right;
 }
 
-// The pixel of work item k of this batch: 8×8 tiles of the batch's rows in
-// row order, so the lanes of a subgroup walk from nearby pixels.
-uvec2 item_pixel(uint k) {
-    uint tiles_x = (params.width + 7u) / 8u;
-    uint t = k >> 6, w = k & 63u;
-    return uvec2((t % tiles_x) * 8u + (w & 7u), params.row0 + (t / tiles_x) * 8u + (w >> 3));
-}
-
 void main() {
     uint tiles_x = (params.width + 7u) / 8u, tiles_y = (params.rows + 7u) / 8u;
     uint items = tiles_x * tiles_y * 64u;
@@ -89,7 +81,7 @@ void main() {
             if (subgroupElect()) base = atomicAdd(counters.next_item, subgroupBallotBitCount(ballot));
             base = subgroupBroadcastFirst(base);
             uint k = base + subgroupBallotExclusiveBitCount(ballot);
-            px = item_pixel(k);
+            px = item_pixel(k, params.width, params.row0);
             if (k >= items) break;
             if (px.x >= params.width || px.y >= row_end) continue;
             pixel = px.y * params.width + px.x;

@@ -14,10 +14,10 @@ use ash::vk;
 use common::{Gpu, z_test_failures};
 use flowmc::field::Domain;
 use flowmc::geometry::strips::{Frame, StripMesh};
-use flowmc::gpu::shared::{BsdfTestParams, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC};
+use flowmc::gpu::shared::BsdfTestParams;
 use flowmc::gpu::{Backend, BackendRequest, Bind, BindingKind, Buffer, ComputePipeline, MemoryKind, groups_1d};
 use flowmc::render::accumulate::{Accumulator, pixel_mean_and_error};
-use flowmc::render::pathtrace::{LIGHT_SCALE, LineMaterial, PtPass, PtSettings, plastic_tables};
+use flowmc::render::pathtrace::{LIGHT_SCALE, LineMaterial, MaterialWords, PtPass, PtSettings};
 use flowmc::render::runner::{RunOptions, StopRules, run};
 use flowmc::streamlines::{LineKind, Streamline, Streamlines};
 use glam::{DVec2, DVec3};
@@ -177,21 +177,14 @@ struct Bsdf {
 }
 
 fn bsdf(gpu: &Gpu, material: LineMaterial, alpha: f64) -> Bsdf {
-    let s = PtSettings { material, alpha, ..PtSettings::default() };
-    let (table, internal) = if material == LineMaterial::Plastic { plastic_tables(&s) } else { (vec![1.0; 2], 0.0) };
+    let w = MaterialWords::of(&PtSettings { material, alpha, ..PtSettings::default() });
     let buf =
-        Buffer::from_slice(gpu.ctx(), "bsdf_test.table", &table, MemoryKind::Device, vk::BufferUsageFlags::empty())
+        Buffer::from_slice(gpu.ctx(), "bsdf_test.table", &w.table, MemoryKind::Device, vk::BufferUsageFlags::empty())
             .unwrap();
-    let eta = s.eta();
-    let flags = match material {
-        LineMaterial::Plastic => PT_MATERIAL_PLASTIC,
-        LineMaterial::Conductor => PT_MATERIAL_CONDUCTOR,
-        LineMaterial::Diffuse => PT_MATERIAL_DIFFUSE,
-    };
     let params = BsdfTestParams {
-        flags,
-        material: [alpha as f32, eta as f32, s.diffuse as f32, s.specular as f32],
-        plastic: [s.specular_sampling_weight() as f32, internal as f32, (1.0 / (eta * eta)) as f32, table.len() as f32],
+        flags: w.kind,
+        material: w.material,
+        plastic: w.plastic,
         table: buf.shader_address().unwrap(),
         ..Default::default()
     };

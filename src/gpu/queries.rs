@@ -61,7 +61,7 @@ impl Backing {
 
 /// A device-local copy of `data`; an empty array gets one zeroed element, so
 /// that it still has an address (the header's counts say it is empty).
-fn device_buffer<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
+pub fn device_buffer<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
     let zero = [T::zeroed()];
     let data = if data.is_empty() { &zero[..] } else { data };
     Buffer::from_slice(ctx, name, data, MemoryKind::Device, vk::BufferUsageFlags::empty())

@@ -348,8 +348,8 @@ gpu_struct! {
         pub rays_hi: u32,
         pub vertices_lo: u32,
         pub vertices_hi: u32,
-        pub slots_lo: u32,
-        pub slots_hi: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
         /// The work counter lanes take pixels from.
         pub next_item: u32,
     }

@@ -19,7 +19,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::strips::{Frame, StripMesh};
-use crate::gpu::queries::{TriangleScene, scene_binding_kinds};
+use crate::gpu::queries::{TriangleScene, device_buffer, scene_binding_kinds};
 use crate::gpu::shared::{
     PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC,
     PtCounters, PtParams, StripNode, StripSceneHeader,
@@ -267,12 +267,26 @@ fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The Gauss–Legendre rules the tables use (32, 64 and 128 points), each
+/// computed once: a pass build evaluates the rules 128 times.
+fn gauss_legendre_cached(n: usize) -> &'static [(f64, f64)] {
+    use std::sync::OnceLock;
+    static RULES: [OnceLock<Vec<(f64, f64)>>; 3] = [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    let k = match n {
+        32 => 0,
+        64 => 1,
+        128 => 2,
+        _ => panic!("no cached Gauss-Legendre rule of {n} points"),
+    };
+    RULES[k].get_or_init(|| gauss_legendre(n))
+}
+
 /// ∫ over the visible-normal square of g(wi, m), on n×n Gauss–Legendre points.
 fn over_visible_normals(n: usize, wi: DVec3, alpha: f64, g: impl Fn(DVec3) -> f64) -> f64 {
-    let nodes = gauss_legendre(n);
+    let nodes = gauss_legendre_cached(n);
     let mut sum = 0.0;
-    for &(xa, wa) in &nodes {
-        for &(xb, wb) in &nodes {
+    for &(xa, wa) in nodes {
+        for &(xb, wb) in nodes {
             let m = ggx_visible_normal(wi, alpha, [0.5 * xa + 0.5, 0.5 * xb + 0.5]);
             sum += 0.25 * wa * wb * g(m);
         }
@@ -327,7 +341,7 @@ pub fn albedo(settings: &PtSettings, mu: f64) -> f64 {
                 let i = (x as usize).min(table.len() - 2);
                 table[i] as f64 + (table[i + 1] as f64 - table[i] as f64) * (x - i as f64)
             };
-            let t_mean: f64 = gauss_legendre(64)
+            let t_mean: f64 = gauss_legendre_cached(64)
                 .iter()
                 .map(|&(x, w)| {
                     let c = 0.5 * x + 0.5;
@@ -349,6 +363,44 @@ pub fn plastic_tables(settings: &PtSettings) -> (Vec<f32>, f64) {
     let internal = 2.0 * mus.iter().map(|&mu| mu * rough_reflectance(mu, 1.0 / eta, settings.alpha)).sum::<f64>()
         / mus.len() as f64;
     (table, internal)
+}
+
+/// The line material as the shaders read it (`PtParams`, `BsdfTestParams`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialWords {
+    /// `PT_MATERIAL_*`.
+    pub kind: u32,
+    /// alpha, eta, diffuse reflectance, specular reflectance.
+    pub material: [f32; 4],
+    /// Specular sampling weight, internal reflectance, 1/eta², table size.
+    pub plastic: [f32; 4],
+    /// The plastic's external transmittance over cos θ (two unread entries
+    /// for the other materials).
+    pub table: Vec<f32>,
+}
+
+impl MaterialWords {
+    pub fn of(settings: &PtSettings) -> MaterialWords {
+        let (table, internal) =
+            if settings.material == LineMaterial::Plastic { plastic_tables(settings) } else { (vec![1.0; 2], 0.0) };
+        let kind = match settings.material {
+            LineMaterial::Plastic => PT_MATERIAL_PLASTIC,
+            LineMaterial::Conductor => PT_MATERIAL_CONDUCTOR,
+            LineMaterial::Diffuse => PT_MATERIAL_DIFFUSE,
+        };
+        let eta = settings.eta();
+        MaterialWords {
+            kind,
+            material: [settings.alpha as f32, eta as f32, settings.diffuse as f32, settings.specular as f32],
+            plastic: [
+                settings.specular_sampling_weight() as f32,
+                internal as f32,
+                (1.0 / (eta * eta)) as f32,
+                table.len() as f32,
+            ],
+            table,
+        }
+    }
 }
 
 /// The strip scene of `lines` with `settings`: heights mapped onto the
@@ -432,7 +484,7 @@ impl StripScene {
         let (arrays, triangles) = match ctx.backend() {
             Backend::Rq => {
                 let scene = TriangleScene::new(ctx, &mesh.triangle_soup())?;
-                let normals = upload(ctx, "pt.normals", &mesh.unit_normals())?;
+                let normals = device_buffer(ctx, "pt.normals", &mesh.unit_normals())?;
                 header.prims = normals.shader_address()?;
                 header.count = mesh.triangles.len() as u32;
                 (vec![normals], Some(scene))
@@ -451,10 +503,10 @@ impl StripScene {
                     .collect();
                 let bvh = crate::gpu::bvh::build(&boxes, crate::gpu::bvh::DEFAULT_MAX_LEAF);
                 let leaf_order: Vec<_> = bvh.prim_index.iter().map(|&i| prisms[i as usize]).collect();
-                let prims = upload(ctx, "pt.prisms", &leaf_order)?;
+                let prims = device_buffer(ctx, "pt.prisms", &leaf_order)?;
                 let (nodes, origin, quantum) = strip_nodes(&bvh);
                 header.node_count = nodes.len() as u32;
-                let nodes = upload(ctx, "pt.bvh_nodes", &nodes)?;
+                let nodes = device_buffer(ctx, "pt.bvh_nodes", &nodes)?;
                 header.prims = prims.shader_address()?;
                 header.nodes = nodes.shader_address()?;
                 header.count = prisms.len() as u32;
@@ -463,7 +515,7 @@ impl StripScene {
                 (vec![prims, nodes], None)
             }
         };
-        let header = upload(ctx, "pt.strips", &[header])?;
+        let header = device_buffer(ctx, "pt.strips", &[header])?;
         Ok(StripScene { header, _arrays: arrays, triangles })
     }
 
@@ -521,10 +573,8 @@ impl PtPass {
     ) -> Result<PtPass, crate::Error> {
         settings.check().map_err(crate::Error::Input)?;
         let scene = StripScene::new(ctx, mesh)?;
-        let (table, internal) =
-            if settings.material == LineMaterial::Plastic { plastic_tables(settings) } else { (vec![1.0; 2], 0.0) };
-        let table_len = table.len();
-        let table = upload(ctx, "pt.table", &table)?;
+        let words = MaterialWords::of(settings);
+        let table = device_buffer(ctx, "pt.table", &words.table)?;
         let k = scene_binding_kinds(ctx.backend());
         let pipeline = ComputePipeline::new(
             ctx,
@@ -540,19 +590,13 @@ impl PtPass {
             vk::BufferUsageFlags::empty(),
         )?;
         let top = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p[2]));
-        let kind = match settings.material {
-            LineMaterial::Plastic => PT_MATERIAL_PLASTIC,
-            LineMaterial::Conductor => PT_MATERIAL_CONDUCTOR,
-            LineMaterial::Diffuse => PT_MATERIAL_DIFFUSE,
-        };
-        let eta = settings.eta();
         let params = PtParams {
             width: size[0],
             height: size[1],
             seed,
             max_depth: settings.max_depth,
             rr_depth: settings.rr_depth,
-            flags: kind
+            flags: words.kind
                 | if settings.area_sampling { PT_FLAG_AREA_SAMPLING } else { 0 }
                 | if settings.independent { PT_FLAG_INDEPENDENT } else { 0 },
             film: [
@@ -567,13 +611,8 @@ impl PtPass {
                 LIGHT_Z as f32,
                 settings.radiance as f32,
             ],
-            material: [settings.alpha as f32, eta as f32, settings.diffuse as f32, settings.specular as f32],
-            plastic: [
-                settings.specular_sampling_weight() as f32,
-                internal as f32,
-                (1.0 / (eta * eta)) as f32,
-                table_len as f32,
-            ],
+            material: words.material,
+            plastic: words.plastic,
             table: table.shader_address()?,
             ..Default::default()
         };
@@ -617,12 +656,6 @@ impl PtPass {
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
     }
-}
-
-fn upload<T: bytemuck::Pod>(ctx: &Arc<Context>, name: &str, data: &[T]) -> GpuResult<Buffer> {
-    let zero = [T::zeroed()];
-    let data = if data.is_empty() { &zero[..] } else { data };
-    Buffer::from_slice(ctx, name, data, MemoryKind::Device, vk::BufferUsageFlags::empty())
 }
 
 impl Pass for PtPass {
