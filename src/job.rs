@@ -113,7 +113,7 @@ fn progress_of(job: &RenderJob, options: &RenderOptions) -> Progress {
 
 /// How a render runs, beyond the job itself: the device, the stats file,
 /// progress output and interruption.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Default)]
 pub struct RenderOptions {
     pub gpu: ContextOptions,
     /// Write the run's figures here as JSON.
@@ -124,6 +124,14 @@ pub struct RenderOptions {
     pub progress: Option<ProgressKind>,
     /// Set by a Ctrl-C handler: stop after the current batch.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// Checkpoint Monte Carlo renders every this many seconds
+    /// (`--checkpoint`; see `checkpoint.rs`).
+    pub checkpoint_s: Option<f64>,
+    /// Go on from the output's checkpoint where there is one (`--resume`).
+    pub resume: bool,
+    /// A context to render on (a batch keeps one for all its jobs); `None`:
+    /// a new one per render.
+    pub context: Option<Arc<Context>>,
 }
 
 /// What a render did: the `--stats` file and the `--json` report.
@@ -161,6 +169,12 @@ pub struct RenderReport {
     pub pt: Option<serde_json::Value>,
     /// GPU time of the pass's batches (timestamps).
     pub gpu_s: Option<f64>,
+    /// The samples per pixel a resumed render started from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resumed_from_spp: Option<u32>,
+    /// The checkpoint sidecar this render wrote.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<String>,
     /// The contrast enhancement and the RMS contrast before and after.
     pub contrast: Option<crate::render::post::ContrastReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -177,6 +191,9 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
         None => Ok(()),
     }
 }
+
+/// Seconds between checkpoints with `--resume` and no `--checkpoint`.
+pub const DEFAULT_CHECKPOINT_S: f64 = 60.0;
 
 /// Runs the job and writes its image (and, if asked, its stats).
 pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, Error> {
@@ -241,6 +258,8 @@ pub fn render_raster(
         lic: None,
         pt: None,
         gpu_s: None,
+        resumed_from_spp: None,
+        checkpoint: None,
         contrast: None,
         color: None,
         color_range: None,
@@ -256,9 +275,9 @@ pub fn render_raster(
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
             let mut pass = WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e))?;
-            let acc = Accumulator::new(ctx, size[0], size[1])?;
+            let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
-            let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
+            let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.wos = Some(pass.stats());
             Ok(out)
         })?,
@@ -271,11 +290,13 @@ pub fn render_raster(
                 let t1 = Instant::now();
                 let input = LicInput::new(field.as_ref(), size, job.seed);
                 let mut pass = LicPass::new(ctx, &input, &job.lic)?;
-                let acc = Accumulator::new(ctx, size[0], size[1])?;
+                let mut acc = Accumulator::new(ctx, size[0], size[1])?;
                 report.build_s = t1.elapsed().as_secs_f64();
-                // Deterministic: one sample a pixel whatever spp says.
+                // Deterministic: one sample a pixel whatever spp says; nothing
+                // to checkpoint.
                 let one = RenderJob { spp: 1, time_s: None, target_error: None, ..job.clone() };
-                let out = run_pass(ctx, &mut pass, &acc, &one, options, report)?;
+                let plain = RenderOptions { checkpoint_s: None, resume: false, ..options.clone() };
+                let out = run_pass(ctx, &mut pass, &mut acc, &one, &plain, report)?;
                 report.lic = Some(pass.stats());
                 Ok(out)
             })?
@@ -284,9 +305,9 @@ pub fn render_raster(
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
             let mut pass = PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e))?;
-            let acc = Accumulator::new(ctx, size[0], size[1])?;
+            let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
-            let out = run_pass(ctx, &mut pass, &acc, job, options, report)?;
+            let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.pt = Some(serde_json::to_value(pass.figures(report.render_s)).unwrap_or_default());
             Ok(out)
         })?,
@@ -318,38 +339,95 @@ fn in_source(job: &RenderJob, e: Error) -> Error {
 
 /// Runs `f` on a new context, with the device and backend in the report;
 /// a validation error (leaks at device destruction included) fails it.
+/// On the options' own context, the validation errors this render added
+/// fail it (the context lives on, so leaks show when its owner drops it).
 fn on_gpu<T>(
     options: &RenderOptions,
     report: &mut RenderReport,
     f: impl FnOnce(&Arc<Context>, &mut RenderReport) -> Result<T, Error>,
 ) -> Result<T, Error> {
-    let ctx = Context::new(&options.gpu)?;
+    let shared = options.context.clone();
+    let ctx = match &shared {
+        Some(c) => c.clone(),
+        None => Context::new(&options.gpu)?,
+    };
     let log = ctx.validation().clone();
+    let errors_before = log.errors();
     report.backend = Some(ctx.backend());
     report.device = Some(ctx.info().name.clone());
-    report.driver = Some(format!("{} {}", ctx.info().driver_name, ctx.info().driver_info).trim().to_owned());
+    report.driver = Some(driver_of(&ctx));
     let out = f(&ctx, report);
     drop(ctx);
-    check_validation(&log)?;
+    if shared.is_none() || log.errors() > errors_before {
+        check_validation(&log)?;
+    }
     out
+}
+
+/// The driver's name and version string.
+fn driver_of(ctx: &Context) -> String {
+    format!("{} {}", ctx.info().driver_name, ctx.info().driver_info).trim().to_owned()
 }
 
 /// Runs a GPU pass through the runner and resolves its image.
 fn run_pass(
     ctx: &Arc<Context>,
     pass: &mut dyn Pass,
-    acc: &Accumulator,
+    acc: &mut Accumulator,
     job: &RenderJob,
     options: &RenderOptions,
     report: &mut RenderReport,
 ) -> Result<(crate::raster::Raster, Encoding), Error> {
     let stop = StopRules { spp: job.spp, time_s: job.time_s, target_error: job.target_error };
-    let run_options = RunOptions {
+    let mut run_options = RunOptions {
         progress: progress_of(job, options),
         interrupt: options.interrupt.clone(),
         ..RunOptions::new(stop)
     };
-    let run = crate::render::runner::run(ctx, pass, acc, &run_options)?;
+    let checkpointing = options.checkpoint_s.is_some() || options.resume;
+    let mut checkpointer = None;
+    if checkpointing {
+        let identity = crate::checkpoint::Identity {
+            scene_hash: crate::checkpoint::render_hash(job, [acc.width(), acc.height()])?,
+            scene: job.source.display().to_string(),
+            method: job.method.name().to_owned(),
+            seed: job.seed,
+            size: [acc.width(), acc.height()],
+            device: ctx.info().name.clone(),
+            driver: driver_of(ctx),
+            backend: ctx.backend().to_string(),
+        };
+        let c = crate::checkpoint::Checkpointer::new(&job.output, identity);
+        if options.resume {
+            if let Some((state, warning)) = c.load()? {
+                if let Some(w) = warning {
+                    log::warn!("{w}");
+                }
+                acc.load(&state.sums)?;
+                acc.load_squares(&state.sums2)?;
+                run_options.start_spp = state.spp;
+                report.resumed_from_spp = Some(state.spp);
+            } else {
+                log::info!("{}: no checkpoint: starting from 0 spp", job.output.display());
+            }
+        }
+        run_options.checkpoint_every_s = options.checkpoint_s.unwrap_or(DEFAULT_CHECKPOINT_S);
+        report.checkpoint = Some(crate::checkpoint::sidecar_path(&job.output).display().to_string());
+        checkpointer = Some(c);
+    }
+    let acc_ref: &Accumulator = acc;
+    let mut hook = |spp: u32| -> Result<(), Error> {
+        let c = checkpointer.as_mut().expect("hook only with a checkpointer");
+        c.write(&crate::checkpoint::State { spp, sums: acc_ref.save()?, sums2: acc_ref.save_squares()? })
+    };
+    let run = crate::render::runner::run_with(
+        ctx,
+        pass,
+        acc_ref,
+        &run_options,
+        if checkpointing { Some(&mut hook) } else { None },
+    )?;
+    let acc = acc_ref;
     let (raster, _) = acc.resolve(ResolveOptions::default())?;
     report.spp = Some(run.spp);
     report.stopped_by = Some(run.stopped_by);

@@ -8,6 +8,7 @@
 //! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
 
 pub mod bench;
+pub mod checkpoint;
 pub mod compare;
 pub mod error;
 pub mod export;

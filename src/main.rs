@@ -144,6 +144,14 @@ enum Command {
         /// json, none.
         #[arg(long, value_enum, value_name = "HOW")]
         progress: Option<flowmc::job::ProgressKind>,
+        /// Write a checkpoint of a Monte Carlo render (OUTPUT.ckpt.json and
+        /// its data) every SECONDS, and when it ends; 0: after every pass.
+        #[arg(long, value_name = "SECONDS")]
+        checkpoint: Option<f64>,
+        /// Go on from OUTPUT's checkpoint (the same scene, seed and flowmc
+        /// version), to --spp in all; without one, start from 0.
+        #[arg(long)]
+        resume: bool,
     },
     /// Render several methods of a scene side by side on one labelled sheet
     /// (the paper's Fig. 1), from one streamline set.
@@ -275,6 +283,24 @@ impl GpuArgs {
     }
 }
 
+/// `--checkpoint`/`--resume` are for Monte Carlo methods, with a sane interval.
+fn check_checkpoint_flags(job: &RenderJob, checkpoint: Option<f64>, resume: bool) -> Result<(), Error> {
+    if let Some(s) = checkpoint
+        && !(s.is_finite() && (0.0..=1e6).contains(&s))
+    {
+        return Err(Error::Input(format!("--checkpoint {s}: must be a number of seconds in [0, 1e6]")));
+    }
+    if (checkpoint.is_some() || resume) && !job.method.is_monte_carlo() {
+        let flag = if resume { "--resume" } else { "--checkpoint" };
+        return Err(Error::Input(format!(
+            "{}: {flag} is for the Monte Carlo methods (wos, pt); {} renders in one go",
+            job.source.display(),
+            job.method.name()
+        )));
+    }
+    Ok(())
+}
+
 /// Exit code of a render stopped by Ctrl-C (128 + SIGINT), after it wrote
 /// the image so far.
 const EXIT_INTERRUPTED: u8 = 130;
@@ -282,8 +308,9 @@ const EXIT_INTERRUPTED: u8 = 130;
 fn run(cli: Cli) -> Result<ExitCode, Error> {
     let options = cli.gpu.options()?;
     match cli.command {
-        Command::Render { job, output, json, stats, quiet, progress } => {
+        Command::Render { job, output, json, stats, quiet, progress, checkpoint, resume } => {
             let job = job.job(output)?;
+            check_checkpoint_flags(&job, checkpoint, resume)?;
             if let Some(s) = &stats {
                 flowmc::output::check_json_path(s)?;
             }
@@ -297,8 +324,16 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             });
             // --json prints the report on stdout; progress only where asked for.
             let progress = if json { progress.or(Some(flowmc::job::ProgressKind::None)) } else { progress };
-            let render_options =
-                flowmc::job::RenderOptions { gpu: options, stats, quiet, progress, interrupt: Some(interrupt) };
+            let render_options = flowmc::job::RenderOptions {
+                gpu: options,
+                stats,
+                quiet,
+                progress,
+                interrupt: Some(interrupt),
+                checkpoint_s: checkpoint,
+                resume,
+                context: None,
+            };
             let report = flowmc::job::render(&job, &render_options)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
@@ -326,8 +361,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         }
         Command::Compare { input, output, methods, size, spp, seed, series, contrast, color, json } => {
             let o = Overrides { size, spp, seed, contrast, color, ..Default::default() };
-            let render_options =
-                flowmc::job::RenderOptions { gpu: options, stats: None, quiet: true, progress: None, interrupt: None };
+            let render_options = flowmc::job::RenderOptions { gpu: options, quiet: true, ..Default::default() };
             let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);

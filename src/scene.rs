@@ -45,6 +45,11 @@ impl Method {
         }
     }
 
+    /// Whether the method accumulates samples (and so can checkpoint).
+    pub fn is_monte_carlo(self) -> bool {
+        matches!(self, Method::Wos | Method::Pt)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Method::Wos => "wos",

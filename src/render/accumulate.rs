@@ -124,6 +124,19 @@ impl Accumulator {
         self.sum.write(bytemuck::cast_slice(sums))
     }
 
+    /// Replaces the sums of squares (resuming from a checkpoint).
+    pub fn load_squares(&mut self, sums2: &[f32]) -> GpuResult<()> {
+        if sums2.len() != self.width as usize * self.height as usize {
+            return Err(GpuError::Internal(format!(
+                "{} squares for a {}x{} image",
+                sums2.len(),
+                self.width,
+                self.height
+            )));
+        }
+        self.sum2.write(bytemuck::cast_slice(sums2))
+    }
+
     /// The sums (for a checkpoint, or to merge shards).
     pub fn save(&self) -> GpuResult<Vec<[f32; 4]>> {
         self.sum.read_as()

@@ -112,11 +112,25 @@ pub struct RunOptions {
     pub batch_target_s: f64,
     /// Largest samples per pixel in one batch (tests use 1 to force splits).
     pub max_batch_spp: u32,
+    /// Samples every pixel of the accumulator already has (a resumed
+    /// render): the run goes on from this sample index.
+    pub start_spp: u32,
+    /// Seconds between two checkpoints at least (with a checkpoint hook);
+    /// one is also written when the run ends at a pass boundary.
+    pub checkpoint_every_s: f64,
 }
 
 impl RunOptions {
     pub fn new(stop: StopRules) -> RunOptions {
-        RunOptions { stop, progress: Progress::None, interrupt: None, batch_target_s: 0.25, max_batch_spp: u32::MAX }
+        RunOptions {
+            stop,
+            progress: Progress::None,
+            interrupt: None,
+            batch_target_s: 0.25,
+            max_batch_spp: u32::MAX,
+            start_spp: 0,
+            checkpoint_every_s: 60.0,
+        }
     }
 }
 
@@ -163,6 +177,25 @@ pub fn persistent_groups(ctx: &Context, pixels: u64) -> [u32; 3] {
 }
 
 pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: &RunOptions) -> GpuResult<RunReport> {
+    run_with(ctx, pass, acc, options, None).map_err(|e| match e {
+        crate::Error::Gpu(g) => g,
+        other => crate::gpu::GpuError::Internal(other.to_string()),
+    })
+}
+
+/// A hook called with the samples every pixel has, at pass boundaries
+/// (checkpoints).
+pub type OnPass<'a> = &'a mut dyn FnMut(u32) -> Result<(), crate::Error>;
+
+/// [`run`], calling `checkpoint` at a pass boundary every
+/// [`RunOptions::checkpoint_every_s`] and when the run ends at one.
+pub fn run_with(
+    ctx: &Arc<Context>,
+    pass: &mut dyn Pass,
+    acc: &Accumulator,
+    options: &RunOptions,
+    mut checkpoint: Option<OnPass<'_>>,
+) -> Result<RunReport, crate::Error> {
     let (width, height) = (acc.width(), acc.height());
     let pixels = width as f64 * height as f64;
     let stop = options.stop;
@@ -171,10 +204,19 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
     let mut last_event: Option<Instant> = None;
     // Pixel samples per second, measured; the first batch is small.
     let mut rate: Option<f64> = None;
-    let mut spp = 0u32;
+    let mut spp = options.start_spp;
     let mut batches = 0u32;
     let mut samples = 0f64;
     let mut error: Option<f64> = None;
+    if stop.target_error.is_some() && spp >= 2 {
+        error = Some(acc.mean_std_error()?);
+    }
+    let mut last_checkpoint = Instant::now();
+    // The samples the last checkpoint holds (none yet this run).
+    let mut checkpointed = None;
+    // Whether every pixel has `spp` samples (false after an interrupt
+    // between row chunks).
+    let mut uniform = true;
     let mut gpu_ms = 0.0;
     let interrupted = || options.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
     let target = options.batch_target_s.max(1e-3);
@@ -225,10 +267,24 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
             batches += 1;
             row += rows;
             if interrupted() {
+                // Stopped after a pass's last rows: a pass boundary still.
+                if row >= height {
+                    spp = s1;
+                    uniform = true;
+                } else {
+                    uniform = false;
+                }
                 break 'passes StoppedBy::Interrupt;
             }
         }
         spp = s1;
+        if let Some(hook) = checkpoint.as_mut()
+            && last_checkpoint.elapsed().as_secs_f64() >= options.checkpoint_every_s
+        {
+            hook(spp)?;
+            checkpointed = Some(spp);
+            last_checkpoint = Instant::now();
+        }
         if let Some(b) = &bar {
             b.set_position(spp as u64);
             b.set_message(format!("{:.2} M samples/s", samples / start.elapsed().as_secs_f64().max(1e-9) / 1e6));
@@ -263,6 +319,15 @@ pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: 
     };
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    // The end state, where it is a pass boundary: an interrupt between row
+    // chunks leaves rows with different sample counts, so the last
+    // checkpoint stays as it is then.
+    if let Some(hook) = checkpoint.as_mut()
+        && uniform
+        && checkpointed != Some(spp)
+    {
+        hook(spp)?;
     }
     let render_s = start.elapsed().as_secs_f64();
     let mean_std_error = acc.mean_std_error()?;
