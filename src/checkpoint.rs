@@ -66,7 +66,7 @@ impl Fnv {
 
 /// Hashes the files a job reads (a grid field, a lines file): their bytes,
 /// so an edited data file is a different scene.
-fn hash_inputs(job: &RenderJob, h: &mut Fnv) -> Result<(), Error> {
+pub(crate) fn hash_inputs(job: &RenderJob, h: &mut Fnv) -> Result<(), Error> {
     let mut files: Vec<&Path> = Vec::new();
     if let Some(FieldSpec::File { path, .. }) = &job.field {
         files.push(path);

@@ -2,8 +2,8 @@
 //! streamlines, renders with the chosen method and writes the output.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crate::Error;
@@ -132,6 +132,52 @@ pub struct RenderOptions {
     /// A context to render on (a batch keeps one for all its jobs); `None`:
     /// a new one per render.
     pub context: Option<Arc<Context>>,
+    /// Streamlines and GPU scenes kept between renders (a batch).
+    pub cache: Option<Arc<Mutex<RenderCache>>>,
+    /// Recorded in the stats (a batch skips a job whose output has it).
+    pub job_hash: Option<String>,
+}
+
+/// How many streamline sets a [`RenderCache`] keeps.
+const CACHED_LINE_SETS: usize = 4;
+
+/// What a batch keeps between its jobs: the last streamline sets, and the
+/// last WoS and PT passes (their geometry, acceleration structure and
+/// pipelines), each under the hash of everything it was made from.
+#[derive(Default)]
+pub struct RenderCache {
+    lines: Vec<(u64, Arc<Streamlines>)>,
+    wos: Option<(u64, WosPass)>,
+    pt: Option<(u64, PtPass)>,
+}
+
+impl RenderCache {
+    /// Drops everything (GPU objects first: before their context goes).
+    pub fn clear(&mut self) {
+        self.wos = None;
+        self.pt = None;
+        self.lines.clear();
+    }
+}
+
+/// The hash of what a job's streamlines are made from.
+fn lines_key(job: &RenderJob) -> Result<u64, Error> {
+    let mut h = crate::checkpoint::Fnv::default();
+    h.update(format!("{:?}|{:?}|{:?}|{}", job.field, job.lines, job.streamlines, job.seed).as_bytes());
+    crate::checkpoint::hash_inputs(job, &mut h)?;
+    Ok(h.finish())
+}
+
+/// The hash of what a job's GPU pass is made from (on context `ctx`).
+fn pass_key(lines: u64, job: &RenderJob, size: [u32; 2], ctx: &Arc<Context>) -> u64 {
+    let mut h = crate::checkpoint::Fnv::default();
+    let settings = match job.method {
+        Method::Pt => format!("{:?}", job.pt),
+        _ => format!("{:?}", job.wos),
+    };
+    let text = format!("{lines}|{:?}|{settings}|{size:?}|{}|{:p}", job.method, job.seed, Arc::as_ptr(ctx));
+    h.update(text.as_bytes());
+    h.finish()
 }
 
 /// What a render did: the `--stats` file and the `--json` report.
@@ -172,6 +218,12 @@ pub struct RenderReport {
     /// The samples per pixel a resumed render started from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resumed_from_spp: Option<u32>,
+    /// The batch's hash of the job (see `checkpoint::output_hash`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job_hash: Option<String>,
+    /// A batch took the streamlines / the GPU scene from an earlier job.
+    pub reused_streamlines: bool,
+    pub reused_geometry: bool,
     /// The checkpoint sidecar this render wrote.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub checkpoint: Option<String>,
@@ -225,14 +277,43 @@ pub fn render_raster(
     lines: Option<&Streamlines>,
 ) -> Result<(crate::raster::Raster, Encoding, RenderReport), Error> {
     let t0 = Instant::now();
-    let owned;
+    let owned: Arc<Streamlines>;
+    let mut reused_streamlines = false;
+    let mut key = 0;
     let lines = match lines {
         Some(l) => l,
         None => {
-            owned = streamlines_for(job)?;
+            let cached = match &options.cache {
+                Some(cache) => {
+                    key = lines_key(job)?;
+                    let c = cache.lock().map_err(|_| Error::Input("render cache poisoned".into()))?;
+                    c.lines.iter().find(|(k, _)| *k == key).map(|(_, l)| l.clone())
+                }
+                None => None,
+            };
+            owned = match cached {
+                Some(l) => {
+                    reused_streamlines = true;
+                    l
+                }
+                None => {
+                    let l = Arc::new(streamlines_for(job)?);
+                    if let Some(cache) = &options.cache
+                        && let Ok(mut c) = cache.lock()
+                    {
+                        c.lines.retain(|(k, _)| *k != key);
+                        c.lines.push((key, l.clone()));
+                        if c.lines.len() > CACHED_LINE_SETS {
+                            c.lines.remove(0);
+                        }
+                    }
+                    l
+                }
+            };
             &owned
         }
     };
+    let lines_key = key;
     let streamlines_s = t0.elapsed().as_secs_f64();
     let size = resolve_size(job.size, &lines.domain);
     let mut report = RenderReport {
@@ -259,6 +340,9 @@ pub fn render_raster(
         pt: None,
         gpu_s: None,
         resumed_from_spp: None,
+        job_hash: options.job_hash.clone(),
+        reused_streamlines: false,
+        reused_geometry: false,
         checkpoint: None,
         contrast: None,
         color: None,
@@ -274,11 +358,28 @@ pub fn render_raster(
         Method::Wos => on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
-            let mut pass = WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e))?;
+            let key = pass_key(lines_key, job, size, ctx);
+            let cached = options.cache.as_ref().and_then(|c| {
+                let mut c = c.lock().ok()?;
+                c.wos.take_if(|(k, _)| *k == key).map(|(_, p)| p)
+            });
+            report.reused_geometry = cached.is_some();
+            let mut pass = match cached {
+                Some(mut p) => {
+                    p.reset_counters();
+                    p
+                }
+                None => WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e))?,
+            };
             let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.wos = Some(pass.stats());
+            if let Some(c) = &options.cache
+                && let Ok(mut c) = c.lock()
+            {
+                c.wos = Some((key, pass));
+            }
             Ok(out)
         })?,
         Method::Lic => {
@@ -304,14 +405,32 @@ pub fn render_raster(
         Method::Pt => on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
-            let mut pass = PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e))?;
+            let key = pass_key(lines_key, job, size, ctx);
+            let cached = options.cache.as_ref().and_then(|c| {
+                let mut c = c.lock().ok()?;
+                c.pt.take_if(|(k, _)| *k == key).map(|(_, p)| p)
+            });
+            report.reused_geometry = cached.is_some();
+            let mut pass = match cached {
+                Some(mut p) => {
+                    p.reset_counters();
+                    p
+                }
+                None => PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e))?,
+            };
             let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.pt = Some(serde_json::to_value(pass.figures(report.render_s)).unwrap_or_default());
+            if let Some(c) = &options.cache
+                && let Ok(mut c) = c.lock()
+            {
+                c.pt = Some((key, pass));
+            }
             Ok(out)
         })?,
     };
+    report.reused_streamlines = reused_streamlines;
     let mut raster = raster;
     let contrast = crate::render::post::enhance(&mut raster, job.contrast);
     if job.contrast != crate::render::post::Contrast::None || options.stats.is_some() {

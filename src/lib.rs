@@ -7,6 +7,7 @@
 //! geometry -> gpu -> pass -> accumulate -> post -> output. Everything before
 //! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
 
+pub mod batch;
 pub mod bench;
 pub mod checkpoint;
 pub mod compare;

@@ -187,6 +187,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Render the jobs of a manifest (jobs.toml), or one shard of them, on
+    /// one Vulkan context; jobs whose output exists with the same parameters
+    /// are skipped; a summary JSON lists every job.
+    Batch {
+        /// The manifest: [defaults] and [[job]] tables (docs/batch.md).
+        manifest: PathBuf,
+        /// Run jobs i with i mod N == I (0-based); default: from a Slurm job
+        /// array (SLURM_ARRAY_TASK_ID, _MIN, _MAX or _COUNT), else all.
+        #[arg(long, value_name = "I/N", value_parser = flowmc::batch::Shard::parse)]
+        shard: Option<flowmc::batch::Shard>,
+        /// Render even the jobs whose output exists with the same parameters
+        /// (their checkpoints are discarded).
+        #[arg(long)]
+        force: bool,
+        /// Checkpoint each Monte Carlo job every SECONDS (see render --checkpoint).
+        #[arg(long, value_name = "SECONDS")]
+        checkpoint: Option<f64>,
+        /// Go on from each job's checkpoint where it has one.
+        #[arg(long)]
+        resume: bool,
+        /// The summary JSON (default: MANIFEST's stem + .summary.json, or
+        /// .shard-I-of-N.summary.json, next to it).
+        #[arg(long, value_name = "FILE.json")]
+        summary: Option<PathBuf>,
+        /// Print the shard's jobs (JSON lines) and render nothing.
+        #[arg(long)]
+        list: bool,
+        /// No progress reports.
+        #[arg(short, long)]
+        quiet: bool,
+        /// Progress of each job on stderr (see render --progress).
+        #[arg(long, value_enum, value_name = "HOW")]
+        progress: Option<flowmc::job::ProgressKind>,
+    },
     /// Place the streamlines of a scene or field file and write them as JSON.
     Streamlines {
         #[command(flatten)]
@@ -332,7 +366,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 interrupt: Some(interrupt),
                 checkpoint_s: checkpoint,
                 resume,
-                context: None,
+                ..Default::default()
             };
             let report = flowmc::job::render(&job, &render_options)?;
             if json {
@@ -370,6 +404,58 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 println!("{}: {}x{}, {}", report.output, report.size[0], report.size[1], labels.join(", "));
             }
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Batch { manifest, shard, force, checkpoint, resume, summary, list, quiet, progress } => {
+            if let Some(s) = checkpoint
+                && !(s.is_finite() && (0.0..=1e6).contains(&s))
+            {
+                return Err(Error::Input(format!("--checkpoint {s}: must be a number of seconds in [0, 1e6]")));
+            }
+            if let Some(s) = &summary {
+                flowmc::output::check_json_path(s)?;
+            }
+            let shard = match shard {
+                Some(s) => Some(s),
+                None => flowmc::batch::Shard::from_slurm(|k| std::env::var(k).ok()).map_err(Error::Input)?,
+            };
+            let m = flowmc::batch::load(&manifest)?;
+            let which = shard.unwrap_or(flowmc::batch::Shard::ALL);
+            if list {
+                for j in m.jobs.iter().filter(|j| which.contains(j.index)) {
+                    println!("{}", serde_json::to_string(j).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            let interrupt = Arc::new(AtomicBool::new(false));
+            let flag = interrupt.clone();
+            let _ = ctrlc::set_handler(move || {
+                if flag.swap(true, Ordering::SeqCst) {
+                    std::process::exit(EXIT_INTERRUPTED as i32);
+                }
+            });
+            let o = flowmc::batch::BatchOptions {
+                shard,
+                force,
+                checkpoint_s: checkpoint,
+                resume,
+                summary,
+                render: flowmc::job::RenderOptions { gpu: options, quiet, progress, ..Default::default() },
+            };
+            let (s, interrupted) = flowmc::batch::run(&m, &o, Some(interrupt), &mut |line| println!("{line}"))?;
+            println!(
+                "{}: {} jobs in shard {}/{} of {}: {} done, {} skipped, {} failed, {} not run ({:.2} s)",
+                m.path.display(),
+                s.jobs_in_shard,
+                s.shard.index,
+                s.shard.count,
+                s.jobs_total,
+                s.done,
+                s.skipped,
+                s.failed,
+                s.not_run,
+                s.total_s
+            );
+            Ok(ExitCode::from(s.exit_code(interrupted) as u8))
         }
         Command::Streamlines { job, output } => {
             let job = job.job(None)?;

@@ -43,6 +43,11 @@ impl GpuError {
 
     /// True when the error comes from what the user asked for (exit 2), not
     /// from the device or from flowmc itself (exit 1).
+    /// The device is gone or hung: later work needs a new context.
+    pub fn is_device_lost(&self) -> bool {
+        matches!(self, GpuError::Timeout { .. } | GpuError::Vk { result: vk::Result::ERROR_DEVICE_LOST, .. })
+    }
+
     pub fn is_user_error(&self) -> bool {
         matches!(self, GpuError::DeviceSelect { .. } | GpuError::BackendUnsupported { .. } | GpuError::Limit(_))
     }

@@ -541,6 +541,13 @@ pub struct PtPass {
 }
 
 impl PtPass {
+    /// Zeroes the counters (the pass renders another job; a batch reuses it).
+    pub fn reset_counters(&mut self) {
+        (self.paths, self.rays, self.vertices) = (0, 0, 0);
+    }
+}
+
+impl PtPass {
     /// Uploads the strips of `lines` for a `size` image; `d_sep` is in
     /// domain units.
     pub fn new(

@@ -195,6 +195,11 @@ impl WosPass {
         })
     }
 
+    /// Zeroes the counters (the pass renders another job; a batch reuses it).
+    pub fn reset_counters(&mut self) {
+        (self.walks, self.steps, self.slots, self.limited) = (0, 0, 0, 0);
+    }
+
     /// The figures so far.
     pub fn figures(&self) -> WosFigures {
         let mut f = self.figures.clone();
