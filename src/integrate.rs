@@ -7,6 +7,13 @@
 //! (|v| below `min_speed`), when a closed orbit returns to its seed (closed
 //! exactly by repeating the seed point: no gap, no seam), at `max_length`, or
 //! when the caller's `stop` test says so (placement: too close to another line).
+//!
+//! Work is bounded whatever the field: a step of the normalized field moves
+//! at most `step`; one that moves less than [`STALL_FRACTION`] of it turns
+//! back within the step (a sink, a discontinuity, a cell of huge values in a
+//! grid next to tiny ones) and ends the trace as a critical point, so
+//! arclength grows by at least that much a step and a trace takes at most
+//! `max_length / (STALL_FRACTION · step)` steps, which is also checked.
 
 use glam::DVec2;
 
@@ -37,6 +44,9 @@ pub enum Stop {
     /// The caller's test stopped it (the rejected point is not included).
     Blocked,
 }
+
+/// A step that advances less than this fraction of `step` ends the trace.
+pub const STALL_FRACTION: f64 = 0.05;
 
 /// The unit field direction at `p` (times `dir` = ±1), or `None` where the
 /// field is undefined or slower than `min_speed`.
@@ -86,10 +96,13 @@ pub fn trace(
     let mut length = 0.0;
     let h = params.step;
     let mut p = seed;
+    let max_steps = (params.max_length / (STALL_FRACTION * h)).ceil().min(1e9) as u64 + 4;
+    let mut steps = 0u64;
     loop {
-        if length >= params.max_length {
+        if length >= params.max_length || steps >= max_steps {
             return (pts, Stop::MaxLength);
         }
+        steps += 1;
         let next = match rk4_step(field, p, h, dir, params.min_speed) {
             Some(q) if domain.contains(q) => q,
             Some(q) => {
@@ -126,10 +139,15 @@ pub fn trace(
                 return (pts, Stop::Closed);
             }
         }
+        let advance = (next - p).length();
+        if !(advance >= STALL_FRACTION * h) {
+            // Turned back within the step (or NaN): nothing further to trace.
+            return (pts, Stop::CriticalPoint);
+        }
         if stop(next) {
             return (pts, Stop::Blocked);
         }
-        length += (next - p).length();
+        length += advance;
         pts.push(next);
         p = next;
     }
@@ -202,6 +220,27 @@ mod tests {
         let (pts, stop) = trace(&Uniform, DVec2::new(0.5, 0.5), -1.0, &params, |_| false);
         assert_eq!(stop, Stop::Border);
         assert_eq!(*pts.last().unwrap(), DVec2::new(0.0, 0.5));
+    }
+
+    /// A sink with a jump: v points to +x left of x = 0.5 and to -x right
+    /// of it, so RK4 steps across x = 0.5 come back (as next to a grid cell
+    /// of huge values).
+    struct Jump;
+    impl VectorField for Jump {
+        fn domain(&self) -> Domain {
+            Domain::new(0.0, 0.0, 1.0, 1.0)
+        }
+        fn sample(&self, p: DVec2) -> Option<DVec2> {
+            self.domain().contains(p).then(|| DVec2::new(if p.x < 0.5 { 1.0 } else { -1e30 }, 1e-9))
+        }
+    }
+
+    #[test]
+    fn a_trace_that_turns_back_within_its_step_ends() {
+        let params = TraceParams { step: 0.01, max_length: 1e6, min_speed: 1e-12, detect_loops: false };
+        let (pts, stop) = trace(&Jump, DVec2::new(0.1, 0.5), 1.0, &params, |_| false);
+        assert_eq!(stop, Stop::CriticalPoint);
+        assert!(pts.len() < 60 && pts.last().unwrap().x > 0.48, "{} points, last {:?}", pts.len(), pts.last());
     }
 
     #[test]

@@ -75,14 +75,32 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
             std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{}: cannot read: {e}", path.display())))?;
         let lines = streamlines::json::from_json(path, &text, job.streamlines.fade, job.streamlines.d_sep, job.seed)
             .map_err(Error::Input)?;
+        if lines.lines.is_empty() && job.method.is_monte_carlo() {
+            return Err(Error::Input(format!(
+                "{}: no lines: {} needs at least one streamline",
+                path.display(),
+                job.method.name()
+            )));
+        }
         return Ok((lines, StreamlineTimes { field_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
     }
     let spec = job.field.as_ref().ok_or_else(|| Error::Input("no field and no lines file".into()))?;
     let field = build_field_of(job, spec)?;
+    job.streamlines
+        .check_work(&field.domain())
+        .map_err(|m| Error::Input(format!("{}: {m}", field_file(job).display())))?;
     let field_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let lines = streamlines::compute(field.as_ref(), &job.streamlines);
     Ok((lines, StreamlineTimes { field_s, placement_s: t.elapsed().as_secs_f64() }))
+}
+
+/// The file a job's field comes from (its data file, else the scene).
+fn field_file(job: &RenderJob) -> &Path {
+    match &job.field {
+        Some(FieldSpec::File { path, .. }) => path,
+        _ => &job.source,
+    }
 }
 
 /// `--progress`.

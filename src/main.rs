@@ -528,6 +528,18 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
     }
 }
 
+/// A message as one line: line breaks become spaces, other control
+/// characters (from binary input quoted in a message) are escaped.
+fn one_line(msg: &str) -> String {
+    msg.chars()
+        .flat_map(|c| match c {
+            '\n' | '\r' => " ".chars().collect::<Vec<_>>(),
+            c if c.is_control() || c == '\u{2028}' || c == '\u{2029}' => c.escape_default().collect(),
+            c => vec![c],
+        })
+        .collect()
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -564,7 +576,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
-            let msg = e.to_string().replace('\n', " ");
+            let msg = one_line(&e.to_string());
             eprintln!("flowmc: error: {msg}");
             ExitCode::from(e.exit_code() as u8)
         }

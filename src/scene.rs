@@ -230,8 +230,21 @@ fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> String {
     let msg = e.message().replace('\n', " ");
     match e.span() {
         Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("{}: line {line}: {msg}", path.display())
+            let start = span.start.min(text.len());
+            let line = text[..start].matches('\n').count() + 1;
+            // The line itself, so a type error says which key it is about.
+            let this = text.lines().nth(line - 1).unwrap_or("").trim();
+            let shown: String = this
+                .chars()
+                .take(60)
+                .flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] })
+                .collect();
+            // Type and value errors do not name their key; the line does.
+            if shown.is_empty() || !msg.starts_with("invalid") {
+                format!("{}: line {line}: {msg}", path.display())
+            } else {
+                format!("{}: line {line} ({shown}): {msg}", path.display())
+            }
         }
         None => format!("{}: {msg}", path.display()),
     }

@@ -229,8 +229,14 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
         ),
         (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
         (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
-        (vec!["render".into(), s("empty_pt.toml"), "-o".into(), o.into()], "empty_pt.toml: pt: no strips"),
-        (vec!["render".into(), s("empty_wos.toml"), "-o".into(), o.into()], "empty_wos.toml: wos: no streamline"),
+        (
+            vec!["render".into(), s("empty_pt.toml"), "-o".into(), o.into()],
+            "empty.json: no lines: pt needs at least one",
+        ),
+        (
+            vec!["render".into(), s("empty_wos.toml"), "-o".into(), o.into()],
+            "empty.json: no lines: wos needs at least one",
+        ),
         (
             vec!["render".into(), scene_path(), "--lines".into(), s("outside.json"), "-o".into(), o.into()],
             "outside.json: every line lies outside the domain",

@@ -105,6 +105,35 @@ impl StreamlineParams {
     }
 }
 
+/// The most RK4 steps a placement may ask for (about 3 GiB of points):
+/// beyond it an input is refused rather than left running for hours.
+pub const MAX_PLACEMENT_STEPS: f64 = 2e8;
+
+impl StreamlineParams {
+    /// About how many RK4 steps evenly-spaced lines over `domain` take: their
+    /// total length (area / d_sep) over the step (d_sep / 5).
+    pub fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
+        let d_sep = self.d_sep * domain.width();
+        domain.width() * domain.height() / (d_sep * d_sep / 5.0)
+    }
+
+    /// Refuses a placement of more than [`MAX_PLACEMENT_STEPS`] (a very
+    /// tall domain at a d_sep given as a fraction of its width).
+    pub fn check_work(&self, domain: &crate::field::Domain) -> Result<(), String> {
+        let n = self.work_estimate(domain);
+        if !(n <= MAX_PLACEMENT_STEPS) {
+            return Err(format!(
+                "d_sep = {} of the domain width on a {:e} x {:e} domain asks for about {n:.1e} integration steps \
+                 (at most {MAX_PLACEMENT_STEPS:.0e}): use a larger d_sep, or a domain closer to square",
+                self.d_sep,
+                domain.width(),
+                domain.height()
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// |v| below which a point counts as critical: 1e-4 of the median speed on a
 /// 64² probe grid (the field's own scale, whatever its units).
 pub fn min_speed(field: &dyn VectorField) -> f64 {

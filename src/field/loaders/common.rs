@@ -46,10 +46,22 @@ pub(super) fn read_file(path: &Path) -> Result<Vec<u8>, FieldError> {
 
 /// A short printable rendering of header bytes for messages (lossy UTF-8,
 /// at most 60 characters).
+/// Bytes of a file as they may appear in a one-line message: at most 60
+/// characters, control characters escaped (binary data read as a keyword
+/// can hold line breaks), bytes that are not UTF-8 as `?`.
 pub(super) fn show(bytes: &[u8]) -> String {
     let s = String::from_utf8_lossy(bytes);
     let s = s.trim();
-    if s.chars().count() > 60 { format!("{}...", s.chars().take(60).collect::<String>()) } else { s.to_string() }
+    let shown: String = s
+        .chars()
+        .take(60)
+        .flat_map(|c| match c {
+            '\u{fffd}' => vec!['?'],
+            c if c.is_control() || c == '\u{2028}' || c == '\u{2029}' => c.escape_default().collect(),
+            c => vec![c],
+        })
+        .collect();
+    if s.chars().count() > 60 { format!("{shown}...") } else { shown }
 }
 
 /// The product of `dims`, or an error if it overflows.

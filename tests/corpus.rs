@@ -1,0 +1,138 @@
+//! The malformed-input corpus (tests/corpus/, written by
+//! scripts/make_corpus.py): truncated, garbled and oversized files of every
+//! format, NaN, Inf and all-zero fields, absurd sizes, unknown and mistyped
+//! keys in every scene section, bad streamline files, a manifest with bad
+//! jobs among good ones. Each must give exit 2 and one line
+//! `flowmc: error: ...` naming the file and the problem, never a panic, and
+//! leave no output behind (a manifest's good jobs still render).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[derive(serde::Deserialize)]
+struct Cases {
+    case: Vec<Case>,
+}
+
+#[derive(serde::Deserialize)]
+struct Case {
+    file: String,
+    names: String,
+    expect: String,
+    args: Option<Vec<String>>,
+    kind: Option<String>,
+}
+
+fn corpus() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus")
+}
+
+fn run(args: &[String], cwd: &Path) -> std::process::Output {
+    let bin = std::env::var_os("FLOWMC_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_flowmc").into());
+    Command::new(bin)
+        .args(args)
+        .current_dir(cwd)
+        .env("FLOWMC_VALIDATION", "1")
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("run flowmc")
+}
+
+/// What is wrong with one case's run (None: all is as it must be).
+fn check(c: &Case) -> Option<String> {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out.png");
+    if c.kind.as_deref() == Some("batch") {
+        return check_batch(c, tmp.path());
+    }
+    let default = ["render", "{file}", "--method", "lines", "--size", "32x16", "-o", "{out}"];
+    let args: Vec<String> = c
+        .args
+        .clone()
+        .unwrap_or_else(|| default.iter().map(|s| s.to_string()).collect())
+        .iter()
+        .map(|a| a.replace("{file}", &c.file).replace("{out}", out.to_str().unwrap()))
+        .collect();
+    let o = run(&args, &corpus());
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    let mut problems = Vec::new();
+    if o.status.code() != Some(2) {
+        problems.push(format!("exit {:?}", o.status.code()));
+    }
+    if err.lines().count() != 1 || !err.starts_with("flowmc: error: ") {
+        problems.push("not one `flowmc: error:` line".into());
+    }
+    if err.contains("panicked") {
+        problems.push("panicked".into());
+    }
+    if !err.contains(&c.names) {
+        problems.push(format!("does not name {}", c.names));
+    }
+    if !err.contains(&c.expect) {
+        problems.push(format!("does not say {:?}", c.expect));
+    }
+    let left: Vec<String> =
+        std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    if !left.is_empty() {
+        problems.push(format!("left {left:?}"));
+    }
+    (!problems.is_empty()).then(|| format!("{}: {}; stderr: {}", c.file, problems.join(", "), err.trim_end()))
+}
+
+fn check_batch(c: &Case, tmp: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(corpus().join(&c.file)).unwrap();
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let text = text.replace("{OUT}", tmp.to_str().unwrap()).replace("../../scenes", scenes.to_str().unwrap());
+    let manifest = tmp.join(&c.file);
+    std::fs::write(&manifest, text).unwrap();
+    let summary = tmp.join("summary.json");
+    let o = run(
+        &[
+            "batch".into(),
+            manifest.display().to_string(),
+            "-q".into(),
+            "--summary".into(),
+            summary.display().to_string(),
+        ],
+        tmp,
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let mut problems = Vec::new();
+    if o.status.code() != Some(2) {
+        problems.push(format!("exit {:?}", o.status.code()));
+    }
+    if !tmp.join("good.png").exists() {
+        problems.push("the good job did not render".into());
+    }
+    for bad in ["bad.png", "typo.png"] {
+        if tmp.join(bad).exists() {
+            problems.push(format!("{bad} written"));
+        }
+    }
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap_or_default()).unwrap_or_default();
+    if (s["done"].as_u64(), s["failed"].as_u64()) != (Some(1), Some(2)) {
+        problems.push(format!("summary done/failed {:?}/{:?}", s["done"], s["failed"]));
+    }
+    if !stdout.contains("no_such_scene.toml: cannot read") || !stdout.contains("unknown key 'mehtod'") {
+        problems.push(format!("the log does not name both bad jobs: {stdout}"));
+    }
+    (!problems.is_empty()).then(|| format!("{}: {}", c.file, problems.join(", ")))
+}
+
+#[test]
+fn every_malformed_input_is_one_line_exit_2_and_leaves_nothing() {
+    let text = std::fs::read_to_string(corpus().join("cases.toml")).expect("tests/corpus/cases.toml");
+    let cases: Cases = toml::from_str(&text).expect("cases.toml");
+    assert!(cases.case.len() >= 40, "{} cases", cases.case.len());
+    for c in &cases.case {
+        assert!(corpus().join(&c.file).exists() || c.file.ends_with(".nhdr"), "{} is missing", c.file);
+    }
+    // Two at a time (the machine has two cores).
+    let failures: Vec<String> = std::thread::scope(|s| {
+        let (a, b) = cases.case.split_at(cases.case.len() / 2);
+        let h: Vec<_> = [a, b].map(|half| s.spawn(move || half.iter().filter_map(check).collect::<Vec<_>>())).into();
+        h.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    assert!(failures.is_empty(), "{} of {} cases fail:\n{}", failures.len(), cases.case.len(), failures.join("\n"));
+}
