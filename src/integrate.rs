@@ -140,7 +140,7 @@ pub fn trace(
             }
         }
         let advance = (next - p).length();
-        if !(advance >= STALL_FRACTION * h) {
+        if advance.is_nan() || advance < STALL_FRACTION * h {
             // Turned back within the step (or NaN): nothing further to trace.
             return (pts, Stop::CriticalPoint);
         }

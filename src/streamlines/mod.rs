@@ -121,7 +121,7 @@ impl StreamlineParams {
     /// tall domain at a d_sep given as a fraction of its width).
     pub fn check_work(&self, domain: &crate::field::Domain) -> Result<(), String> {
         let n = self.work_estimate(domain);
-        if !(n <= MAX_PLACEMENT_STEPS) {
+        if n.is_nan() || n > MAX_PLACEMENT_STEPS {
             return Err(format!(
                 "d_sep = {} of the domain width on a {:e} x {:e} domain asks for about {n:.1e} integration steps \
                  (at most {MAX_PLACEMENT_STEPS:.0e}): use a larger d_sep, or a domain closer to square",
