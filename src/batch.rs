@@ -642,6 +642,9 @@ pub fn run(
                 {
                     cache.lock().map(|mut c| c.clear()).ok();
                     context = None;
+                    if let Some(m) = &mut result.error {
+                        m.push_str(" (the device was lost: the next job gets a new Vulkan context)");
+                    }
                 }
             }
         }

@@ -63,7 +63,9 @@ pub fn streamlines_for(job: &RenderJob) -> Result<Streamlines, Error> {
 pub struct StreamlineTimes {
     /// Building the field (loading and checking a grid file).
     pub field_s: f64,
-    /// Topology, placement, fading (or reading a lines file).
+    /// Critical points and separatrices.
+    pub topology_s: f64,
+    /// Placement and fading (or reading a lines file).
     pub placement_s: f64,
 }
 
@@ -82,7 +84,7 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
                 job.method.name()
             )));
         }
-        return Ok((lines, StreamlineTimes { field_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
+        return Ok((lines, StreamlineTimes { field_s: 0.0, topology_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
     }
     let spec = job.field.as_ref().ok_or_else(|| Error::Input("no field and no lines file".into()))?;
     let field = build_field_of(job, spec)?;
@@ -90,9 +92,8 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
         .check_work(&field.domain())
         .map_err(|m| Error::Input(format!("{}: {m}", field_file(job).display())))?;
     let field_s = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let lines = streamlines::compute(field.as_ref(), &job.streamlines);
-    Ok((lines, StreamlineTimes { field_s, placement_s: t.elapsed().as_secs_f64() }))
+    let (lines, [topology_s, placement_s]) = streamlines::compute_timed(field.as_ref(), &job.streamlines);
+    Ok((lines, StreamlineTimes { field_s, topology_s, placement_s }))
 }
 
 /// The file a job's field comes from (its data file, else the scene).
@@ -217,7 +218,11 @@ pub struct RenderReport {
     pub spp: Option<u32>,
     pub seed: u32,
     pub stopped_by: Option<StoppedBy>,
+    /// Field, topology and placement together (0 where a batch reused them).
     pub streamlines_s: f64,
+    /// Its stages: building the field (loading a grid), critical points and
+    /// separatrices, placement and fading.
+    pub stages: StreamlineTimes,
     /// Uploading geometry and building its acceleration structure.
     pub build_s: f64,
     pub render_s: f64,
@@ -233,6 +238,9 @@ pub struct RenderReport {
     pub pt: Option<serde_json::Value>,
     /// GPU time of the pass's batches (timestamps).
     pub gpu_s: Option<f64>,
+    /// Device memory in use during the render (allocated, and the memory
+    /// blocks reserved for it), read when the passes ended.
+    pub gpu_memory_bytes: Option<[u64; 2]>,
     /// The samples per pixel a resumed render started from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resumed_from_spp: Option<u32>,
@@ -297,6 +305,7 @@ pub fn render_raster(
     let t0 = Instant::now();
     let owned: Arc<Streamlines>;
     let mut reused_streamlines = false;
+    let mut stages = StreamlineTimes::default();
     let mut key = 0;
     let lines = match lines {
         Some(l) => l,
@@ -315,7 +324,9 @@ pub fn render_raster(
                     l
                 }
                 None => {
-                    let l = Arc::new(streamlines_for(job)?);
+                    let (l, times) = streamlines_timed(job)?;
+                    stages = times;
+                    let l = Arc::new(l);
                     if let Some(cache) = &options.cache
                         && let Ok(mut c) = cache.lock()
                     {
@@ -347,6 +358,7 @@ pub fn render_raster(
         seed: job.seed,
         stopped_by: None,
         streamlines_s,
+        stages,
         build_s: 0.0,
         render_s: 0.0,
         total_s: 0.0,
@@ -358,6 +370,7 @@ pub fn render_raster(
         pt: None,
         gpu_s: None,
         resumed_from_spp: None,
+        gpu_memory_bytes: None,
         job_hash: options.job_hash.clone(),
         reused_streamlines: false,
         reused_geometry: false,
@@ -565,6 +578,7 @@ fn run_pass(
         if checkpointing { Some(&mut hook) } else { None },
     )?;
     let acc = acc_ref;
+    report.gpu_memory_bytes = Some(ctx.memory_in_use());
     let (raster, _) = acc.resolve(ResolveOptions::default())?;
     report.spp = Some(run.spp);
     report.stopped_by = Some(run.stopped_by);

@@ -14,6 +14,7 @@ pub mod compare;
 pub mod error;
 pub mod export;
 pub mod field;
+pub mod fuzzing;
 pub mod geometry;
 pub mod gpu;
 pub mod info;

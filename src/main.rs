@@ -421,8 +421,14 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let m = flowmc::batch::load(&manifest)?;
             let which = shard.unwrap_or(flowmc::batch::Shard::ALL);
             if list {
+                use std::io::Write;
+                let mut out = std::io::stdout().lock();
                 for j in m.jobs.iter().filter(|j| which.contains(j.index)) {
-                    println!("{}", serde_json::to_string(j).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                    let line = serde_json::to_string(j).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+                    // A closed pipe (`| head`) ends the listing, not in a panic.
+                    if writeln!(out, "{line}").is_err() {
+                        break;
+                    }
                 }
                 return Ok(ExitCode::SUCCESS);
             }
@@ -441,7 +447,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 summary,
                 render: flowmc::job::RenderOptions { gpu: options, quiet, progress, ..Default::default() },
             };
-            let (s, interrupted) = flowmc::batch::run(&m, &o, Some(interrupt), &mut |line| println!("{line}"))?;
+            let (s, interrupted) = flowmc::batch::run(&m, &o, Some(interrupt), &mut |line| {
+                use std::io::Write;
+                let _ = writeln!(std::io::stdout(), "{line}");
+            })?;
             println!(
                 "{}: {} jobs in shard {}/{} of {}: {} done, {} skipped, {} failed, {} not run ({:.2} s)",
                 m.path.display(),
@@ -460,7 +469,13 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         Command::Streamlines { job, output } => {
             let job = job.job(None)?;
             let (n, t) = flowmc::job::write_streamlines(&job, &output)?;
-            println!("{}: {n} lines (field {:.3} s, placement {:.3} s)", output.display(), t.field_s, t.placement_s);
+            println!(
+                "{}: {n} lines (field {:.3} s, topology {:.3} s, placement {:.3} s)",
+                output.display(),
+                t.field_s,
+                t.topology_s,
+                t.placement_s
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::ExportMitsuba { mut job, output } => {

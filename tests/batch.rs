@@ -234,3 +234,38 @@ fn a_broken_manifest_is_one_line_and_exit_2() {
     let o = flowmc(&["batch", dir.path().join("none.toml").to_str().unwrap()], &[]);
     assert!(err(&o).contains("none.toml: cannot read") && o.status.code() == Some(2));
 }
+
+#[test]
+fn a_lost_device_fails_its_job_and_the_next_job_gets_a_new_context() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo("scenes/default.toml");
+    let text = format!(
+        "[defaults]\nsize = [24, 24]\nspp = 4\nscene = \"{scene}\"\n\n[[job]]\noutput = \"pt.png\"\nmethod = \"pt\"\n\n\
+         [[job]]\noutput = \"lost.png\"\nmethod = \"wos\"\n\n[[job]]\noutput = \"after.png\"\nmethod = \"wos\"\nseed = 2\n"
+    );
+    let m = dir.path().join("jobs.toml");
+    std::fs::write(&m, text).unwrap();
+    // The first WoS submission of the process fails as if the device were lost.
+    let o = flowmc(&["batch", m.to_str().unwrap(), "-q"], &[("FLOWMC_FAULT", "device_lost:wos:1")]);
+    assert_eq!(o.status.code(), Some(1), "a device failure: exit 1; {}", err(&o));
+    let s = summary(&dir.path().join("jobs.summary.json"));
+    let st = statuses(&s);
+    assert_eq!((st["pt.png"].as_str(), st["lost.png"].as_str(), st["after.png"].as_str()), ("done", "failed", "done"));
+    assert_eq!(s["contexts"], 2, "a new context after the loss");
+    let lost = &s["jobs"][1];
+    assert_eq!(lost["exit_code"], 1);
+    assert!(lost["error"].as_str().unwrap().contains("device has been lost"), "{lost}");
+    assert!(!dir.path().join("lost.png").exists());
+    assert!(dir.path().join("after.png").exists());
+
+    // A single render: one line, exit 1, no image.
+    let out = dir.path().join("one.png");
+    let o = flowmc(
+        &["render", &scene, "--method", "wos", "--size", "16x16", "--spp", "2", "-q", "-o", out.to_str().unwrap()],
+        &[("FLOWMC_FAULT", "device_lost:wos:1")],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let e = err(&o);
+    assert!(e.starts_with("flowmc: error: ") && e.lines().count() == 1 && e.contains("device has been lost"), "{e}");
+    assert!(!out.exists());
+}

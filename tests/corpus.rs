@@ -136,3 +136,56 @@ fn every_malformed_input_is_one_line_exit_2_and_leaves_nothing() {
     });
     assert!(failures.is_empty(), "{} of {} cases fail:\n{}", failures.len(), cases.case.len(), failures.join("\n"));
 }
+
+/// The fuzz targets' entry points (fuzz/) on every corpus file and the
+/// bundled samples: no panic (a panic fails this test).
+#[test]
+fn fuzz_entry_points_take_the_corpus() {
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(corpus()).unwrap().map(|e| e.unwrap().path()).collect();
+    files.extend(std::fs::read_dir(samples.join("data")).unwrap().map(|e| e.unwrap().path()));
+    files.extend(std::fs::read_dir(&samples).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_file()));
+    for f in files {
+        let data = std::fs::read(&f).unwrap();
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        match f.extension().and_then(|e| e.to_str()).unwrap_or("") {
+            ext @ ("vtk" | "vti" | "am" | "npy" | "nrrd") => flowmc::fuzzing::grid_file(&data, ext),
+            "json" => flowmc::fuzzing::lines_json(&data),
+            "toml" if name.starts_with("manifest") => flowmc::fuzzing::manifest(&data),
+            "toml" => {
+                flowmc::fuzzing::scene(&data);
+                flowmc::fuzzing::manifest(&data);
+            }
+            _ => {}
+        }
+    }
+}
+
+/// A mutant of the bundled .am sample with one node at -1e37: before traces
+/// ended where a step turns back within itself, one trace ran for ever here
+/// (the fuzz target grid_am reports it as a timeout on that variant).
+#[test]
+fn a_grid_with_a_huge_value_places_its_lines_in_bounded_time() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang/huge_value.am");
+    let out = tempfile::tempdir().unwrap();
+    let json = out.path().join("l.json");
+    let bin = std::env::var_os("FLOWMC_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_flowmc").into());
+    let mut child = Command::new(bin)
+        .args(["streamlines", file.to_str().unwrap(), "--d-sep", "0.02", "-o", json.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Not a timing assertion: it takes milliseconds; a minute means it hangs.
+    let t = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t.elapsed().as_secs() > 60 {
+            child.kill().unwrap();
+            panic!("flowmc streamlines still running after 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(child.wait().unwrap().success());
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(v["lines"].as_array().unwrap().len() > 10);
+}

@@ -266,6 +266,12 @@ impl Context {
         label: &str,
         record: impl FnOnce(&mut Recorder<'_>) -> GpuResult<()>,
     ) -> GpuResult<SubmitReport> {
+        if injected_device_loss(label) {
+            return Err(GpuError::Vk {
+                what: format!("vkQueueSubmit for {label}"),
+                result: vk::Result::ERROR_DEVICE_LOST,
+            });
+        }
         let start = Instant::now();
         let d = &self.device;
         let pool_info = vk::CommandPoolCreateInfo::default()
@@ -383,6 +389,29 @@ pub fn groups_1d(n: u64, local: u32) -> [u32; 3] {
     } else {
         let y = groups.div_ceil(65535);
         [groups.div_ceil(y) as u32, y as u32, 1]
+    }
+}
+
+/// Fault injection for the tests of device loss (tests/batch.rs):
+/// `FLOWMC_FAULT=device_lost:LABEL:N` makes the N-th submission labelled
+/// LABEL in this process fail as if the device were lost. Nothing else reads
+/// the variable; unset, this costs one cached lookup.
+fn injected_device_loss(label: &str) -> bool {
+    use std::sync::OnceLock;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static FAULT: OnceLock<Option<(String, u64)>> = OnceLock::new();
+    static SEEN: AtomicU64 = AtomicU64::new(0);
+    let fault = FAULT.get_or_init(|| {
+        let v = std::env::var("FLOWMC_FAULT").ok()?;
+        let mut parts = v.splitn(3, ':');
+        (parts.next()? == "device_lost").then_some(())?;
+        let label = parts.next()?.to_owned();
+        let n = parts.next()?.parse().ok()?;
+        Some((label, n))
+    });
+    match fault {
+        Some((l, n)) if l == label => SEEN.fetch_add(1, Ordering::SeqCst) + 1 == *n,
+        _ => false,
     }
 }
 

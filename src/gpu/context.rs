@@ -421,6 +421,14 @@ impl Context {
         self.submit_timeout
     }
 
+    /// Device memory flowmc holds now: bytes in live allocations, and the
+    /// capacity of the memory blocks they come from.
+    pub fn memory_in_use(&self) -> [u64; 2] {
+        let a = self.allocator.lock().unwrap_or_else(|p| p.into_inner());
+        let r = a.generate_report();
+        [r.total_allocated_bytes, r.total_capacity_bytes]
+    }
+
     fn queue_raw(&self) -> vk::Queue {
         *self.queue.lock().unwrap_or_else(|p| p.into_inner())
     }

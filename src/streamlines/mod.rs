@@ -192,10 +192,20 @@ pub fn finish(domain: Domain, placed: Vec<PlacedLine>, fade_len: f64, d_sep: f64
 
 /// Separatrices (when asked for), evenly-spaced placement, fading, attributes.
 pub fn compute(field: &dyn VectorField, params: &StreamlineParams) -> Streamlines {
+    compute_timed(field, params).0
+}
+
+/// [`compute`], and the seconds its two stages took: topology
+/// (critical points and separatrices) and placement (with fading).
+pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Streamlines, [f64; 2]) {
+    let t = std::time::Instant::now();
     let p = params.placement(field);
     let seps = if params.separatrices { separatrix_curves(field, &p) } else { Vec::new() };
+    let topology_s = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
     let placed = placement::place(field, &p, &seps);
-    finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed)
+    let lines = finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed);
+    (lines, [topology_s, t.elapsed().as_secs_f64()])
 }
 
 /// The saddle separatrices of `field` (topology.rs), traced finely and then

@@ -1,0 +1,5 @@
+//! Fuzzes the .am loader and everything after it on the CPU: the field
+//! check, topology and placement (d_sep 0.05), all under libFuzzer's time
+//! limit (scripts/fuzz.sh: 2 s), so unbounded work counts as a crash.
+#![no_main]
+libfuzzer_sys::fuzz_target!(|data: &[u8]| flowmc::fuzzing::grid_file(data, "am"));
