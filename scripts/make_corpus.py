@@ -179,6 +179,34 @@ def main():
     d["lines"][0]["points"] = [[0.1, "NaN"], [0.9, 0.5]]
     lines("lines_bad_point.json", "", d)
 
+    # Missing inputs and unwritable outputs.
+    CASES.append({"file": "no_such_scene.toml", "expect": "cannot read", "args": None, "names": "no_such_scene.toml", "note": ""})
+    CASES.append({"file": "no_such_grid.vti", "expect": "cannot read", "args": None, "names": "no_such_grid.vti", "note": ""})
+    case(
+        "unwritable_output.toml",
+        "cannot write",
+        text=sc,
+        args=["render", "{file}", "--method", "lines", "-o", "/proc/flowmc-no-such-dir/out.png"],
+        names="/proc/flowmc-no-such-dir/out.png",
+    )
+    case("bad_output_format.toml", "unsupported output format", text=sc, args=["render", "{file}", "-o", "{out}.jpg"], names="out.png.jpg")
+
+    # Checkpoints: the file is the sidecar, put next to the output before a --resume.
+    ck_args = ["render", "{scene}", "--method", "wos", "--size", "16x16", "--spp", "2", "--resume", "-o", "{out}"]
+    case("checkpoint_garbage.ckpt.json", "corrupt checkpoint sidecar", text="{\"format\": 1, \"flowmc_vers", args=ck_args, names="out.png.ckpt.json", note="checkpoint")
+    side = {
+        "format": 1, "flowmc_version": "0.0.1", "scene_hash": "0000000000000000", "scene": "x.toml", "method": "wos",
+        "seed": 1, "size": [16, 16], "spp_done": 4, "device": "d", "driver": "d", "backend": "bvh",
+        "data": "out.png.ckpt.a", "data_checksum": "0000000000000000", "written_unix_s": 0,
+    }
+    case("checkpoint_other_version.ckpt.json", "written by flowmc 0.0.1", text=json.dumps(side), args=ck_args, names="out.png.ckpt.json", note="checkpoint")
+    # This flowmc's version (the seed is what is wrong here): rerun this
+    # script when Cargo.toml's version changes.
+    with open(os.path.join(HERE, "..", "Cargo.toml")) as f:
+        side["flowmc_version"] = next(l.split('"')[1] for l in f if l.startswith("version"))
+    side["seed"] = 7
+    case("checkpoint_other_seed.ckpt.json", "seed 7, this job's seed is 1", text=json.dumps(side), args=ck_args, names="out.png.ckpt.json", note="checkpoint")
+
     # A manifest with bad jobs among good ones: the good job renders.
     case(
         "manifest_bad_jobs.toml",

@@ -46,12 +46,23 @@ fn check(c: &Case) -> Option<String> {
         return check_batch(c, tmp.path());
     }
     let default = ["render", "{file}", "--method", "lines", "--size", "32x16", "-o", "{out}"];
+    // A checkpoint case: its file is a sidecar, put next to the output.
+    let checkpoint = c.kind.as_deref() == Some("checkpoint");
+    let side = tmp.path().join("out.png.ckpt.json");
+    if checkpoint {
+        std::fs::copy(corpus().join(&c.file), &side).unwrap();
+    }
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/default.toml");
     let args: Vec<String> = c
         .args
         .clone()
         .unwrap_or_else(|| default.iter().map(|s| s.to_string()).collect())
         .iter()
-        .map(|a| a.replace("{file}", &c.file).replace("{out}", out.to_str().unwrap()))
+        .map(|a| {
+            a.replace("{file}", &c.file)
+                .replace("{out}", out.to_str().unwrap())
+                .replace("{scene}", scene.to_str().unwrap())
+        })
         .collect();
     let o = run(&args, &corpus());
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
@@ -71,8 +82,12 @@ fn check(c: &Case) -> Option<String> {
     if !err.contains(&c.expect) {
         problems.push(format!("does not say {:?}", c.expect));
     }
-    let left: Vec<String> =
-        std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let left: Vec<String> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| !(checkpoint && *p == side))
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
     if !left.is_empty() {
         problems.push(format!("left {left:?}"));
     }
@@ -126,7 +141,7 @@ fn every_malformed_input_is_one_line_exit_2_and_leaves_nothing() {
     let cases: Cases = toml::from_str(&text).expect("cases.toml");
     assert!(cases.case.len() >= 40, "{} cases", cases.case.len());
     for c in &cases.case {
-        assert!(corpus().join(&c.file).exists() || c.file.ends_with(".nhdr"), "{} is missing", c.file);
+        assert!(corpus().join(&c.file).exists() || c.file.starts_with("no_such_"), "{} is missing", c.file);
     }
     // Two at a time (the machine has two cores).
     let failures: Vec<String> = std::thread::scope(|s| {
