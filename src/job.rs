@@ -179,6 +179,42 @@ impl RenderCache {
     }
 }
 
+/// The cache's pass under `key` (counters reset), else a new one; and
+/// whether it was reused.
+fn take_pass<P>(
+    options: &RenderOptions,
+    slot: impl FnOnce(&mut RenderCache) -> &mut Option<(u64, P)>,
+    key: u64,
+    reset: impl FnOnce(&mut P),
+    make: impl FnOnce() -> Result<P, Error>,
+) -> Result<(P, bool), Error> {
+    let cached = options.cache.as_ref().and_then(|c| {
+        let mut c = c.lock().ok()?;
+        slot(&mut c).take_if(|(k, _)| *k == key).map(|(_, p)| p)
+    });
+    match cached {
+        Some(mut p) => {
+            reset(&mut p);
+            Ok((p, true))
+        }
+        None => Ok((make()?, false)),
+    }
+}
+
+/// Keeps `pass` in the cache (a batch) for the next job with its key.
+fn keep_pass<P>(
+    options: &RenderOptions,
+    slot: impl FnOnce(&mut RenderCache) -> &mut Option<(u64, P)>,
+    key: u64,
+    pass: P,
+) {
+    if let Some(c) = &options.cache
+        && let Ok(mut c) = c.lock()
+    {
+        *slot(&mut c) = Some((key, pass));
+    }
+}
+
 /// The hash of what a job's streamlines are made from.
 fn lines_key(job: &RenderJob) -> Result<u64, Error> {
     let mut h = crate::checkpoint::Fnv::default();
@@ -390,27 +426,19 @@ pub fn render_raster(
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
             let key = pass_key(lines_key, job, size, ctx);
-            let cached = options.cache.as_ref().and_then(|c| {
-                let mut c = c.lock().ok()?;
-                c.wos.take_if(|(k, _)| *k == key).map(|(_, p)| p)
-            });
-            report.reused_geometry = cached.is_some();
-            let mut pass = match cached {
-                Some(mut p) => {
-                    p.reset_counters();
-                    p
-                }
-                None => WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e))?,
-            };
+            let (mut pass, reused) = take_pass(
+                options,
+                |c| &mut c.wos,
+                key,
+                WosPass::reset_counters,
+                || WosPass::new(ctx, lines, size, &job.wos, d_sep, job.seed).map_err(|e| in_source(job, e)),
+            )?;
+            report.reused_geometry = reused;
             let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.wos = Some(pass.stats());
-            if let Some(c) = &options.cache
-                && let Ok(mut c) = c.lock()
-            {
-                c.wos = Some((key, pass));
-            }
+            keep_pass(options, |c| &mut c.wos, key, pass);
             Ok(out)
         })?,
         Method::Lic => {
@@ -437,27 +465,19 @@ pub fn render_raster(
             let t1 = Instant::now();
             let d_sep = job.streamlines.d_sep * lines.domain.width();
             let key = pass_key(lines_key, job, size, ctx);
-            let cached = options.cache.as_ref().and_then(|c| {
-                let mut c = c.lock().ok()?;
-                c.pt.take_if(|(k, _)| *k == key).map(|(_, p)| p)
-            });
-            report.reused_geometry = cached.is_some();
-            let mut pass = match cached {
-                Some(mut p) => {
-                    p.reset_counters();
-                    p
-                }
-                None => PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e))?,
-            };
+            let (mut pass, reused) = take_pass(
+                options,
+                |c| &mut c.pt,
+                key,
+                PtPass::reset_counters,
+                || PtPass::new(ctx, lines, size, &job.pt, d_sep, job.seed).map_err(|e| in_source(job, e)),
+            )?;
+            report.reused_geometry = reused;
             let mut acc = Accumulator::new(ctx, size[0], size[1])?;
             report.build_s = t1.elapsed().as_secs_f64();
             let out = run_pass(ctx, &mut pass, &mut acc, job, options, report)?;
             report.pt = Some(serde_json::to_value(pass.figures(report.render_s)).unwrap_or_default());
-            if let Some(c) = &options.cache
-                && let Ok(mut c) = c.lock()
-            {
-                c.pt = Some((key, pass));
-            }
+            keep_pass(options, |c| &mut c.pt, key, pass);
             Ok(out)
         })?,
     };
