@@ -91,8 +91,8 @@ pub fn render_hash(job: &RenderJob, size: [u32; 2]) -> Result<u64, Error> {
     // Debug output prints floats exactly (shortest round trip); the version
     // is checked as well, so its form may change between versions.
     let parts = format!(
-        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
-        job.field, job.lines, job.streamlines, job.method, size, job.wos, job.lic, job.pt
+        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        job.field, job.subtract, job.lines, job.streamlines, job.method, size, job.wos, job.lic, job.pt
     );
     h.update(parts.as_bytes());
     hash_inputs(job, &mut h)?;

@@ -45,12 +45,19 @@ pub fn build_field(spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
 /// file's own errors already name that file, and a field file given
 /// directly is the job's source).
 pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
-    build_field(spec).map_err(|e| match e {
+    let field = build_field(spec).map_err(|e| match e {
         Error::Input(m) if !m.starts_with(&job.source.display().to_string()) => {
             Error::Input(format!("{}: {m}", job.source.display()))
         }
         other => other,
-    })
+    })?;
+    match job.subtract {
+        None => Ok(field),
+        Some(s) => Ok(Box::new(
+            crate::field::Subtracted::new(field, s)
+                .map_err(|m| Error::Input(format!("{}: [field] subtract: {m}", job.source.display())))?,
+        )),
+    }
 }
 
 /// The job's streamlines: read from its lines file, or placed in its field.
@@ -218,7 +225,9 @@ fn keep_pass<P>(
 /// The hash of what a job's streamlines are made from.
 fn lines_key(job: &RenderJob) -> Result<u64, Error> {
     let mut h = crate::checkpoint::Fnv::default();
-    h.update(format!("{:?}|{:?}|{:?}|{}", job.field, job.lines, job.streamlines, job.seed).as_bytes());
+    h.update(
+        format!("{:?}|{:?}|{:?}|{:?}|{}", job.field, job.subtract, job.lines, job.streamlines, job.seed).as_bytes(),
+    );
     crate::checkpoint::hash_inputs(job, &mut h)?;
     Ok(h.finish())
 }
@@ -620,11 +629,34 @@ fn run_pass(
     Ok((raster, pass.encoding()))
 }
 
+/// The placement report of `lines` (the job's streamlines): critical points
+/// from the job's field where it has one.
+pub fn placement_report(job: &RenderJob, lines: &Streamlines) -> Result<streamlines::report::PlacementReport, Error> {
+    let critical: Vec<glam::DVec2> = match &job.field {
+        Some(spec) if job.lines.is_none() => {
+            let field = build_field_of(job, spec)?;
+            crate::topology::critical_points(field.as_ref()).iter().map(|c| c.pos).collect()
+        }
+        _ => Vec::new(),
+    };
+    let d_sep = job.streamlines.d_sep * lines.domain.width();
+    Ok(streamlines::report::of_streamlines(lines, d_sep, &critical))
+}
+
 /// Writes the job's streamlines as an interchange file (atomically): JSON,
 /// or VTK XML PolyData for ParaView (`.vtp`).
 /// Returns the line count and the time spent building the field and placing
 /// the lines (not writing them).
 pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, StreamlineTimes), Error> {
+    write_streamlines_with(job, out, false).map(|(n, t, _)| (n, t))
+}
+
+/// [`write_streamlines`], and with `report` the placement report.
+pub fn write_streamlines_with(
+    job: &RenderJob,
+    out: &Path,
+    report: bool,
+) -> Result<(usize, StreamlineTimes, Option<streamlines::report::PlacementReport>), Error> {
     let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     if !matches!(ext.as_str(), "json" | "vtp") {
         return Err(Error::Input(format!(
@@ -650,5 +682,6 @@ pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, Streamli
         use std::io::Write;
         f.write_all(text.as_bytes()).map_err(|e| (what, e.to_string()))
     })?;
-    Ok((lines.lines.len(), times))
+    let r = if report { Some(placement_report(job, &lines)?) } else { None };
+    Ok((lines.lines.len(), times, r))
 }

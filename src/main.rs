@@ -228,6 +228,10 @@ enum Command {
         /// Output JSON file.
         #[arg(short, long)]
         output: PathBuf,
+        /// Also print the placement report: max and mean gap, crowded share,
+        /// tile-density CV (see docs/scene.md).
+        #[arg(long)]
+        report: bool,
     },
     /// Write the path tracer's strip scene for Mitsuba 3 (DIR/scene.xml +
     /// DIR/strips.ply): `mitsuba -m scalar_rgb DIR/scene.xml` renders it.
@@ -466,9 +470,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             );
             Ok(ExitCode::from(s.exit_code(interrupted) as u8))
         }
-        Command::Streamlines { job, output } => {
+        Command::Streamlines { job, output, report } => {
             let job = job.job(None)?;
-            let (n, t) = flowmc::job::write_streamlines(&job, &output)?;
+            let (n, t, r) = flowmc::job::write_streamlines_with(&job, &output, report)?;
             println!(
                 "{}: {n} lines (field {:.3} s, topology {:.3} s, placement {:.3} s)",
                 output.display(),
@@ -476,6 +480,9 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 t.topology_s,
                 t.placement_s
             );
+            if let Some(r) = r {
+                print!("{}", r.to_text());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::ExportMitsuba { mut job, output } => {

@@ -183,12 +183,24 @@ pub struct Overrides {
     pub color: Option<ColorBy>,
 }
 
+/// `[field] subtract`: a constant velocity removed from the field before
+/// everything else (a co-moving frame for vortex streets, wakes, shear
+/// layers).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Subtract {
+    /// The mean velocity over a 64 × 64 probe grid of the domain.
+    Mean,
+    Velocity([f64; 2]),
+}
+
 /// A validated render: everything checked, paths resolved.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderJob {
     /// The scene or field file the job came from.
     pub source: PathBuf,
     pub field: Option<FieldSpec>,
+    /// A constant velocity removed from the field (`[field] subtract`).
+    pub subtract: Option<Subtract>,
     pub lines: Option<PathBuf>,
     pub streamlines: StreamlineParams,
     pub method: Method,
@@ -359,6 +371,18 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
     }
 }
 
+/// `[field] subtract = [u0, v0] | "mean"`.
+fn parse_subtract(path: &Path, v: &toml::Value) -> Result<Subtract, String> {
+    let e = || format!("{}: [field] subtract: expected [u0, v0] or \"mean\"", path.display());
+    match v {
+        toml::Value::String(s) if s == "mean" => Ok(Subtract::Mean),
+        toml::Value::Array(a) if a.len() == 2 => {
+            Ok(Subtract::Velocity([as_f64(path, "subtract", &a[0])?, as_f64(path, "subtract", &a[1])?]))
+        }
+        _ => Err(e()),
+    }
+}
+
 fn check_count(path: &Path, key: &str, v: i64, lo: i64, hi: i64) -> Result<u32, String> {
     if v < lo || v > hi {
         return Err(format!("{}: {key} = {v}: must be in [{lo}, {hi}]", path.display()));
@@ -371,13 +395,19 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let scene: SceneFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let field = scene.field.as_ref().map(|t| parse_field(path, &base, t)).transpose()?;
+    let mut field_table = scene.field.clone();
+    let subtract = match field_table.as_mut().and_then(|t| t.remove("subtract")) {
+        Some(v) => Some(parse_subtract(path, &v)?),
+        None => None,
+    };
+    let field = field_table.as_ref().map(|t| parse_field(path, &base, t)).transpose()?;
     let lines = scene.lines.as_ref().map(|l| base.join(l));
     let r = &scene.render;
     let s = &scene.streamlines;
     let mut job = RenderJob {
         source: path.to_owned(),
         field,
+        subtract,
         lines,
         streamlines: StreamlineParams::default(),
         method: r.method.unwrap_or(Method::Lines),
@@ -461,6 +491,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
     let sp = StreamlineParams::default();
     let job = RenderJob {
         source: path.to_owned(),
+        subtract: None,
         field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None }),
         lines: None,
         streamlines: sp,

@@ -11,6 +11,9 @@
 //! | `source_sink` | [-1,1]² | `strength` (1), `swirl` (0.5), `core` (0.05) | a source at (−½, 0) and a sink at (½, 0) with swirl (spiral source and sink), regularized over `core` |
 //! | `cellular` | [0,1]² | `k` (3) | u = sin(kπx)cos(kπy), v = −cos(kπx)sin(kπy): k×k cells |
 //! | `stuart_vortex` | [−π,π]×[−π/2,π/2] | `rho` (0.5) | Stuart's vortex row ψ = ln(cosh y − ρ cos x) |
+//! | `hopf` | [−1.5,1.5]² | `mu` (0.5), `omega` (1) | the Hopf normal form ẋ = μx − ωy − x r², ẏ = ωx + μy − y r²: an unstable focus at 0 inside a stable limit cycle of radius √μ |
+//! | `spiral_foci` | [−1,1]² | `swirl` (1), `core` (0.05) | four spiral foci of different strengths: sources at (−½, ½) (strength 1, swirl 3·swirl) and (½, −½) (0.3, 0.5·swirl), sinks at (½, ½) (1, 0.3·swirl) and (−½, −½) (0.5, 2·swirl), regularized over `core`, with saddles between |
+//! | `vortex_street` | [0,4]×[−1,1] | `U` (1), `gamma` (1), `a` (1), `h` (0.281), `core` (0.1) | a Kármán vortex street in the lab frame: free stream U plus two staggered rows (spacing `a`, `h` apart, von Kármán's stable ratio) of Lamb–Oseen vortices of circulation ∓`gamma` and core radius `core`, 41 periods each; its vortices show in the co-moving frame (`subtract`) |
 
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -42,7 +45,17 @@ const BUILTINS: &[Builtin] = &[
     },
     Builtin { name: "cellular", domain: [0.0, 0.0, 1.0, 1.0], params: &[("k", 3.0)] },
     Builtin { name: "stuart_vortex", domain: [-PI, -PI / 2.0, PI, PI / 2.0], params: &[("rho", 0.5)] },
+    Builtin { name: "hopf", domain: [-1.5, -1.5, 1.5, 1.5], params: &[("mu", 0.5), ("omega", 1.0)] },
+    Builtin { name: "spiral_foci", domain: [-1.0, -1.0, 1.0, 1.0], params: &[("swirl", 1.0), ("core", 0.05)] },
+    Builtin {
+        name: "vortex_street",
+        domain: [0.0, -1.0, 4.0, 1.0],
+        params: &[("U", 1.0), ("gamma", 1.0), ("a", 1.0), ("h", 0.281), ("core", 0.1)],
+    },
 ];
+
+/// Periods of the vortex street summed on each side of x = 0.
+const STREET_PERIODS: i32 = 20;
 
 /// The names of the built-in fields.
 pub fn builtin_names() -> Vec<&'static str> {
@@ -90,6 +103,18 @@ impl Analytic {
         if name == "stuart_vortex" && !(p[0] > 0.0 && p[0] < 1.0) {
             return Err(FieldError::Invalid(format!("[field] rho = {}: Stuart's vortex needs 0 < rho < 1", p[0])));
         }
+        let positive = |key: &str, v: f64| {
+            if v > 0.0 { Ok(()) } else { Err(FieldError::Invalid(format!("[field] {key} = {v}: must be > 0"))) }
+        };
+        match name {
+            "hopf" => positive("mu", p[0])?,
+            "spiral_foci" => positive("core", p[1])?,
+            "vortex_street" => {
+                positive("a", p[2])?;
+                positive("core", p[4])?;
+            }
+            _ => {}
+        }
         if name == "source_sink" && p[2] <= 0.0 {
             return Err(FieldError::Invalid(format!("[field] core = {}: must be > 0", p[2])));
         }
@@ -131,6 +156,45 @@ impl Analytic {
                 let rho = p[0];
                 let den = y.cosh() - rho * x.cos();
                 DVec2::new(y.sinh() / den, -rho * x.sin() / den)
+            }
+            "hopf" => {
+                let (mu, om) = (p[0], p[1]);
+                let r2 = x * x + y * y;
+                DVec2::new(mu * x - om * y - x * r2, om * x + mu * y - y * r2)
+            }
+            "spiral_foci" => {
+                let (swirl, core) = (p[0], p[1]);
+                let foci = [
+                    (DVec2::new(-0.5, 0.5), 1.0, 3.0),
+                    (DVec2::new(0.5, -0.5), 0.3, 0.5),
+                    (DVec2::new(0.5, 0.5), -1.0, 0.3),
+                    (DVec2::new(-0.5, -0.5), -0.5, 2.0),
+                ];
+                let mut v = DVec2::ZERO;
+                for (c, strength, s) in foci {
+                    let d = q - c;
+                    v += (d * strength + d.perp() * (s * swirl)) / (d.length_squared() + core * core);
+                }
+                v
+            }
+            "vortex_street" => {
+                let (u, gamma, a, h, core) = (p[0], p[1], p[2], p[3], p[4]);
+                let mut v = DVec2::new(u, 0.0);
+                for k in -STREET_PERIODS..=STREET_PERIODS {
+                    // Upper row at y = h/2 turns clockwise, the lower row
+                    // (shifted by a/2) counter-clockwise, as behind a cylinder.
+                    for (c, g) in [
+                        (DVec2::new(k as f64 * a, 0.5 * h), -gamma),
+                        (DVec2::new((k as f64 + 0.5) * a, -0.5 * h), gamma),
+                    ] {
+                        let d = q - c;
+                        let r2 = d.length_squared();
+                        if r2 > 0.0 {
+                            v += d.perp() * (g / (2.0 * PI * r2) * (1.0 - (-r2 / (core * core)).exp()));
+                        }
+                    }
+                }
+                v
             }
             _ => unreachable!("names come from BUILTINS"),
         }

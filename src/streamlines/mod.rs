@@ -12,6 +12,7 @@ pub mod fading;
 pub mod index;
 pub mod json;
 pub mod placement;
+pub mod report;
 pub mod vtp;
 
 use glam::DVec2;

@@ -47,6 +47,27 @@ pub struct PlacedLine {
     pub stops: [Stop; 2],
 }
 
+/// A separatrix's first stretch (in d_sep) at its saddle, where nothing
+/// stops it (the saddle's separatrices all start there).
+pub const SEPARATRIX_START: f64 = 2.0;
+
+/// Whether own segment `seg` (within d_test of `q`, which lies at arclength
+/// `s` along the same line) is a far part of the line rather than its
+/// neighbour along the curve: more than `window` of arclength away, or
+/// closer in space than a third of the arclength between them, which a
+/// curve only is after turning back on itself (a tight winding around a
+/// focus, shorter than the window).
+fn far_along(q: DVec2, seg: &Segment, s: f64, window: f64) -> bool {
+    let ds = (seg.s - s).abs();
+    if ds > window {
+        return true;
+    }
+    let d = super::index::point_segment_distance(q, seg.a, seg.b);
+    // The segment's far end bounds the arclength from q to it.
+    let seg_len = (seg.b - seg.a).length();
+    ds > seg_len * 2.0 + 1e-12 && d < (ds - seg_len) / 3.0
+}
+
 struct Placer<'a> {
     field: &'a dyn VectorField,
     p: PlacementParams,
@@ -55,20 +76,50 @@ struct Placer<'a> {
 }
 
 impl Placer<'_> {
-    fn add_segments(&mut self, line: u32, pts: &[DVec2], s0: f64, backwards: bool) {
-        let mut s = s0;
-        for w in pts.windows(2) {
-            let len = (w[1] - w[0]).length();
-            let s_here = if backwards { -s - len } else { s };
-            self.index.insert(Segment { a: w[0], b: w[1], line, s: s_here });
-            s += len;
-        }
-    }
-
     fn seed_ok(&self, q: DVec2, clearance: f64) -> bool {
         self.field.domain().contains(q)
             && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
             && !self.index.any_within(q, clearance, |_| true)
+    }
+
+    /// Adds separatrix `sep` (traced from its saddle, `sep[0]`) under the
+    /// placement rule: beyond [`SEPARATRIX_START`]·d_sep from the saddle it
+    /// ends where it comes within d_test of a line already placed (earlier
+    /// separatrices included) or of a far part of itself, so it no longer
+    /// winds into a focus or onto a limit cycle hundreds of times. Segments
+    /// near its own saddle are not in the way (the saddle's other
+    /// separatrices start there, and a homoclinic loop returns there). It is
+    /// never dropped for being short. Returns the kept points and why it ended.
+    fn admit_separatrix(&mut self, line: u32, sep: &[DVec2]) -> (Vec<DVec2>, Stop) {
+        let saddle = sep[0];
+        let d_test = self.p.d_test;
+        let start = SEPARATRIX_START * self.p.d_sep;
+        let window = 3.0 * d_test;
+        let mut kept = vec![sep[0]];
+        let mut s = 0.0;
+        for &q in &sep[1..] {
+            let last = *kept.last().expect("non-empty");
+            let len = (q - last).length();
+            let s_next = s + len;
+            if s_next > start && (q - saddle).length() > start {
+                let blocked = self.index.any_within(q, d_test, |seg| {
+                    if (seg.a - saddle).length() < start && (seg.b - saddle).length() < start {
+                        return false;
+                    }
+                    if seg.line != line {
+                        return true;
+                    }
+                    far_along(q, seg, s_next, window)
+                });
+                if blocked {
+                    return (kept, Stop::Blocked);
+                }
+            }
+            self.index.insert(Segment { a: last, b: q, line, s });
+            kept.push(q);
+            s = s_next;
+        }
+        (kept, Stop::MaxLength)
     }
 
     /// Traces one direction from `seed`, adding its segments to the index
@@ -95,7 +146,7 @@ impl Placer<'_> {
                 // A loop returning to its own seed region is closed by
                 // `trace`, not blocked.
                 let near_seed = dir > 0.0 && mid.abs() < 2.0 * d_test && s_next > 4.0 * d_test;
-                (mid - signed).abs() > window && !near_seed
+                far_along(q, seg, signed, window) && !near_seed
             });
             if !blocked {
                 let len = (q - last).length();
@@ -177,7 +228,8 @@ impl Placer<'_> {
 }
 
 /// Places evenly-spaced streamlines in `field`; `separatrices` (already
-/// traced curves) go in first, unchanged.
+/// traced curves, each from its saddle) go in first, cut where the placement
+/// rule says (`admit_separatrix`).
 pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[Vec<DVec2>]) -> Vec<PlacedLine> {
     let domain = field.domain();
     let mut placer = Placer { field, p: *params, index: SegmentIndex::new(domain, params.d_sep), lines: Vec::new() };
@@ -187,12 +239,12 @@ pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[
             continue;
         }
         let id = placer.lines.len() as u32;
-        placer.add_segments(id, sep, 0.0, false);
+        let (kept, stop) = placer.admit_separatrix(id, sep);
         placer.lines.push(PlacedLine {
-            points: sep.clone(),
+            points: kept,
             separatrix: true,
             closed: false,
-            stops: [Stop::CriticalPoint; 2],
+            stops: [Stop::CriticalPoint, stop],
         });
         queue.push_back(id as usize);
     }

@@ -1,0 +1,129 @@
+//! Placement on flows that are not textbook-clean (issue 12): a limit cycle
+//! around an unstable focus, spiral sources and sinks of different
+//! strengths, a Kármán vortex street in the lab and the co-moving frame,
+//! next to the bundled scenes; measured with the placement report (crowded
+//! share, gaps, tile-density CV).
+
+use std::collections::BTreeMap;
+
+use flowmc::field::{Analytic, Subtracted, VectorField};
+use flowmc::scene::Subtract;
+use flowmc::streamlines::report::{PlacementReport, of_streamlines};
+use flowmc::streamlines::{LineKind, StreamlineParams, Streamlines, compute};
+use glam::DVec2;
+
+fn analytic(name: &str) -> Box<dyn VectorField> {
+    Box::new(Analytic::new(name, &BTreeMap::new(), None).unwrap())
+}
+
+fn place(field: &dyn VectorField, d_sep: f64) -> (Streamlines, PlacementReport) {
+    let params = StreamlineParams { d_sep, ..Default::default() };
+    let lines = compute(field, &params);
+    let critical: Vec<DVec2> = flowmc::topology::critical_points(field).iter().map(|c| c.pos).collect();
+    let r = of_streamlines(&lines, d_sep * field.domain().width(), &critical);
+    (lines, r)
+}
+
+/// Whether the closed polyline `pts` winds around `p`.
+fn encloses(pts: &[DVec2], p: DVec2) -> bool {
+    let mut inside = false;
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+fn closed(l: &flowmc::streamlines::Streamline) -> bool {
+    l.points.len() > 2 && l.points.first() == l.points.last()
+}
+
+#[test]
+fn hard_flows_are_not_crowded() {
+    let street = || analytic("vortex_street");
+    let cases: Vec<(&str, Box<dyn VectorField>, f64)> = vec![
+        ("hopf", analytic("hopf"), 0.02),
+        ("spiral_foci", analytic("spiral_foci"), 0.02),
+        ("vortex_street (lab)", street(), 0.01),
+        ("vortex_street (co-moving)", Box::new(Subtracted::new(street(), Subtract::Mean).unwrap()), 0.01),
+        ("center_saddle", analytic("center_saddle"), 0.025),
+        ("source_sink", analytic("source_sink"), 0.02),
+        ("cellular", analytic("cellular"), 0.02),
+    ];
+    let mut bad = Vec::new();
+    for (name, field, d_sep) in &cases {
+        let (_, r) = place(field.as_ref(), *d_sep);
+        eprintln!("{name}: {r:?}");
+        // The issue's goal for the crowded share, and the separatrices' own.
+        if r.crowded_share > 0.005 || r.separatrix_crowded_share > 0.02 {
+            bad.push(format!(
+                "{name}: crowded {:.3} %, separatrices {:.3} %",
+                100.0 * r.crowded_share,
+                100.0 * r.separatrix_crowded_share
+            ));
+        }
+        // Not the goal of 0.8 yet (see the issue note): no hole wider than a d_sep.
+        if r.max_gap > 1.05 || r.mean_gap > 0.26 {
+            bad.push(format!("{name}: gaps max {:.3}, mean {:.3}", r.max_gap, r.mean_gap));
+        }
+        if r.tile_cv > 0.2 {
+            bad.push(format!("{name}: tile CV {:.3}", r.tile_cv));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+#[test]
+fn separatrices_end_where_they_meet_placed_lines() {
+    // Before the placement rule, the lab-frame street's separatrices wound
+    // into its foci: 19 % of the line length, 81 % of it crowded.
+    let (lines, r) = place(analytic("vortex_street").as_ref(), 0.01);
+    assert!(r.separatrix_share < 0.1, "{r:?}");
+    let d_sep = 0.01 * 4.0;
+    for l in lines.lines.iter().filter(|l| l.kind == LineKind::Separatrix) {
+        // Never dropped for being short, never unboundedly long.
+        assert!(l.points.len() >= 2);
+        assert!(l.length() < 200.0 * d_sep, "a separatrix of {} d_sep", l.length() / d_sep);
+    }
+}
+
+#[test]
+fn a_homoclinic_loop_still_closes_at_its_saddle() {
+    // center_saddle: the saddle at (0.3, 0) has a homoclinic loop around the
+    // center at (-0.3, 0); its separatrix returns to the saddle.
+    let (lines, _) = place(analytic("center_saddle").as_ref(), 0.025);
+    let saddle = DVec2::new(0.3, 0.0);
+    let d_sep = 0.025 * 2.0;
+    let loops: Vec<_> = lines
+        .lines
+        .iter()
+        .filter(|l| l.kind == LineKind::Separatrix)
+        .filter(|l| {
+            (l.points[0] - saddle).length() < d_sep && (*l.points.last().unwrap() - saddle).length() < 2.0 * d_sep
+        })
+        .collect();
+    assert!(!loops.is_empty(), "no separatrix returns to the saddle");
+    assert!(loops.iter().any(|l| encloses(&[&l.points[..], &[l.points[0]]].concat(), DVec2::new(-0.3, 0.0))));
+}
+
+#[test]
+fn the_co_moving_street_has_closed_orbits_around_its_vortices() {
+    let field = Subtracted::new(analytic("vortex_street"), Subtract::Mean).unwrap();
+    let (lines, _) = place(&field, 0.01);
+    // Vortices at x = k (y = 0.1405) and k + 1/2 (y = -0.1405); those well
+    // inside the domain [0, 4] x [-1, 1].
+    let vortices: Vec<DVec2> = (1..4)
+        .map(|k| DVec2::new(k as f64, 0.1405))
+        .chain((0..4).map(|k| DVec2::new(k as f64 + 0.5, -0.1405)))
+        .collect();
+    for v in vortices {
+        let around = lines.lines.iter().filter(|l| closed(l) && encloses(&l.points, v)).count();
+        assert!(around >= 2, "{around} closed orbits around the vortex at {v}");
+    }
+    // A uniform flow minus itself is a zero field: refused.
+    let uniform = flowmc::field::Expr::new("1", "0.5", flowmc::field::Domain::new(0.0, 0.0, 1.0, 1.0)).unwrap();
+    let e = Subtracted::new(Box::new(uniform), Subtract::Mean).err().unwrap();
+    assert!(e.contains("zero field"), "{e}");
+}
