@@ -22,7 +22,13 @@ use crate::streamlines::{self, Streamlines};
 pub fn build_field(spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
     let input = |e: crate::field::FieldError| Error::Input(e.to_string());
     Ok(match spec {
-        FieldSpec::Analytic { name, params, domain } => Box::new(Analytic::new(name, params, *domain).map_err(input)?),
+        FieldSpec::Analytic { name, params, slice, .. } if crate::field::field3d::is_3d(name) => {
+            let (axis, at) = slice.unwrap_or((crate::field::SliceAxis::Z, 0.5));
+            Box::new(crate::field::field3d::Field3::new(name, params).map_err(input)?.slice(axis, at).map_err(input)?)
+        }
+        FieldSpec::Analytic { name, params, domain, .. } => {
+            Box::new(Analytic::new(name, params, *domain).map_err(input)?)
+        }
         FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain).map_err(input)?),
         FieldSpec::File { path, slice, time, domain } => {
             let raw = loaders::load(path).map_err(input)?;

@@ -63,9 +63,24 @@ impl Method {
 /// Where the field comes from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum FieldSpec {
-    Analytic { name: String, params: BTreeMap<String, f64>, domain: Option<Domain> },
-    Expr { u: String, v: String, domain: Domain },
-    File { path: PathBuf, slice: Option<(SliceAxis, f64)>, time: usize, domain: Option<Domain> },
+    /// A built-in field; the 3D ones (field3d.rs) are seen through `slice`.
+    Analytic {
+        name: String,
+        params: BTreeMap<String, f64>,
+        domain: Option<Domain>,
+        slice: Option<(SliceAxis, f64)>,
+    },
+    Expr {
+        u: String,
+        v: String,
+        domain: Domain,
+    },
+    File {
+        path: PathBuf,
+        slice: Option<(SliceAxis, f64)>,
+        time: usize,
+        domain: Option<Domain>,
+    },
 }
 
 #[derive(Deserialize, Default)]
@@ -303,15 +318,28 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
     match sources[0] {
         "analytic" => {
             let name = t["analytic"].as_str().ok_or_else(|| e("analytic: expected a field name string".into()))?;
+            let is3d = crate::field::field3d::is_3d(name);
             let mut params = BTreeMap::new();
+            let mut slice = None;
             for (k, v) in rest.drain(..) {
-                if matches!(k.as_str(), "slice" | "time") {
-                    return Err(e(format!("{k}: only for file fields")));
+                match k.as_str() {
+                    "slice" if is3d => slice = Some(parse_slice(path, v)?),
+                    "slice" | "time" => {
+                        return Err(e(format!(
+                            "{k}: only for file fields{}",
+                            if k == "slice" { " and the 3D analytic fields" } else { "" }
+                        )));
+                    }
+                    _ => {
+                        params.insert(k.clone(), as_f64(path, k, v)?);
+                    }
                 }
-                params.insert(k.clone(), as_f64(path, k, v)?);
+            }
+            if is3d && domain.is_some() {
+                return Err(e(format!("domain: not for the 3D field '{name}' (its box is fixed; choose a slice)")));
             }
             // Names are checked against the field's own list when it is built.
-            Ok(FieldSpec::Analytic { name: name.to_owned(), params, domain })
+            Ok(FieldSpec::Analytic { name: name.to_owned(), params, domain, slice })
         }
         "expr" => {
             let arr = t["expr"]
@@ -333,27 +361,7 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
             let mut time = 0usize;
             for (k, v) in rest {
                 match k.as_str() {
-                    "slice" => {
-                        let s = v
-                            .as_table()
-                            .ok_or_else(|| e("slice: expected { axis = \"x\"|\"y\"|\"z\", at = 0..1 }".into()))?;
-                        for key in s.keys() {
-                            if key != "axis" && key != "at" {
-                                return Err(e(format!("slice: unknown key '{key}' (axis, at)")));
-                            }
-                        }
-                        let axis = match s.get("axis").and_then(|a| a.as_str()) {
-                            Some("x") => SliceAxis::X,
-                            Some("y") => SliceAxis::Y,
-                            Some("z") => SliceAxis::Z,
-                            _ => return Err(e("slice.axis: expected \"x\", \"y\" or \"z\"".into())),
-                        };
-                        let at = s.get("at").map(|a| as_f64(path, "slice.at", a)).transpose()?.unwrap_or(0.5);
-                        if !(0.0..=1.0).contains(&at) {
-                            return Err(e(format!("slice.at = {at}: a fraction of the axis extent in [0, 1]")));
-                        }
-                        slice = Some((axis, at));
-                    }
+                    "slice" => slice = Some(parse_slice(path, v)?),
                     "time" => {
                         time = v
                             .as_integer()
@@ -369,6 +377,28 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
             Ok(FieldSpec::File { path: base.join(file), slice, time, domain })
         }
     }
+}
+
+/// `slice = { axis = "x"|"y"|"z", at = 0..1 }`.
+fn parse_slice(path: &Path, v: &toml::Value) -> Result<(SliceAxis, f64), String> {
+    let e = |m: &str| format!("{}: [field] {m}", path.display());
+    let s = v.as_table().ok_or_else(|| e("slice: expected { axis = \"x\"|\"y\"|\"z\", at = 0..1 }"))?;
+    for key in s.keys() {
+        if key != "axis" && key != "at" {
+            return Err(e(&format!("slice: unknown key '{key}' (axis, at)")));
+        }
+    }
+    let axis = match s.get("axis").and_then(|a| a.as_str()) {
+        Some("x") => SliceAxis::X,
+        Some("y") => SliceAxis::Y,
+        Some("z") => SliceAxis::Z,
+        _ => return Err(e("slice.axis: expected \"x\", \"y\" or \"z\"")),
+    };
+    let at = s.get("at").map(|a| as_f64(path, "slice.at", a)).transpose()?.unwrap_or(0.5);
+    if !(0.0..=1.0).contains(&at) {
+        return Err(e(&format!("slice.at = {at}: a fraction of the axis extent in [0, 1]")));
+    }
+    Ok((axis, at))
 }
 
 /// `[field] subtract = [u0, v0] | "mean"`.
@@ -662,7 +692,7 @@ output = "out.png"
         assert!(!j.streamlines.separatrices);
         assert_eq!(j.output.file_name().unwrap(), "out.png");
         match j.field.unwrap() {
-            FieldSpec::Analytic { name, params, domain } => {
+            FieldSpec::Analytic { name, params, domain, .. } => {
                 assert_eq!(name, "double_gyre");
                 assert_eq!(params["t"], 0.25);
                 assert_eq!(domain, Some(Domain::new(0.0, 0.0, 2.0, 1.0)));

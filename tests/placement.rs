@@ -127,3 +127,33 @@ fn the_co_moving_street_has_closed_orbits_around_its_vortices() {
     let e = Subtracted::new(Box::new(uniform), Subtract::Mean).err().unwrap();
     assert!(e.contains("zero field"), "{e}");
 }
+
+#[test]
+fn the_borromean_slice_shows_centers_and_saddles() {
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/borro_slice.toml");
+    let job = flowmc::scene::load_scene(&scene, &Default::default()).unwrap();
+    let field = flowmc::job::build_field_of(&job, job.field.as_ref().unwrap()).unwrap();
+    // The slice is the z = 0.52 plane of [-π, π]³.
+    let d = field.domain();
+    assert!((d.xmin + std::f64::consts::PI).abs() < 1e-12 && (d.ymax - std::f64::consts::PI).abs() < 1e-12);
+    use flowmc::topology::CriticalKind::*;
+    let cps = flowmc::topology::critical_points(field.as_ref());
+    let count = |k: &[flowmc::topology::CriticalKind]| cps.iter().filter(|c| k.contains(&c.kind)).count();
+    let (centers, saddles) = (count(&[Center, SpiralSource, SpiralSink]), count(&[Saddle]));
+    assert!(
+        centers >= 4 && saddles >= 2,
+        "{centers} centers/foci, {saddles} saddles: {:?}",
+        cps.iter().map(|c| (c.kind, c.pos)).collect::<Vec<_>>()
+    );
+    // Where the two other rings cross the slice, (0, ±2.5) and (±1, 0),
+    // there is a center or focus.
+    for p in [DVec2::new(0.0, 2.5), DVec2::new(0.0, -2.5), DVec2::new(1.0, 0.0), DVec2::new(-1.0, 0.0)] {
+        assert!(
+            cps.iter().any(|c| matches!(c.kind, Center | SpiralSource | SpiralSink) && (c.pos - p).length() < 0.3),
+            "no center near {p}"
+        );
+    }
+    let (_, r) = place(field.as_ref(), job.streamlines.d_sep);
+    eprintln!("borro_slice: {r:?}");
+    assert!(r.crowded_share < 0.005, "{r:?}");
+}

@@ -81,8 +81,9 @@ impl Analytic {
     pub fn new(name: &str, params: &BTreeMap<String, f64>, domain: Option<Domain>) -> Result<Analytic, FieldError> {
         let b = BUILTINS.iter().find(|b| b.name == name).ok_or_else(|| {
             FieldError::Invalid(format!(
-                "[field] analytic = {name:?}: unknown field (built-in: {})",
-                builtin_names().join(", ")
+                "[field] analytic = {name:?}: unknown field (built-in: {}; 3D, with a slice: {})",
+                builtin_names().join(", "),
+                super::field3d::names().join(", ")
             ))
         })?;
         for (k, v) in params {

@@ -3,6 +3,7 @@
 //! grids loaded from files (VTK, AmiraMesh, NumPy, NRRD), sliced from 3D.
 
 pub mod analytic;
+pub mod field3d;
 pub mod grid;
 pub mod loaders;
 
