@@ -157,3 +157,48 @@ fn the_borromean_slice_shows_centers_and_saddles() {
     eprintln!("borro_slice: {r:?}");
     assert!(r.crowded_share < 0.005, "{r:?}");
 }
+
+/// A tight spiral sink: near it a winding is shorter than the own-points
+/// window (3·d_test of arclength). No regular line may come back within
+/// d_test of itself after turning (chord < arc / 3), as it did when only
+/// the window decided.
+#[test]
+fn lines_do_not_wind_into_a_tight_focus() {
+    let mut bad = Vec::new();
+    for (swirl, core) in [(2.0, "0.0001"), (4.0, "0.0001"), (8.0, "0.0004"), (1.0, "0.00001")] {
+        let field = flowmc::field::Expr::new(
+            &format!("(-x - {swirl}*y) / (x^2 + y^2 + {core})"),
+            &format!("({swirl}*x - y) / (x^2 + y^2 + {core})"),
+            flowmc::field::Domain::new(-1.0, -1.0, 1.0, 1.0),
+        )
+        .unwrap();
+        for d_sep_frac in [0.02, 0.04] {
+            let params = StreamlineParams { d_sep: d_sep_frac, separatrices: false, ..Default::default() };
+            let lines = compute(&field, &params);
+            let d_sep = d_sep_frac * 2.0;
+            let d_test = 0.5 * d_sep;
+            let mut worst: Option<(f64, f64)> = None;
+            for l in lines.lines.iter().filter(|l| !closed(l)) {
+                let mut s = vec![0.0];
+                for w in l.points.windows(2) {
+                    s.push(s.last().unwrap() + (w[1] - w[0]).length());
+                }
+                for i in 0..l.points.len() {
+                    for j in i + 1..l.points.len() {
+                        let (chord, arc) = ((l.points[j] - l.points[i]).length(), s[j] - s[i]);
+                        if arc > 3.0 * d_sep / 5.0 && chord < arc / 3.0 && chord < 0.9 * d_test {
+                            worst = Some(worst.map_or((chord, arc), |w| if chord < w.0 { (chord, arc) } else { w }));
+                        }
+                    }
+                }
+            }
+            if let Some(w) = worst {
+                bad.push(format!(
+                    "swirl {swirl}, d_sep {d_sep_frac}: a line returns to {:.4} of itself after {:.4}",
+                    w.0, w.1
+                ));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
