@@ -43,6 +43,11 @@ pub struct PlacementReport {
     pub separatrix_crowded_share: f64,
     /// Coefficient of variation of line length per tile (16 × 16 tiles).
     pub tile_cv: f64,
+    /// The distance from line points (away from line ends) to the nearest
+    /// other line, over d_sep (capped at 2): its 5th percentile and median.
+    /// Evenly spaced lines give 1 for both; lines packed at d_test, 0.5.
+    pub spacing_p5: f64,
+    pub spacing_median: f64,
 }
 
 /// One line for the report: its points, whether it is closed, whether it
@@ -138,6 +143,24 @@ pub fn report(domain: &Domain, lines: &[Line<'_>], d_sep: f64, critical: &[DVec2
         }
     }
     r.crowded_share = if counted > 0.0 { crowded / counted } else { 0.0 };
+
+    // Spacing to the nearest other line, on samples every d_sep / 2.
+    let mut spacing = Vec::new();
+    for (li, l) in lines.iter().enumerate() {
+        let len = length(l.points);
+        for (q, s) in resample(l.points, 0.5 * d_sep) {
+            if !l.closed && (s < d_sep || s > len - d_sep) {
+                continue;
+            }
+            let d = index.nearest_within(q, 2.0 * d_sep, |seg| seg.line != li as u32).unwrap_or(2.0 * d_sep);
+            spacing.push(d / d_sep);
+        }
+    }
+    spacing.sort_by(f64::total_cmp);
+    if !spacing.is_empty() {
+        r.spacing_p5 = spacing[spacing.len() / 20];
+        r.spacing_median = spacing[spacing.len() / 2];
+    }
     r.separatrix_crowded_share = if sep_counted > 0.0 { sep_crowded / sep_counted } else { 0.0 };
 
     // Gaps on a probe grid of spacing d_sep / 8.
@@ -198,7 +221,7 @@ impl PlacementReport {
         format!(
             "placement: {} lines ({} separatrices, {:.1} % of the length {:.0} d_sep)\n  gap (in d_sep): max {:.3}, \
              mean {:.3}\n  crowded share (< {CROWDED} d_sep): {:.2} % (separatrices {:.2} %)\n  tile density CV \
-             ({TILES}x{TILES}): {:.3}\n",
+             ({TILES}x{TILES}): {:.3}\n  spacing to the next line (in d_sep): 5th percentile {:.3}, median {:.3}\n",
             self.lines,
             self.separatrices,
             100.0 * self.separatrix_share,
@@ -207,7 +230,9 @@ impl PlacementReport {
             self.mean_gap,
             100.0 * self.crowded_share,
             100.0 * self.separatrix_crowded_share,
-            self.tile_cv
+            self.tile_cv,
+            self.spacing_p5,
+            self.spacing_median
         )
     }
 }
@@ -231,6 +256,7 @@ mod tests {
         assert_eq!(r.crowded_share, 0.0);
         // 2.5 lines per tile row: tiles hold 2 or 3 lines' length.
         assert!(r.tile_cv > 0.1 && r.tile_cv < 0.25, "{r:?}");
+        assert!((r.spacing_p5 - 1.0).abs() < 1e-9 && (r.spacing_median - 1.0).abs() < 1e-9, "{r:?}");
         // A line 0.005 above the first one: both count as crowded.
         let mut more = rows.clone();
         more.push(row(0.0175));
