@@ -295,6 +295,9 @@ pub struct RenderReport {
     /// The samples per pixel a resumed render started from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resumed_from_spp: Option<u32>,
+    /// The placement report of the streamlines (with `--stats`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placement: Option<streamlines::report::PlacementReport>,
     /// The batch's hash of the job (see `checkpoint::output_hash`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub job_hash: Option<String>,
@@ -422,6 +425,7 @@ pub fn render_raster(
         gpu_s: None,
         resumed_from_spp: None,
         gpu_memory_bytes: None,
+        placement: None,
         job_hash: options.job_hash.clone(),
         reused_streamlines: false,
         reused_geometry: false,
@@ -497,6 +501,9 @@ pub fn render_raster(
         })?,
     };
     report.reused_streamlines = reused_streamlines;
+    if options.stats.is_some() {
+        report.placement = Some(placement_report(job, lines)?);
+    }
     let mut raster = raster;
     let contrast = crate::render::post::enhance(&mut raster, job.contrast);
     if job.contrast != crate::render::post::Contrast::None || options.stats.is_some() {

@@ -335,6 +335,11 @@ fn render_wos_writes_the_image_and_its_stats() {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
     assert_eq!(v["version"], env!("CARGO_PKG_VERSION"));
     assert!(v["driver"].as_str().is_some_and(|d| !d.is_empty()), "{}", v["driver"]);
+    // Per-stage times, GPU memory and the placement report.
+    assert!(v["stages"]["topology_s"].is_number() && v["stages"]["field_s"].is_number(), "{}", v["stages"]);
+    assert!(v["gpu_memory_bytes"][0].as_u64().is_some_and(|b| b > 48 * 48 * 16), "{}", v["gpu_memory_bytes"]);
+    let crowded = v["placement"]["crowded_share"].as_f64().unwrap();
+    assert!((0.0..0.005).contains(&crowded), "{}", v["placement"]);
     for key in [
         "method",
         "backend",
