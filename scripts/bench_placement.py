@@ -13,7 +13,15 @@ are then scored with the same code:
   * the cell centres of a probe grid of spacing d_sep / 8 over the domain,
     minus those within 1.5 * d_sep of a known critical point, are queried;
   * the distance to the nearest line, divided by d_sep, is reported as
-    mean / std / max ("gap"), with the line count and total line length.
+    mean / std / max ("gap"), with the line count and total line length;
+  * the crowded share and the 16 x 16 tile-density CV are flowmc's
+    placement-report metrics (src/streamlines/report.rs), computed here on
+    both tools' lines.
+
+Fields: the textbook double_gyre, center_saddle and four_centers, and the
+hard flows of issue 12: hopf (a limit cycle), spiral_foci, and the Karman
+vortex_street in the lab and the co-moving frame (vortex_street_co), the
+same formulas as flowmc's built-ins.
 
 Timings: flowmc is the placement time that `flowmc streamlines SCENE.toml
 -o out.json` prints (its grid already loaded), VTK is `Update()` alone (its
@@ -75,7 +83,47 @@ def four_centers(x, y):
             -np.cos(math.pi * x) * np.sin(math.pi * y))
 
 
+def hopf(x, y):
+    r2 = x * x + y * y
+    return 0.5 * x - y - x * r2, x + 0.5 * y - y * r2
+
+
+def spiral_foci(x, y):
+    u = np.zeros_like(x)
+    v = np.zeros_like(x)
+    for cx, cy, strength, swirl in ((-0.5, 0.5, 1.0, 3.0), (0.5, -0.5, 0.3, 0.5), (0.5, 0.5, -1.0, 0.3),
+                                    (-0.5, -0.5, -0.5, 2.0)):
+        dx, dy = x - cx, y - cy
+        r2 = dx * dx + dy * dy + 0.05 ** 2
+        u += (dx * strength - dy * swirl) / r2
+        v += (dy * strength + dx * swirl) / r2
+    return u, v
+
+
+def vortex_street(x, y, subtract_mean=False):
+    """flowmc's `vortex_street` (U 1, gamma 1, a 1, h 0.281, core 0.1, 41 periods)."""
+    u = np.ones_like(x)
+    v = np.zeros_like(x)
+    for k in range(-20, 21):
+        for cx, cy, g in ((float(k), 0.1405, -1.0), (k + 0.5, -0.1405, 1.0)):
+            dx, dy = x - cx, y - cy
+            r2 = np.maximum(dx * dx + dy * dy, 1e-300)
+            f = g / (2 * math.pi * r2) * (1 - np.exp(-r2 / 0.01))
+            u += -dy * f
+            v += dx * f
+    if subtract_mean:
+        u, v = u - u.mean(), v - v.mean()
+    return u, v
+
+
 FIELDS = {
+    "hopf": dict(f=hopf, domain=(-1.5, -1.5, 1.5, 1.5), critical=[(0.0, 0.0)]),
+    "spiral_foci": dict(
+        f=spiral_foci, domain=(-1.0, -1.0, 1.0, 1.0),
+        critical=[(-0.5, 0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, -0.5)]),
+    "vortex_street": dict(f=vortex_street, domain=(0.0, -1.0, 4.0, 1.0), critical=[]),
+    "vortex_street_co": dict(
+        f=lambda x, y: vortex_street(x, y, subtract_mean=True), domain=(0.0, -1.0, 4.0, 1.0), critical=[]),
     "double_gyre": dict(
         f=double_gyre, domain=(0.0, 0.0, 2.0, 1.0),
         critical=[(0.5, 0.5), (1.5, 0.5), (1.0, 0.0), (1.0, 1.0)]),
@@ -144,7 +192,51 @@ def evenness(lines, domain, d_sep, critical):
     tree = cKDTree(np.concatenate(pts))
     dist, _ = tree.query(probes, workers=-1)
     r = dist / d_sep
-    return dict(gap_mean=float(r.mean()), gap_std=float(r.std()), gap_max=float(r.max()), probes=int(len(probes)))
+    out = dict(gap_mean=float(r.mean()), gap_std=float(r.std()), gap_max=float(r.max()), probes=int(len(probes)))
+    out.update(crowding(lines, domain, d_sep))
+    return out
+
+
+def crowding(lines, domain, d_sep):
+    """flowmc's report metrics (src/streamlines/report.rs): the share of line
+    length closer than 0.4 d_sep to another line or to a part of itself more
+    than 3 d_sep away along it, leaving out the last d_sep at each end; and
+    the coefficient of variation of line length over 16 x 16 tiles."""
+    step = d_sep / 10.0
+    samples, owner, arc = [], [], []
+    for k, l in enumerate(lines):
+        p = resample(l, step)
+        if len(p) < 2:
+            continue
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        samples.append(p)
+        owner.append(np.full(len(p), k))
+        arc.append(np.column_stack([s, np.full(len(p), s[-1])]))
+    if not samples:
+        return dict(crowded_share=float("nan"), tile_cv=float("nan"))
+    P, O, A = np.concatenate(samples), np.concatenate(owner), np.concatenate(arc)
+    closed = np.array([np.allclose(l[0], l[-1]) and len(l) > 2 for l in lines])
+    tree = cKDTree(P)
+    counted = crowded = 0
+    for i, nbrs in enumerate(tree.query_ball_point(P, 0.4 * d_sep, workers=-1)):
+        s, total = A[i]
+        if not closed[O[i]] and (s < d_sep or s > total - d_sep):
+            continue
+        counted += 1
+        for j in nbrs:
+            if O[j] != O[i]:
+                crowded += 1
+                break
+            ds = abs(A[j, 0] - s)
+            if closed[O[i]]:
+                ds = min(ds, total - ds)
+            if ds > 3.0 * d_sep:
+                crowded += 1
+                break
+    xmin, ymin, xmax, ymax = domain
+    h, _, _ = np.histogram2d(P[:, 0], P[:, 1], bins=16, range=[[xmin, xmax], [ymin, ymax]])
+    return dict(crowded_share=crowded / max(counted, 1), tile_cv=float(h.std() / h.mean()) if h.mean() > 0 else float("nan"))
 
 
 # ---------------------------------------------------------------- flowmc
@@ -343,12 +435,14 @@ def fmt(v, spec):
 
 
 def markdown(rows):
-    out = ["| field | d_sep | tool | time s | flowmc/VTK | lines | length | gap mean | gap std | gap max | note |",
-           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+    out = ["| field | d_sep | tool | time s | flowmc/VTK | lines | length | gap mean | gap std | gap max | crowded % "
+           "| tile CV | note |",
+           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for r in rows:
         out.append(f"| {r['field']} | {r['d_sep_frac']:g} ({r['d_sep']:g}) | {r['tool']} | {fmt(r['time_s'], '.3f')} | "
                    f"{fmt(r['ratio'], '.2f')} | {r['lines']} | {r['length']:.1f} | {fmt(r['gap_mean'], '.3f')} | "
-                   f"{fmt(r['gap_std'], '.3f')} | {fmt(r['gap_max'], '.3f')} | {r['note']} |")
+                   f"{fmt(r['gap_std'], '.3f')} | {fmt(r['gap_max'], '.3f')} | "
+                   f"{fmt(100 * r.get('crowded_share', float('nan')), '.2f')} | {fmt(r.get('tile_cv'), '.3f')} | {r['note']} |")
     return "\n".join(out)
 
 
