@@ -47,6 +47,9 @@ fn hard_flows_are_not_crowded() {
         ("hopf", analytic("hopf"), 0.02),
         ("spiral_foci", analytic("spiral_foci"), 0.02),
         ("vortex_street (lab)", street(), 0.01),
+        // Heteroclinic connections between its saddles: 1.11 % crowded when a
+        // separatrix's start ignored every line near its saddle.
+        ("vortex_street (lab, d_sep 0.02)", street(), 0.02),
         ("vortex_street (co-moving)", Box::new(Subtracted::new(street(), Subtract::Mean).unwrap()), 0.01),
         ("center_saddle", analytic("center_saddle"), 0.025),
         ("source_sink", analytic("source_sink"), 0.02),

@@ -47,8 +47,10 @@ pub struct PlacedLine {
     pub stops: [Stop; 2],
 }
 
-/// A separatrix's first stretch (in d_sep) at its saddle, where nothing
-/// stops it (the saddle's separatrices all start there).
+/// A separatrix's first stretch (in d_sep) at its saddle, where its own
+/// saddle's other separatrices do not stop it (they all start there); other
+/// lines do (a heteroclinic connection arriving at the saddle is the same
+/// curve as the branch leaving along it).
 pub const SEPARATRIX_START: f64 = 2.0;
 
 /// Whether own segment `seg` (within d_test of `q`, which lies at arclength
@@ -83,13 +85,14 @@ impl Placer<'_> {
     }
 
     /// Adds separatrix `sep` (traced from its saddle, `sep[0]`) under the
-    /// placement rule: beyond [`SEPARATRIX_START`]·d_sep from the saddle it
-    /// ends where it comes within d_test of a line already placed (earlier
-    /// separatrices included) or of a far part of itself, so it no longer
-    /// winds into a focus or onto a limit cycle hundreds of times. Segments
-    /// near its own saddle are not in the way (the saddle's other
-    /// separatrices start there, and a homoclinic loop returns there). It is
-    /// never dropped for being short. Returns the kept points and why it ended.
+    /// placement rule: it ends where it comes within d_test of a line already
+    /// placed (earlier separatrices included) or, beyond
+    /// [`SEPARATRIX_START`]·d_sep from the saddle, of a far part of itself,
+    /// so it no longer winds into a focus or onto a limit cycle hundreds of
+    /// times. Its own saddle's separatrices are not in its way within that
+    /// start (they all leave from there, and a homoclinic loop comes back
+    /// there). It is never dropped for being short. Returns the kept points
+    /// and why it ended.
     fn admit_separatrix(&mut self, line: u32, sep: &[DVec2]) -> (Vec<DVec2>, Stop) {
         let saddle = sep[0];
         let d_test = self.p.d_test;
@@ -101,19 +104,24 @@ impl Placer<'_> {
             let last = *kept.last().expect("non-empty");
             let len = (q - last).length();
             let s_next = s + len;
-            if s_next > start && (q - saddle).length() > start {
-                let blocked = self.index.any_within(q, d_test, |seg| {
-                    if (seg.a - saddle).length() < start && (seg.b - saddle).length() < start {
-                        return false;
-                    }
-                    if seg.line != line {
-                        return true;
-                    }
-                    far_along(q, seg, s_next, window)
-                });
-                if blocked {
-                    return (kept, Stop::Blocked);
+            let in_start = s_next <= start || (q - saddle).length() <= start;
+            let lines = &self.lines;
+            // Separatrices of the same saddle (placed before this one).
+            let sibling =
+                |l: u32| lines.get(l as usize).is_some_and(|p| p.separatrix && (p.points[0] - saddle).length() < 1e-12);
+            let blocked = self.index.any_within(q, d_test, |seg| {
+                if seg.line == line {
+                    return !in_start && far_along(q, seg, s_next, window);
                 }
+                // The saddle's own branches meet there; a homoclinic loop
+                // comes back there.
+                if sibling(seg.line) && (seg.a - saddle).length() < start && (seg.b - saddle).length() < start {
+                    return false;
+                }
+                !in_start || !sibling(seg.line)
+            });
+            if blocked {
+                return (kept, Stop::Blocked);
             }
             self.index.insert(Segment { a: last, b: q, line, s });
             kept.push(q);
