@@ -40,12 +40,15 @@ fn closed(l: &flowmc::streamlines::Streamline) -> bool {
     l.points.len() > 2 && l.points.first() == l.points.last()
 }
 
+/// A hard-flow case: name, field, d_sep and two bounds (see below).
+type Case = (&'static str, Box<dyn VectorField>, f64, f64, f64);
+
 #[test]
 fn hard_flows_are_not_crowded() {
     let street = || analytic("vortex_street");
     // (name, field, d_sep, the most crowded share of its separatrices, the
     // largest tile CV): the overall crowded share must meet the 0.5 %.
-    let cases: Vec<(&str, Box<dyn VectorField>, f64, f64, f64)> = vec![
+    let cases: Vec<Case> = vec![
         ("hopf", analytic("hopf"), 0.02, 0.02, 0.2),
         ("spiral_foci", analytic("spiral_foci"), 0.02, 0.02, 0.2),
         ("vortex_street (lab)", street(), 0.01, 0.02, 0.2),
