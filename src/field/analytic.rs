@@ -67,6 +67,30 @@ pub fn builtin_params(name: &str) -> Option<&'static [(&'static str, f64)]> {
     BUILTINS.iter().find(|b| b.name == name).map(|b| b.params)
 }
 
+/// Checks that `params` names only parameters of the built-in `name`
+/// (`known`), with finite values; `also` ends the list of keys in the error
+/// (", and slice" for the 3D fields).
+pub(crate) fn check_params(
+    name: &str,
+    known: &[(&str, f64)],
+    params: &BTreeMap<String, f64>,
+    also: &str,
+) -> Result<(), FieldError> {
+    for (k, v) in params {
+        if !known.iter().any(|(n, _)| n == k) {
+            let names: Vec<_> = known.iter().map(|p| p.0).collect();
+            return Err(FieldError::Invalid(format!(
+                "[field] unknown key '{k}' for analytic field '{name}' (its parameters: {}{also})",
+                if names.is_empty() { "none".into() } else { names.join(", ") }
+            )));
+        }
+        if !v.is_finite() {
+            return Err(FieldError::Invalid(format!("[field] {k} = {v}: must be finite")));
+        }
+    }
+    Ok(())
+}
+
 /// A built-in field with its parameter values.
 #[derive(Clone, Debug)]
 pub struct Analytic {
@@ -86,18 +110,7 @@ impl Analytic {
                 super::field3d::names().join(", ")
             ))
         })?;
-        for (k, v) in params {
-            if !b.params.iter().any(|(n, _)| n == k) {
-                let known: Vec<_> = b.params.iter().map(|p| p.0).collect();
-                return Err(FieldError::Invalid(format!(
-                    "[field] unknown key '{k}' for analytic field '{name}' (its parameters: {})",
-                    if known.is_empty() { "none".into() } else { known.join(", ") }
-                )));
-            }
-            if !v.is_finite() {
-                return Err(FieldError::Invalid(format!("[field] {k} = {v}: must be finite")));
-            }
-        }
+        check_params(name, b.params, params, "")?;
         let p = b.params.iter().map(|(n, d)| params.get(*n).copied().unwrap_or(*d)).collect::<Vec<_>>();
         let domain = domain.unwrap_or(Domain::new(b.domain[0], b.domain[1], b.domain[2], b.domain[3]));
         domain.check().map_err(|e| FieldError::Invalid(format!("[field] {e}")))?;

@@ -138,18 +138,7 @@ impl Field3 {
         let b = BUILTINS.iter().find(|b| b.name == name).ok_or_else(|| {
             FieldError::Invalid(format!("[field] analytic = {name:?}: not a 3D field ({})", names().join(", ")))
         })?;
-        for (k, v) in params {
-            if !b.params.iter().any(|(n, _)| n == k) {
-                let known: Vec<_> = b.params.iter().map(|p| p.0).collect();
-                return Err(FieldError::Invalid(format!(
-                    "[field] unknown key '{k}' for analytic field '{name}' (its parameters: {}, and slice)",
-                    known.join(", ")
-                )));
-            }
-            if !v.is_finite() {
-                return Err(FieldError::Invalid(format!("[field] {k} = {v}: must be finite")));
-            }
-        }
+        super::analytic::check_params(name, b.params, params, ", and slice")?;
         let get = |k: &str| params.get(k).copied().unwrap_or_else(|| b.params.iter().find(|p| p.0 == k).unwrap().1);
         let p: Vec<f64> = b.params.iter().map(|(n, _)| get(n)).collect();
         let res = get("resolution");
