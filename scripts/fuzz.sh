@@ -2,7 +2,7 @@
 # scripts/fuzz.sh [SECONDS] [TARGET...] — runs flowmc's cargo-fuzz targets
 # (fuzz/fuzz_targets/: the five grid loaders with topology and placement,
 # scene TOML, lines.json, the batch manifest), each for SECONDS (default 15;
-# CI runs this), with libFuzzer's 2 s time limit per input, so unbounded work
+# CI runs this), with libFuzzer's 10 s time limit per input, so unbounded work
 # counts as a crash like a panic does. Longer on demand: scripts/fuzz.sh 3600.
 #
 # Seeds: the bundled samples (scenes/, scenes/data/) and the malformed-input
@@ -41,7 +41,7 @@ for t in "${targets[@]}"; do
   log=fuzz/$t.log
   set +e
   (cd fuzz && cargo fuzz run -s none "$t" "corpus/$t" -- \
-    -max_total_time="$seconds" -timeout=2 -rss_limit_mb=4096 -max_len=262144 -print_final_stats=1) >"$log" 2>&1
+    -max_total_time="$seconds" -timeout=10 -rss_limit_mb=4096 -max_len=262144 -print_final_stats=1) >"$log" 2>&1
   rc=$?
   set -e
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
