@@ -21,7 +21,12 @@ are then scored with the same code:
 Fields: the textbook double_gyre, center_saddle and four_centers, and the
 hard flows of issue 12: hopf (a limit cycle), spiral_foci, and the Karman
 vortex_street in the lab and the co-moving frame (vortex_street_co), the
-same formulas as flowmc's built-ins.
+same formulas as flowmc's built-ins; and the CFD snapshot of a Karman
+street (karman_cfd, karman_cfd_co: scenes/data/karman_cfd.npy from
+scripts/make_cfd_snapshot.py, 401 x 161 nodes as computed, the co-moving
+frame with the mean over the nodes removed, probes inside the cylinder
+left out, critical points taken from the grid cells where both
+components change sign).
 
 Timings: flowmc is the placement time that `flowmc streamlines SCENE.toml
 -o out.json` prints (its grid already loaded), VTK is `Update()` alone (its
@@ -116,6 +121,22 @@ def vortex_street(x, y, subtract_mean=False):
     return u, v
 
 
+def cfd(name):
+    """A committed CFD snapshot (scripts/make_cfd_snapshot.py): the lbmpy
+    Karman street behind a cylinder, (H, W, 2) over [0, 20] x [0, 8]."""
+    return np.load(REPO / "scenes" / "data" / name)
+
+
+def cfd_co():
+    g = cfd("karman_cfd.npy").astype(np.float64)
+    return (g - g.reshape(-1, 2).mean(axis=0)).astype(np.float32)
+
+
+def cylinder(x, y):
+    """Probes inside the cylinder (zero velocity: no line reaches them)."""
+    return np.hypot(x - 4.0, y - 4.0) < 0.5
+
+
 FIELDS = {
     "hopf": dict(f=hopf, domain=(-1.5, -1.5, 1.5, 1.5), critical=[(0.0, 0.0)]),
     "spiral_foci": dict(
@@ -133,12 +154,37 @@ FIELDS = {
     "four_centers": dict(
         f=four_centers, domain=(-1.0, -1.0, 1.0, 1.0),
         critical=[(i / 2, j / 2) for i in range(-2, 3) for j in range(-2, 3)]),
+    # The CFD snapshot of issue 12, lab and co-moving frame (the mean
+    # velocity over the nodes removed); critical points from the grid.
+    "karman_cfd": dict(grid=lambda: cfd("karman_cfd.npy"), domain=(0.0, 0.0, 20.0, 8.0), critical="grid",
+                       mask=cylinder),
+    "karman_cfd_co": dict(grid=cfd_co, domain=(0.0, 0.0, 20.0, 8.0), critical="grid", mask=cylinder),
 }
+
+
+def grid_critical(grid, domain):
+    """Centres of the cells where both components change sign (a bilinear
+    zero may lie there), for leaving probes near critical points out."""
+    h, w, _ = grid.shape
+    xmin, ymin, xmax, ymax = domain
+    out = []
+    u, v = grid[..., 0], grid[..., 1]
+
+    def changes(c):
+        m = np.stack([c[:-1, :-1], c[:-1, 1:], c[1:, :-1], c[1:, 1:]])
+        return (m.min(axis=0) <= 0) & (m.max(axis=0) >= 0)
+    speed = np.hypot(u, v)
+    live = np.stack([speed[:-1, :-1], speed[:-1, 1:], speed[1:, :-1], speed[1:, 1:]]).min(axis=0) > 0
+    for j, i in zip(*np.nonzero(changes(u) & changes(v) & live)):
+        out.append((xmin + (i + 0.5) * (xmax - xmin) / (w - 1), ymin + (j + 0.5) * (ymax - ymin) / (h - 1)))
+    return out
 
 
 def sample(name):
     """The (H, W, 2) float32 grid, row 0 = ymin, x fastest."""
     spec = FIELDS[name]
+    if "grid" in spec:
+        return spec["grid"]()
     xmin, ymin, xmax, ymax = spec["domain"]
     xs = np.linspace(xmin, xmax, N)
     ys = np.linspace(ymin, ymax, N)
@@ -171,8 +217,9 @@ def polyline_length(points):
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
-def evenness(lines, domain, d_sep, critical):
-    """Gap statistics (÷ d_sep) of the nearest-line distance over the probes."""
+def evenness(lines, domain, d_sep, critical, mask=None):
+    """Gap statistics (÷ d_sep) of the nearest-line distance over the probes
+    (without those near critical points or where `mask` says no line can be)."""
     xmin, ymin, xmax, ymax = domain
     pts = [resample(l, d_sep / 20.0) for l in lines if len(l) >= 1]
     pts = [p for p in pts if len(p)]
@@ -186,6 +233,8 @@ def evenness(lines, domain, d_sep, critical):
     keep = np.ones(len(probes), dtype=bool)
     for c in critical:
         keep &= np.hypot(probes[:, 0] - c[0], probes[:, 1] - c[1]) > 1.5 * d_sep
+    if mask is not None:
+        keep &= ~mask(probes[:, 0], probes[:, 1])
     probes = probes[keep]
     if not pts:
         return dict(gap_mean=float("nan"), gap_std=float("nan"), gap_max=float("nan"), probes=int(len(probes)))
@@ -214,7 +263,8 @@ def crowding(lines, domain, d_sep):
         owner.append(np.full(len(p), k))
         arc.append(np.column_stack([s, np.full(len(p), s[-1])]))
     if not samples:
-        return dict(crowded_share=float("nan"), tile_cv=float("nan"))
+        return dict(crowded_share=float("nan"), tile_cv=float("nan"), spacing_p5=float("nan"),
+                    spacing_median=float("nan"))
     P, O, A = np.concatenate(samples), np.concatenate(owner), np.concatenate(arc)
     closed = np.array([np.allclose(l[0], l[-1]) and len(l) > 2 for l in lines])
     tree = cKDTree(P)
@@ -234,9 +284,21 @@ def crowding(lines, domain, d_sep):
             if ds > 3.0 * d_sep:
                 crowded += 1
                 break
+    # Spacing to the next line: from samples every d_sep / 2 away from line
+    # ends, the distance to the nearest sample of another line (capped at 2).
+    spacing = []
+    for i in range(0, len(P), 5):
+        s, total = A[i]
+        if not closed[O[i]] and (s < d_sep or s > total - d_sep):
+            continue
+        dist, idx = tree.query(P[i], k=256, distance_upper_bound=2.0 * d_sep)
+        other = [d for d, j in zip(dist, idx) if np.isfinite(d) and O[j] != O[i]]
+        spacing.append(min(other) / d_sep if other else 2.0)
+    spacing = np.sort(np.array(spacing)) if spacing else np.array([float("nan")])
     xmin, ymin, xmax, ymax = domain
     h, _, _ = np.histogram2d(P[:, 0], P[:, 1], bins=16, range=[[xmin, xmax], [ymin, ymax]])
-    return dict(crowded_share=crowded / max(counted, 1), tile_cv=float(h.std() / h.mean()) if h.mean() > 0 else float("nan"))
+    return dict(crowded_share=crowded / max(counted, 1), tile_cv=float(h.std() / h.mean()) if h.mean() > 0 else float("nan"),
+                spacing_p5=float(spacing[len(spacing) // 20]), spacing_median=float(spacing[len(spacing) // 2]))
 
 
 # ---------------------------------------------------------------- flowmc
@@ -290,11 +352,12 @@ class VtkLog:
 
 def vtk_image(vtk, numpy_support, name, grid):
     xmin, ymin, xmax, ymax = FIELDS[name]["domain"]
+    ny, nx, _ = grid.shape
     img = vtk.vtkImageData()
-    img.SetDimensions(N, N, 1)
+    img.SetDimensions(nx, ny, 1)
     img.SetOrigin(xmin, ymin, 0.0)
-    img.SetSpacing((xmax - xmin) / (N - 1), (ymax - ymin) / (N - 1), 1.0)
-    vec = np.zeros((N * N, 3), dtype=np.float32)
+    img.SetSpacing((xmax - xmin) / (nx - 1), (ymax - ymin) / (ny - 1), 1.0)
+    vec = np.zeros((nx * ny, 3), dtype=np.float32)
     vec[:, :2] = grid.reshape(-1, 2)  # x fastest, then y: VTK's point order
     arr = numpy_support.numpy_to_vtk(vec, deep=True)
     arr.SetName("velocity")
@@ -421,7 +484,7 @@ def vtk_child(workdir, name, params, repeats):
 
 
 def row(field, frac, tool, t, lines, d_sep, domain, critical, count=None, extra=None):
-    ev = evenness(lines, domain, d_sep, critical)
+    ev = evenness(lines, domain, d_sep, critical, FIELDS[field].get("mask"))
     r = dict(field=field, d_sep_frac=frac, d_sep=d_sep, tool=tool, time_s=t,
              lines=count if count is not None else len(lines),
              length=sum(polyline_length(l) for l in lines), ratio=None, note="", **ev)
@@ -436,13 +499,14 @@ def fmt(v, spec):
 
 def markdown(rows):
     out = ["| field | d_sep | tool | time s | flowmc/VTK | lines | length | gap mean | gap std | gap max | crowded % "
-           "| tile CV | note |",
-           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+           "| tile CV | spacing p5 | spacing median | note |",
+           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for r in rows:
         out.append(f"| {r['field']} | {r['d_sep_frac']:g} ({r['d_sep']:g}) | {r['tool']} | {fmt(r['time_s'], '.3f')} | "
                    f"{fmt(r['ratio'], '.2f')} | {r['lines']} | {r['length']:.1f} | {fmt(r['gap_mean'], '.3f')} | "
                    f"{fmt(r['gap_std'], '.3f')} | {fmt(r['gap_max'], '.3f')} | "
-                   f"{fmt(100 * r.get('crowded_share', float('nan')), '.2f')} | {fmt(r.get('tile_cv'), '.3f')} | {r['note']} |")
+                   f"{fmt(100 * r.get('crowded_share', float('nan')), '.2f')} | {fmt(r.get('tile_cv'), '.3f')} | "
+                   f"{fmt(r.get('spacing_p5'), '.3f')} | {fmt(r.get('spacing_median'), '.3f')} | {r['note']} |")
     return "\n".join(out)
 
 
@@ -471,7 +535,7 @@ def vtk_rows(workdir, name, frac, grid, repeats):
     exact_stats = None
     if not err_exact:
         g = vtk_join(lx, sx)
-        exact_stats = evenness(lx, domain, d_sep, spec["critical"])
+        exact_stats = evenness(lx, domain, d_sep, spec["critical"], spec.get("mask"))
         exact_stats["lines"] = sum(1 for v in g.values() if sum(polyline_length(l) for l in v) > 0)
     params = dict(exact, SeparatingDistanceNudge=NUDGE)
     tries = [("vtk", params)]
@@ -501,8 +565,14 @@ def vtk_rows(workdir, name, frac, grid, repeats):
                          any(abs(c[0] - prm['StartPosition'][0]) < 1e-12 and abs(c[1] - prm['StartPosition'][1]) < 1e-12
                              for c in spec["critical"]) else ""))
             tries.append(("vtk@off", dict(params, StartPosition=off)))
+        if err and k == len(tries) - 1 and len(tries) < 3:
+            # Both the nudged and the exact d_sep crashed (or the nudged one
+            # did): one more try with a larger nudge.
+            tries.append(("vtk@1e-6", dict(prm, SeparatingDistanceNudge=1.0 - 1e-6)))
         if tool == "vtk@off":
             notes.append(f"start ({off[0]:g}, {off[1]:g})")
+        if tool == "vtk@1e-6":
+            notes.append("SeparatingDistance = d_sep·(1−1e-6)")
         if msgs:
             notes.append("VTK warned (see JSON)")
         r["note"] = "; ".join(notes)
@@ -545,6 +615,8 @@ def main():
         domain = spec["domain"]
         width = domain[2] - domain[0]
         grid = sample(name)
+        if spec["critical"] == "grid":
+            spec["critical"] = grid_critical(grid, domain)
         np.save(workdir / f"{name}.npy", grid)
         for frac in args.fracs:
             d_sep = frac * width
@@ -575,7 +647,7 @@ def main():
     print(f"VTK rows ran with SeparatingDistance = d_sep·(1−1e-9) (see NUDGE in the script); "
           f"the note gives the run with d_sep exactly.")
     print(f"VTK {vtk.vtkVersion.GetVTKVersion()}, numpy {np.__version__}, {os.cpu_count()} CPUs, "
-          f"{N}x{N} grids, best of {args.repeats}; total {total:.0f} s. flowmc time: placement as it reports (grid already in memory, like VTK's input); "
+          f"{N}x{N} grids (the CFD snapshots: their own 401x161), best of {args.repeats}; total {total:.0f} s. flowmc time: placement as it reports (grid already in memory, like VTK's input); "
           f"VTK time: Update() only. Lines: flowmc's JSON lines; VTK's seeds (it emits one polyline per "
           f"direction). Length in world units; d_sep as a fraction of the width (world units in brackets); "
           f"gaps: nearest-line distance ÷ d_sep over probes of spacing d_sep/8, 1.5·d_sep clear of "

@@ -642,18 +642,15 @@ fn run_pass(
     Ok((raster, pass.encoding()))
 }
 
-/// The placement report of `lines` (the job's streamlines): critical points
-/// from the job's field where it has one.
+/// The placement report of `lines` (the job's streamlines), measured
+/// against the job's field where the lines come from one.
 pub fn placement_report(job: &RenderJob, lines: &Streamlines) -> Result<streamlines::report::PlacementReport, Error> {
-    let critical: Vec<glam::DVec2> = match &job.field {
-        Some(spec) if job.lines.is_none() => {
-            let field = build_field_of(job, spec)?;
-            crate::topology::critical_points(field.as_ref()).iter().map(|c| c.pos).collect()
-        }
-        _ => Vec::new(),
+    let field = match &job.field {
+        Some(spec) if job.lines.is_none() => Some(build_field_of(job, spec)?),
+        _ => None,
     };
     let d_sep = job.streamlines.d_sep * lines.domain.width();
-    Ok(streamlines::report::of_streamlines(lines, d_sep, &critical))
+    Ok(streamlines::report::of_streamlines(lines, d_sep, field.as_deref()))
 }
 
 /// Writes the job's streamlines as an interchange file (atomically): JSON,

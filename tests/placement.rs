@@ -1,16 +1,75 @@
 //! Placement on flows that are not textbook-clean (issue 12): a limit cycle
 //! around an unstable focus, spiral sources and sinks of different
-//! strengths, a Kármán vortex street in the lab and the co-moving frame,
-//! next to the bundled scenes; measured with the placement report (crowded
-//! share, gaps, tile-density CV).
+//! strengths, a Kármán vortex street in the lab and the co-moving frame
+//! (analytic, and computed: the lbmpy snapshot in scenes/data), next to the
+//! bundled scenes; measured with the placement report (crowded share, gaps,
+//! tile-density CV, spacing to the next line).
 
 use std::collections::BTreeMap;
 
 use flowmc::field::{Analytic, Subtracted, VectorField};
 use flowmc::scene::Subtract;
+use flowmc::streamlines::index::{Segment, SegmentIndex};
+use flowmc::streamlines::placement::{PlacementParams, place as place_with};
 use flowmc::streamlines::report::{PlacementReport, of_streamlines};
 use flowmc::streamlines::{LineKind, StreamlineParams, Streamlines, compute};
 use glam::DVec2;
+
+fn root() -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The field of a bundled scene (its `subtract` applied).
+fn scene_field(name: &str) -> Box<dyn VectorField> {
+    let job = flowmc::scene::load_scene(&root().join("scenes").join(name), &Default::default()).unwrap();
+    flowmc::job::build_field_of(&job, job.field.as_ref().unwrap()).unwrap()
+}
+
+/// The CFD snapshot `file` (scenes/data) over its domain, in diameters.
+fn cfd(file: &str) -> Box<dyn VectorField> {
+    let dir = root().join("target").join("test-output");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join(format!("{file}.toml"));
+    let data = root().join("scenes/data").join(file);
+    std::fs::write(&scene, format!("[field]\nfile = {:?}\ndomain = [0.0, 0.0, 20.0, 8.0]\n", data.to_str().unwrap()))
+        .unwrap();
+    let job = flowmc::scene::load_scene(&scene, &Default::default()).unwrap();
+    flowmc::job::build_field_of(&job, job.field.as_ref().unwrap()).unwrap()
+}
+
+/// Distances (in d_sep, capped at 2) from points of each line every d_sep/2,
+/// a d_sep or more from its ends, where `keep` holds, to the nearest other line.
+fn spacings(lines: &Streamlines, d_sep: f64, keep: impl Fn(DVec2) -> bool) -> Vec<f64> {
+    let mut index = SegmentIndex::new(lines.domain, d_sep);
+    for (k, l) in lines.lines.iter().enumerate() {
+        for w in l.points.windows(2) {
+            index.insert(Segment { a: w[0], b: w[1], line: k as u32, s: 0.0 });
+        }
+    }
+    let mut out = Vec::new();
+    for (k, l) in lines.lines.iter().enumerate() {
+        let (mut s, mut next, len) = (0.0, d_sep, l.length());
+        for w in l.points.windows(2) {
+            let seg = (w[1] - w[0]).length();
+            while next <= s + seg && next <= len - d_sep {
+                let q = w[0] + (w[1] - w[0]) * ((next - s) / seg);
+                if keep(q) {
+                    out.push(
+                        index.nearest_within(q, 2.0 * d_sep, |g| g.line != k as u32).unwrap_or(2.0 * d_sep) / d_sep,
+                    );
+                }
+                next += 0.5 * d_sep;
+            }
+            s += seg;
+        }
+    }
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+fn median(v: &[f64]) -> f64 {
+    v[v.len() / 2]
+}
 
 fn analytic(name: &str) -> Box<dyn VectorField> {
     Box::new(Analytic::new(name, &BTreeMap::new(), None).unwrap())
@@ -19,8 +78,7 @@ fn analytic(name: &str) -> Box<dyn VectorField> {
 fn place(field: &dyn VectorField, d_sep: f64) -> (Streamlines, PlacementReport) {
     let params = StreamlineParams { d_sep, ..Default::default() };
     let lines = compute(field, &params);
-    let critical: Vec<DVec2> = flowmc::topology::critical_points(field).iter().map(|c| c.pos).collect();
-    let r = of_streamlines(&lines, d_sep * field.domain().width(), &critical);
+    let r = of_streamlines(&lines, d_sep * field.domain().width(), Some(field));
     (lines, r)
 }
 
@@ -40,24 +98,41 @@ fn closed(l: &flowmc::streamlines::Streamline) -> bool {
     l.points.len() > 2 && l.points.first() == l.points.last()
 }
 
-/// A hard-flow case: name, field, d_sep and two bounds (see below).
+/// A hard-flow case: name, field, d_sep, the most crowded share of its
+/// separatrices, and the largest tile CV: VTK's (vtkEvenlySpacedStreamlines2D
+/// on the same field and d_sep, from scripts/bench_placement.py) where the
+/// benchmark has the field, else a bound of its own.
 type Case = (&'static str, Box<dyn VectorField>, f64, f64, f64);
 
+/// VTK's tile CV on the cases below, in their order (scripts/bench_placement.py,
+/// VTK 9.7.2: hopf and four_centers from its off-centre start, the lab-frame
+/// karman_cfd with SeparatingDistance d_sep·(1−1e-6), where the default
+/// nudge crashed).
+const VTK_TILE_CV: [f64; 9] = [0.250, 0.223, 0.189, 0.288, 0.290, 0.303, 0.202, 0.226, 0.324];
+
+/// The issue's goals on every hard flow: crowded share ≤ 0.5 %, max gap ≤
+/// 0.8·d_sep, tile-density CV no worse than VTK's.
 #[test]
-fn hard_flows_are_not_crowded() {
+fn hard_flows_meet_the_placement_goals() {
     let street = || analytic("vortex_street");
-    // (name, field, d_sep, the most crowded share of its separatrices, the
-    // largest tile CV): the overall crowded share must meet the issue's 0.5 %.
     let cases: Vec<Case> = vec![
-        ("hopf", analytic("hopf"), 0.02, 0.02, 0.2),
-        ("spiral_foci", analytic("spiral_foci"), 0.02, 0.02, 0.2),
-        ("vortex_street (lab)", street(), 0.01, 0.02, 0.2),
+        ("hopf", analytic("hopf"), 0.02, 0.02, VTK_TILE_CV[0]),
+        ("spiral_foci", analytic("spiral_foci"), 0.02, 0.02, VTK_TILE_CV[1]),
+        ("vortex_street (lab)", street(), 0.01, 0.02, VTK_TILE_CV[2]),
         // Heteroclinic connections between its saddles: 1.11 % crowded when a
-        // separatrix's start ignored every line near its saddle. Its tiles
-        // hold few lines at this d_sep (VTK's tile CV here: 0.288).
-        ("vortex_street (lab, d_sep 0.02)", street(), 0.02, 0.05, 0.25),
-        ("vortex_street (co-moving)", Box::new(Subtracted::new(street(), Subtract::Mean).unwrap()), 0.01, 0.02, 0.2),
-        ("center_saddle", analytic("center_saddle"), 0.025, 0.02, 0.2),
+        // separatrix's start ignored every line near its saddle.
+        ("vortex_street (lab, d_sep 0.02)", street(), 0.02, 0.05, VTK_TILE_CV[3]),
+        (
+            "vortex_street (co-moving)",
+            Box::new(Subtracted::new(street(), Subtract::Mean).unwrap()),
+            0.01,
+            0.02,
+            VTK_TILE_CV[4],
+        ),
+        ("center_saddle", analytic("center_saddle"), 0.02, 0.02, VTK_TILE_CV[5]),
+        ("four_centers", analytic("four_centers"), 0.02, 0.02, VTK_TILE_CV[6]),
+        ("karman_cfd (lab)", scene_field("karman_cfd.toml"), 0.01, 0.02, VTK_TILE_CV[7]),
+        ("karman_cfd (co-moving)", scene_field("karman_cfd_co.toml"), 0.01, 0.02, VTK_TILE_CV[8]),
         ("source_sink", analytic("source_sink"), 0.02, 0.02, 0.2),
         ("cellular", analytic("cellular"), 0.02, 0.02, 0.2),
     ];
@@ -72,12 +147,11 @@ fn hard_flows_are_not_crowded() {
                 100.0 * r.separatrix_crowded_share
             ));
         }
-        // Not the goal of 0.8 yet (see the issue note): no hole wider than a d_sep.
-        if r.max_gap > 1.05 || r.mean_gap > 0.26 {
-            bad.push(format!("{name}: gaps max {:.3}, mean {:.3}", r.max_gap, r.mean_gap));
+        if r.max_gap > 0.8 || r.mean_gap > 0.26 {
+            bad.push(format!("{name}: gaps max {:.3} at {:?}, mean {:.3}", r.max_gap, r.max_gap_at, r.mean_gap));
         }
         if r.tile_cv > *cv_bound {
-            bad.push(format!("{name}: tile CV {:.3}", r.tile_cv));
+            bad.push(format!("{name}: tile CV {:.3} (bound {cv_bound})", r.tile_cv));
         }
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
@@ -209,4 +283,93 @@ fn lines_do_not_wind_into_a_tight_focus() {
         }
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+/// A hole 1.6·d_sep wide between two lines of a uniform flow gets one line,
+/// in its middle: 0.8·d_sep from both. (The raster sweep this replaced
+/// seeded at the first probe past the threshold, 0.65·d_sep from one side
+/// and 0.95 from the other.)
+#[test]
+fn a_hole_in_a_parallel_flow_is_split_in_the_middle() {
+    let domain = flowmc::field::Domain::new(0.0, 0.0, 1.0, 1.0);
+    let field = flowmc::field::Expr::new("1", "0", domain).unwrap();
+    let d_sep = 0.05;
+    let p = PlacementParams {
+        d_sep,
+        d_test: 0.5 * d_sep,
+        step: d_sep / 5.0,
+        min_length: d_sep,
+        max_length: 10.0,
+        gap_fill: 0.7,
+        min_speed: 1e-9,
+    };
+    let (y0, y1) = (0.5, 0.5 + 1.6 * d_sep);
+    let row = |y: f64| (0..=100).map(|i| DVec2::new(i as f64 / 100.0, y)).collect::<Vec<_>>();
+    let lines = place_with(&field, &p, &[row(y0), row(y1)]);
+    let between: Vec<f64> = lines
+        .iter()
+        .filter_map(|l| {
+            let q = l.points.iter().min_by(|a, b| (a.x - 0.5).abs().total_cmp(&(b.x - 0.5).abs()))?;
+            (q.y > y0 + 1e-9 && q.y < y1 - 1e-9).then_some(q.y)
+        })
+        .collect();
+    assert_eq!(between.len(), 1, "lines between: {between:?}");
+    let off = (between[0] - 0.5 * (y0 + y1)).abs() / d_sep;
+    assert!(off < 0.02, "the new line is {off:.3} d_sep off the middle");
+}
+
+/// A near-parallel flow whose lines spread by 1.8× over the domain (u = 1,
+/// v = 0.15·y): with gap_fill = T lines stay between T and 2T·d_sep apart
+/// (their ends cut back, holes split in the middle), apart from lines
+/// leaving through the top and bottom borders. Classic Jobard–Lefer
+/// (gap_fill = 0) lets a line run on until it is d_test from the next, and
+/// the old sweep filled holes off-centre: both packed these lines at
+/// 0.5–0.65·d_sep (the same figures before the change, commit 5024cae:
+/// median 0.605, 5th percentile 0.511). The classic variant must fail the
+/// same bounds.
+#[test]
+fn lines_in_a_slowly_spreading_flow_stay_near_d_sep_apart() {
+    let field = flowmc::field::Expr::new("1", "0.15*y", flowmc::field::Domain::new(0.0, -1.0, 4.0, 1.0)).unwrap();
+    let figures = |gap_fill: f64| {
+        let params = StreamlineParams { d_sep: 0.01, separatrices: false, gap_fill, ..Default::default() };
+        let lines = compute(&field, &params);
+        // Away from the top and bottom borders, where lines leave.
+        let sp = spacings(&lines, 0.04, |q| q.y.abs() < 0.85);
+        let packed = sp.iter().filter(|&&d| d < 0.65).count() as f64 / sp.len() as f64;
+        (sp[sp.len() / 20], median(&sp), packed)
+    };
+    let ok = |(p5, med, packed): (f64, f64, f64)| p5 >= 0.65 && med >= 0.85 && packed <= 0.05;
+    let now = figures(0.7);
+    let classic = figures(0.0);
+    eprintln!("gap_fill 0.7 (p5, median, share < 0.65): {now:?}; classic: {classic:?}");
+    assert!(ok(now), "{now:?}");
+    assert!(!ok(classic), "classic Jobard–Lefer should pack these lines: {classic:?}");
+}
+
+/// The lbmpy snapshots (scripts/make_cfd_snapshot.py), half a shedding
+/// period apart: both meet the goals, and the free stream (y < 2 or y > 6
+/// diameters, beside the wake) has the same spacing in both.
+#[test]
+fn the_computed_street_is_even_in_both_snapshots() {
+    let mut medians = Vec::new();
+    for file in ["karman_cfd.npy", "karman_cfd_b.npy"] {
+        let field = cfd(file);
+        let (lines, r) = place(field.as_ref(), 0.01);
+        eprintln!("{file}: {r:?}");
+        assert!(r.crowded_share <= 0.005 && r.max_gap <= 0.8, "{file}: {r:?}");
+        let free = spacings(&lines, 0.2, |q| q.y < 2.0 || q.y > 6.0);
+        let below = free.iter().filter(|&&d| d < 0.8).count() as f64 / free.len() as f64;
+        eprintln!("{file}: free stream spacing median {:.3}, {:.1} % below 0.8", median(&free), 100.0 * below);
+        assert!(median(&free) > 0.85 && below < 0.15, "{file}: free stream median {:.3}", median(&free));
+        medians.push(median(&free));
+    }
+    assert!((medians[0] - medians[1]).abs() < 0.05, "free-stream spacing {medians:?}");
+    // Seen moving with the mean flow, the shed vortices have closed orbits.
+    let (lines, _) = place(scene_field("karman_cfd_co.toml").as_ref(), 0.01);
+    let wake_orbits = lines
+        .lines
+        .iter()
+        .filter(|l| closed(l) && l.points.iter().map(|p| p.x).sum::<f64>() / l.points.len() as f64 > 6.0)
+        .count();
+    assert!(wake_orbits >= 8, "{wake_orbits} closed orbits in the wake");
 }

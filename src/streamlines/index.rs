@@ -24,12 +24,17 @@ pub struct Segment {
     pub s: f64,
 }
 
-/// Distance from `p` to the segment `a`–`b`.
-pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+/// The point of segment `a`–`b` nearest `p`.
+pub fn closest_point(p: DVec2, a: DVec2, b: DVec2) -> DVec2 {
     let d = b - a;
     let l2 = d.length_squared();
     let t = if l2 > 0.0 { ((p - a).dot(d) / l2).clamp(0.0, 1.0) } else { 0.0 };
-    (a + d * t - p).length()
+    a + d * t
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    (closest_point(p, a, b) - p).length()
 }
 
 pub struct SegmentIndex {
@@ -97,11 +102,21 @@ impl SegmentIndex {
 
     /// The smallest distance from `p` to a live segment accepted by `keep`,
     /// if one is closer than `r`.
-    pub fn nearest_within(&self, p: DVec2, r: f64, mut keep: impl FnMut(&Segment) -> bool) -> Option<f64> {
+    pub fn nearest_within(&self, p: DVec2, r: f64, keep: impl FnMut(&Segment) -> bool) -> Option<f64> {
+        self.nearest_point_within(p, r, keep).map(|(d, _)| d)
+    }
+
+    /// [`Self::nearest_within`], with the nearest point itself.
+    pub fn nearest_point_within(
+        &self,
+        p: DVec2,
+        r: f64,
+        mut keep: impl FnMut(&Segment) -> bool,
+    ) -> Option<(f64, DVec2)> {
         let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
         let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
         let mut best = r;
-        let mut found = false;
+        let mut found = None;
         for j in j0..=j1 {
             for i in i0..=i1 {
                 for &id in &self.cells[j * self.nx + i] {
@@ -112,12 +127,12 @@ impl SegmentIndex {
                     let d = point_segment_distance(p, s.a, s.b);
                     if d < best && keep(s) {
                         best = d;
-                        found = true;
+                        found = Some(s);
                     }
                 }
             }
         }
-        found.then_some(best)
+        found.map(|s| (best, closest_point(p, s.a, s.b)))
     }
 
     /// Whether any live segment accepted by `keep` is closer than `r` to `p`
@@ -150,11 +165,16 @@ impl SegmentIndex {
     /// Distance from `p` to the nearest live segment, searching outwards ring
     /// by ring (unbounded; `None` if the index is empty).
     pub fn nearest(&self, p: DVec2) -> Option<f64> {
+        self.nearest_point(p).map(|(d, _)| d)
+    }
+
+    /// [`Self::nearest`], with the nearest point itself.
+    pub fn nearest_point(&self, p: DVec2) -> Option<(f64, DVec2)> {
         let mut r = self.cell;
         let max = self.cell * (self.nx.max(self.ny) as f64 + 2.0) * 1.5;
         while r <= max * 2.0 {
-            if let Some(d) = self.nearest_within(p, r, |_| true) {
-                return Some(d);
+            if let Some(found) = self.nearest_point_within(p, r, |_| true) {
+                return Some(found);
             }
             r *= 2.0;
         }

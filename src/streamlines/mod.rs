@@ -68,7 +68,7 @@ pub struct StreamlineParams {
 
 impl Default for StreamlineParams {
     fn default() -> Self {
-        StreamlineParams { d_sep: 0.02, d_test: 0.5, fade: 0.1, separatrices: true, gap_fill: 0.65, seed: 1 }
+        StreamlineParams { d_sep: 0.02, d_test: 0.5, fade: 0.1, separatrices: true, gap_fill: 0.7, seed: 1 }
     }
 }
 

@@ -6,12 +6,34 @@
 //! another line (or of itself, away from its own recent points), leaves the
 //! domain, reaches a critical point or closes.
 //!
-//! A final gap-filling sweep probes the domain on a grid of spacing d_sep/4
-//! and seeds a new line wherever the nearest line is farther than
-//! `gap_fill`·d_sep (the new line's own normals then seed again), so no hole
-//! much larger than that stays empty. Everything is deterministic.
+//! Two additions keep the density even where the flow slowly converges or
+//! diverges, both governed by `gap_fill` (T, a fraction of d_sep; 0 turns
+//! them off and gives classic Jobard–Lefer):
+//!
+//! - **Cut-back ends.** With d_test = d_sep/2 a line that is blocked goes on
+//!   until it is d_sep/2 from its neighbour. Where the flow converges
+//!   slowly that is a long way: in a near-parallel flow whose lines spread
+//!   by 1.8× over the domain, the lines ran at 0.5–0.8·d_sep over 80 % of
+//!   their length. So a blocked end is cut back while the lines on its two
+//!   sides (across it) are less than 2T apart: taking that stretch away
+//!   leaves no gap wider than T. A line never loses its seed.
+//! - **Gap filling at hole centres.** A final sweep probes the domain on a
+//!   grid of spacing d_sep/4, and seeds a line at the deepest hole first
+//!   (the probe farthest from every line, kept in a max-heap and re-measured
+//!   as lines are added, then moved to the hole's deepest point by
+//!   coordinate ascent) wherever the nearest line is farther than T·d_sep.
+//!   A line from a hole's centre is T or more from both neighbours (the old
+//!   raster sweep seeded at the first probe past T, packing the new line at
+//!   T·d_sep against one side). Where the deepest point of a hole lies on
+//!   the border, the line through it can be too short: the seed then moves
+//!   towards the nearest line until it is just over d_test from it. Lines
+//!   ending at the border are kept down to d_sep/2 (a corner, a stretch
+//!   along the border); others down to `min_length`.
+//!
+//! Everything is deterministic.
 
-use std::collections::VecDeque;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, VecDeque};
 
 use glam::DVec2;
 
@@ -52,6 +74,20 @@ pub struct PlacedLine {
 /// lines do (a heteroclinic connection arriving at the saddle is the same
 /// curve as the branch leaving along it).
 pub const SEPARATRIX_START: f64 = 2.0;
+
+/// The shortest line kept that ends at the domain border (in d_sep).
+const BORDER_MIN_LENGTH: f64 = 0.5;
+
+/// The shortest line kept from a hole centre where no line of `min_length`
+/// fits (in d_sep): a short line reads better there than the hole.
+const FILL_MIN_LENGTH: f64 = 0.75;
+
+/// A gap-filling seed moved off a border lies this many d_test from the
+/// nearest line.
+const FILL_OFFSET: f64 = 1.05;
+
+/// Probes per d_sep of the gap-filling sweep's grid.
+const FILL_PROBES_PER_D_SEP: f64 = 4.0;
 
 /// Whether own segment `seg` (within d_test of `q`, which lies at arclength
 /// `s` along the same line) is a far part of the line rather than its
@@ -174,21 +210,86 @@ impl Placer<'_> {
         (pts, stop)
     }
 
-    /// Traces a full line from `seed`; keeps it if long enough.
-    fn trace_line(&mut self, seed: DVec2) -> Option<usize> {
+    /// Traces a full line from `seed`; cuts back its blocked ends while they
+    /// run closer than `trim` to another line (see the module doc), with
+    /// `grow` no shorter than `min_length`; keeps it if that long.
+    fn trace_line(&mut self, seed: DVec2, trim: Option<f64>, min_length: f64, grow: bool) -> Option<usize> {
         let id = self.lines.len() as u32;
         let (fwd, fstop) = self.trace_half(id, seed, 1.0, self.p.max_length / 2.0);
-        let (mut pts, bstop) = if fstop == Stop::Closed {
-            (fwd, Stop::Closed)
+        let (mut pts, bstop, at_seed) = if fstop == Stop::Closed {
+            (fwd, Stop::Closed, 0)
         } else {
             let (bwd, bstop) = self.trace_half(id, seed, -1.0, self.p.max_length / 2.0);
+            let at_seed = bwd.len() - 1;
             let mut pts: Vec<DVec2> = bwd.into_iter().rev().collect();
             pts.extend_from_slice(&fwd[1..]);
-            (pts, bstop)
+            (pts, bstop, at_seed)
         };
+        if let Some(t) = trim.filter(|_| fstop != Stop::Closed) {
+            let index = &self.index;
+            // Whether the lines on both sides of point k (across the line)
+            // are less than 2 t apart: without it, no gap wider than t.
+            let close = |k: usize| {
+                let q = pts[k];
+                let tangent = pts[(k + 1).min(pts.len() - 1)] - pts[k.saturating_sub(1)];
+                let side = |left: bool| {
+                    index
+                        .nearest_point_within(q, 2.0 * t, |seg| {
+                            if seg.line == id {
+                                return false;
+                            }
+                            let c = super::index::closest_point(q, seg.a, seg.b);
+                            (tangent.perp_dot(c - q) > 0.0) == left
+                        })
+                        .map_or(f64::INFINITY, |(d, _)| d)
+                };
+                side(true) + side(false) < 2.0 * t
+            };
+            let mut first = 0;
+            if matches!(bstop, Stop::Blocked | Stop::Border) {
+                while first < at_seed && close(first) {
+                    first += 1;
+                }
+            }
+            let mut last = pts.len() - 1;
+            if matches!(fstop, Stop::Blocked | Stop::Border) {
+                while last > at_seed && close(last) {
+                    last -= 1;
+                }
+            }
+            if grow {
+                // Cut back no shorter than `min_length` where the whole line
+                // is that long: put points back, alternately at each end.
+                let seg = |k: usize| (pts[k + 1] - pts[k]).length();
+                let mut len: f64 = (first..last).map(seg).sum();
+                while len < min_length && (first > 0 || last + 1 < pts.len()) {
+                    if first > 0 {
+                        first -= 1;
+                        len += seg(first);
+                    }
+                    if len < min_length && last + 1 < pts.len() {
+                        len += seg(last);
+                        last += 1;
+                    }
+                }
+            }
+            if first > 0 || last + 1 < pts.len() {
+                pts = pts[first..=last].to_vec();
+                self.index.remove_line(id);
+                let mut s = 0.0;
+                for w in pts.windows(2) {
+                    self.index.insert(Segment { a: w[0], b: w[1], line: id, s });
+                    s += (w[1] - w[0]).length();
+                }
+            }
+        }
         pts.dedup();
         let length: f64 = pts.windows(2).map(|w| (w[1] - w[0]).length()).sum();
-        if pts.len() < 2 || length < self.p.min_length {
+        // A line that ends at the border continues outside the domain: it
+        // may be shorter (across a corner, along the border).
+        let min_length =
+            if fstop == Stop::Border || bstop == Stop::Border { BORDER_MIN_LENGTH * self.p.d_sep } else { min_length };
+        if pts.len() < 2 || length < min_length {
             self.index.remove_line(id);
             return None;
         }
@@ -222,11 +323,135 @@ impl Placer<'_> {
         out
     }
 
+    /// The final sweep: seeds at the centres of the holes wider than
+    /// `gap_fill`·d_sep, the largest hole first (see the module doc).
+    fn fill_gaps(&mut self, queue: &mut VecDeque<usize>) {
+        let domain = self.field.domain();
+        let threshold = self.p.gap_fill * self.p.d_sep;
+        let h = self.p.d_sep / FILL_PROBES_PER_D_SEP;
+        let nx = ((domain.width() / h).ceil() as usize).max(1);
+        let ny = ((domain.height() / h).ceil() as usize).max(1);
+        let (sx, sy) = (domain.width() / nx as f64, domain.height() / ny as f64);
+        let probe = |k: usize| domain.min() + DVec2::new(((k % nx) as f64 + 0.5) * sx, ((k / nx) as f64 + 0.5) * sy);
+        // A hole deeper than the threshold has a probe within half a probe
+        // diagonal of its deepest point: probes that deep are candidates.
+        let scan = threshold - 0.5 * std::f64::consts::SQRT_2 * h;
+        // Max-heap of (distance to the nearest line, smallest index first).
+        let mut heap = BinaryHeap::new();
+        for k in 0..nx * ny {
+            let q = probe(k);
+            if self.index.any_within(q, scan, |_| true) {
+                continue;
+            }
+            let d = self.index.nearest(q).unwrap_or(f64::MAX);
+            heap.push((d.to_bits(), Reverse(k)));
+        }
+        let mut dead = vec![false; nx * ny];
+        while let Some((bits, Reverse(k))) = heap.pop() {
+            if dead[k] {
+                continue;
+            }
+            let q = probe(k);
+            let d = self.index.nearest(q).unwrap_or(f64::MAX);
+            if d <= scan {
+                continue;
+            }
+            // Lines placed since it was queued: queue it again at its
+            // distance now unless it is still the largest.
+            if d.to_bits() < bits && heap.peek().is_some_and(|&(top, _)| top > d.to_bits()) {
+                heap.push((d.to_bits(), Reverse(k)));
+                continue;
+            }
+            let centre = self.hole_centre(q, h);
+            let deep = self.index.nearest(centre).unwrap_or(f64::MAX) > threshold;
+            if deep && let Some(id) = self.fill_seed(centre, threshold) {
+                queue.push_back(id);
+                self.run_queue(queue);
+            } else {
+                // A shallow hole, or no line fits here (too short, or a
+                // critical point): its probes next to this one and to its
+                // centre would climb to the same point.
+                let r = if deep { 1 } else { 2 };
+                for p in [q, centre] {
+                    let m = p - domain.min();
+                    let (i, j) = ((m.x / sx).floor() as i64, (m.y / sy).floor() as i64);
+                    for dj in -r..=r {
+                        for di in -r..=r {
+                            let (a, b) = (i + di, j + dj);
+                            if a >= 0 && b >= 0 && (a as usize) < nx && (b as usize) < ny {
+                                dead[b as usize * nx + a as usize] = true;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The point near probe `q` (within a probe spacing `h`) farthest from
+    /// every line: a few steps of coordinate ascent at halving steps.
+    fn hole_centre(&self, q: DVec2, h: f64) -> DVec2 {
+        let domain = self.field.domain();
+        let dist = |p: DVec2| self.index.nearest(p).unwrap_or(f64::MAX);
+        let (mut best, mut d_best) = (q, dist(q));
+        let mut step = 0.5 * h;
+        for _ in 0..8 {
+            let mut moved = false;
+            for dir in [DVec2::X, DVec2::NEG_X, DVec2::Y, DVec2::NEG_Y] {
+                let c = best + dir * step;
+                if domain.contains(c) {
+                    let d = dist(c);
+                    if d > d_best {
+                        (best, d_best, moved) = (c, d, true);
+                    }
+                }
+            }
+            if !moved {
+                step *= 0.5;
+            }
+        }
+        best
+    }
+
+    /// A gap-filling line from hole centre `q` (its ends cut back, but not
+    /// below `min_length`, or where the line is shorter, [`FILL_MIN_LENGTH`]); where even that is too short (a
+    /// hole at the border, whose deepest point is on it), from the
+    /// point between `q` and the nearest line just over d_test from that
+    /// line, where a line across a corner or along the border is longest.
+    fn fill_seed(&mut self, q: DVec2, threshold: f64) -> Option<usize> {
+        if !self.seed_ok(q, threshold) {
+            return None;
+        }
+        // Cut back no shorter than min_length, or else (a hole in a corner
+        // of the flow, such as a saddle's sector, where every line is
+        // blocked soon) no shorter than FILL_MIN_LENGTH.
+        let min = self.p.min_length;
+        if let Some(id) = self
+            .trace_line(q, Some(threshold), min, true)
+            .or_else(|| self.trace_line(q, Some(threshold), FILL_MIN_LENGTH * self.p.d_sep, true))
+        {
+            return Some(id);
+        }
+        let (d, p) = self.index.nearest_point(q)?;
+        let off = FILL_OFFSET * self.p.d_test;
+        if d < off + 0.25 * self.p.d_sep {
+            return None;
+        }
+        let q2 = p + (q - p) * (off / d);
+        if self.seed_ok(q2, 0.999 * off) { self.trace_line(q2, None, min, false) } else { None }
+    }
+
+    /// How far from other lines blocked ends are cut back to: the gap-fill
+    /// threshold (none when filling is off: classic Jobard–Lefer).
+    fn trim(&self) -> Option<f64> {
+        (self.p.gap_fill > 0.0).then_some(self.p.gap_fill * self.p.d_sep)
+    }
+
     fn run_queue(&mut self, queue: &mut VecDeque<usize>) {
         while let Some(li) = queue.pop_front() {
             for seed in self.seeds_of(li) {
                 if self.seed_ok(seed, self.p.d_sep * 0.999)
-                    && let Some(new) = self.trace_line(seed)
+                    && let Some(new) = self.trace_line(seed, self.trim(), self.p.min_length, false)
                 {
                     queue.push_back(new);
                 }
@@ -269,7 +494,7 @@ pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[
         }
         for seed in candidates {
             if placer.seed_ok(seed, 0.0)
-                && let Some(id) = placer.trace_line(seed)
+                && let Some(id) = placer.trace_line(seed, placer.trim(), params.min_length, false)
             {
                 queue.push_back(id);
                 break;
@@ -279,21 +504,7 @@ pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[
     placer.run_queue(&mut queue);
 
     if params.gap_fill > 0.0 {
-        let threshold = params.gap_fill * params.d_sep;
-        let spacing = params.d_sep / 4.0;
-        let nx = (domain.width() / spacing).ceil() as usize;
-        let ny = (domain.height() / spacing).ceil() as usize;
-        for j in 0..ny {
-            for i in 0..nx {
-                let q = domain.min() + DVec2::new((i as f64 + 0.5) * spacing, (j as f64 + 0.5) * spacing);
-                if placer.seed_ok(q, threshold)
-                    && let Some(id) = placer.trace_line(q)
-                {
-                    queue.push_back(id);
-                    placer.run_queue(&mut queue);
-                }
-            }
-        }
+        placer.fill_gaps(&mut queue);
     }
     placer.lines
 }

@@ -36,6 +36,8 @@ pub struct PlacementReport {
     /// Largest and mean probe distance to the nearest line, over d_sep.
     pub max_gap: f64,
     pub mean_gap: f64,
+    /// Where the largest gap is (domain coordinates).
+    pub max_gap_at: [f64; 2],
     /// Share of line length closer than 0.4·d_sep to another line or a far
     /// part of itself.
     pub crowded_share: f64,
@@ -83,8 +85,15 @@ fn length(pts: &[DVec2]) -> f64 {
 }
 
 /// The report of `lines` over `domain` at separation `d_sep` (domain units),
-/// leaving probes near `critical` points out of the gap figures.
-pub fn report(domain: &Domain, lines: &[Line<'_>], d_sep: f64, critical: &[DVec2]) -> PlacementReport {
+/// leaving probes near `critical` points, and those `still` says no line
+/// can reach (the field vanishes there), out of the gap figures.
+pub fn report(
+    domain: &Domain,
+    lines: &[Line<'_>],
+    d_sep: f64,
+    critical: &[DVec2],
+    still: &dyn Fn(DVec2) -> bool,
+) -> PlacementReport {
     let mut r = PlacementReport { lines: lines.len(), ..Default::default() };
     if lines.is_empty() || d_sep.is_nan() || d_sep <= 0.0 {
         return r;
@@ -172,13 +181,16 @@ pub fn report(domain: &Domain, lines: &[Line<'_>], d_sep: f64, critical: &[DVec2
     for j in 0..ny {
         for i in 0..nx {
             let q = domain.min() + DVec2::new((i as f64 + 0.5) * sx, (j as f64 + 0.5) * sy);
-            if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) {
+            if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) || still(q) {
                 continue;
             }
             let d = index.nearest(q).unwrap_or(f64::INFINITY) / d_sep;
             n += 1;
             sum += d;
-            max = max.max(d);
+            if d > max {
+                max = d;
+                r.max_gap_at = [q.x, q.y];
+            }
         }
     }
     r.mean_gap = sum / n.max(1) as f64;
@@ -200,9 +212,31 @@ pub fn report(domain: &Domain, lines: &[Line<'_>], d_sep: f64, critical: &[DVec2
     r
 }
 
-/// The report of a placed set (its lines' kinds and closure from the set;
-/// `critical` as for [`report`]).
-pub fn of_streamlines(lines: &super::Streamlines, d_sep: f64, critical: &[DVec2]) -> PlacementReport {
+/// The report of a set placed in `field` (its lines' kinds and closure from
+/// the set): the gap figures leave out probes within 1.5·d_sep of the
+/// field's critical points and those where it is slower than the
+/// placement's critical speed or undefined (inside an obstacle, outside a
+/// grid's data). Without a field (lines read from a file) every probe counts.
+pub fn of_streamlines(
+    lines: &super::Streamlines,
+    d_sep: f64,
+    field: Option<&dyn crate::field::VectorField>,
+) -> PlacementReport {
+    let critical: Vec<DVec2> =
+        field.map_or_else(Vec::new, |f| crate::topology::critical_points(f).iter().map(|c| c.pos).collect());
+    let min_speed = field.map_or(0.0, super::min_speed);
+    let still =
+        |q: DVec2| field.is_some_and(|f| f.sample(q).is_none_or(|v| v.length().is_nan() || v.length() < min_speed));
+    of_lines(lines, d_sep, &critical, &still)
+}
+
+/// [`report`] of a placed set.
+pub fn of_lines(
+    lines: &super::Streamlines,
+    d_sep: f64,
+    critical: &[DVec2],
+    still: &dyn Fn(DVec2) -> bool,
+) -> PlacementReport {
     let refs: Vec<Line<'_>> = lines
         .lines
         .iter()
@@ -212,21 +246,23 @@ pub fn of_streamlines(lines: &super::Streamlines, d_sep: f64, critical: &[DVec2]
             separatrix: l.kind == super::LineKind::Separatrix,
         })
         .collect();
-    report(&lines.domain, &refs, d_sep, critical)
+    report(&lines.domain, &refs, d_sep, critical, still)
 }
 
 impl PlacementReport {
     /// The report as the lines `flowmc streamlines --report` prints.
     pub fn to_text(&self) -> String {
         format!(
-            "placement: {} lines ({} separatrices, {:.1} % of the length {:.0} d_sep)\n  gap (in d_sep): max {:.3}, \
-             mean {:.3}\n  crowded share (< {CROWDED} d_sep): {:.2} % (separatrices {:.2} %)\n  tile density CV \
+            "placement: {} lines ({} separatrices, {:.1} % of the length {:.0} d_sep)\n  gap (in d_sep): max {:.3} at \
+             ({:.4}, {:.4}), mean {:.3}\n  crowded share (< {CROWDED} d_sep): {:.2} % (separatrices {:.2} %)\n  tile density CV \
              ({TILES}x{TILES}): {:.3}\n  spacing to the next line (in d_sep): 5th percentile {:.3}, median {:.3}\n",
             self.lines,
             self.separatrices,
             100.0 * self.separatrix_share,
             self.length_d_sep,
             self.max_gap,
+            self.max_gap_at[0],
+            self.max_gap_at[1],
             self.mean_gap,
             100.0 * self.crowded_share,
             100.0 * self.separatrix_crowded_share,
@@ -249,7 +285,7 @@ mod tests {
         let row = |y: f64| vec![DVec2::new(0.0, y), DVec2::new(1.0, y)];
         let rows: Vec<Vec<DVec2>> = (0..40).map(|k| row(0.0125 + d_sep * k as f64)).collect();
         let lines: Vec<Line<'_>> = rows.iter().map(|p| Line { points: p, closed: false, separatrix: false }).collect();
-        let r = report(&d, &lines, d_sep, &[]);
+        let r = report(&d, &lines, d_sep, &[], &|_| false);
         assert!((r.mean_gap - 0.25).abs() < 0.01, "{r:?}");
         // The probe nearest the midline between two lines is d_sep / 16 off it.
         assert!((r.max_gap - 0.4375).abs() < 0.01, "{r:?}");
@@ -261,7 +297,7 @@ mod tests {
         let mut more = rows.clone();
         more.push(row(0.0175));
         let lines: Vec<Line<'_>> = more.iter().map(|p| Line { points: p, closed: false, separatrix: false }).collect();
-        let r = report(&d, &lines, d_sep, &[]);
+        let r = report(&d, &lines, d_sep, &[], &|_| false);
         let want = 2.0 / 41.0;
         assert!((r.crowded_share - want).abs() < 0.005, "{} vs {want}", r.crowded_share);
     }
@@ -277,7 +313,7 @@ mod tests {
             })
             .collect();
         let d = Domain::new(0.0, 0.0, 1.0, 1.0);
-        let r = report(&d, &[Line { points: &pts, closed: false, separatrix: true }], 0.1, &[]);
+        let r = report(&d, &[Line { points: &pts, closed: false, separatrix: true }], 0.1, &[], &|_| false);
         assert!(r.crowded_share > 0.9 && r.separatrix_crowded_share > 0.9, "{r:?}");
         assert_eq!(r.separatrix_share, 1.0);
     }
