@@ -10,3 +10,4 @@ flowmc=target/release/flowmc
 "$flowmc" compare scenes/default.toml -o docs/img/series.png --methods wos,pt --series 1,4,16,64,256 --size 160x160
 "$flowmc" render scenes/vortex_street.toml -q -o docs/img/vortex_street.lines.png --size 768x384
 "$flowmc" render scenes/borro_slice.toml --method lines -q -o docs/img/borro_slice.lines.png --size 384x384
+"$flowmc" render scenes/karman_cfd_co.toml -q -o docs/img/karman_cfd_co.lines.png --size 768x0

@@ -21,7 +21,7 @@
 //!   grid of spacing d_sep/4, and seeds a line at the deepest hole first
 //!   (the probe farthest from every line, kept in a max-heap and re-measured
 //!   as lines are added, then moved to the hole's deepest point by
-//!   coordinate ascent) wherever the nearest line is farther than T·d_sep.
+//!   gradient ascent) wherever the nearest line is farther than T·d_sep.
 //!   A line from a hole's centre is T or more from both neighbours (the old
 //!   raster sweep seeded at the first probe past T, packing the new line at
 //!   T·d_sep against one side). Where the deepest point of a hole lies on
@@ -389,25 +389,24 @@ impl Placer<'_> {
     }
 
     /// The point near probe `q` (within a probe spacing `h`) farthest from
-    /// every line: a few steps of coordinate ascent at halving steps.
+    /// every line: steps straight away from the nearest line (the distance's
+    /// gradient), halved whenever a step does not get farther.
     fn hole_centre(&self, q: DVec2, h: f64) -> DVec2 {
         let domain = self.field.domain();
-        let dist = |p: DVec2| self.index.nearest(p).unwrap_or(f64::MAX);
-        let (mut best, mut d_best) = (q, dist(q));
+        let Some((mut d_best, mut near)) = self.index.nearest_point(q) else {
+            return q;
+        };
+        let mut best = q;
         let mut step = 0.5 * h;
-        for _ in 0..8 {
-            let mut moved = false;
-            for dir in [DVec2::X, DVec2::NEG_X, DVec2::Y, DVec2::NEG_Y] {
-                let c = best + dir * step;
-                if domain.contains(c) {
-                    let d = dist(c);
-                    if d > d_best {
-                        (best, d_best, moved) = (c, d, true);
-                    }
-                }
+        for _ in 0..10 {
+            let away = best - near;
+            if away.length() <= 0.0 {
+                break;
             }
-            if !moved {
-                step *= 0.5;
+            let c = best + away / away.length() * step;
+            match self.index.nearest_point_within(c, d_best + 2.0 * step, |_| true) {
+                Some((d, p)) if d > d_best && domain.contains(c) => (best, d_best, near) = (c, d, p),
+                _ => step *= 0.5,
             }
         }
         best
