@@ -232,18 +232,20 @@ impl Placer<'_> {
             let close = |k: usize| {
                 let q = pts[k];
                 let tangent = pts[(k + 1).min(pts.len() - 1)] - pts[k.saturating_sub(1)];
-                let side = |left: bool| {
+                let side = |left: bool, r: f64| {
                     index
-                        .nearest_point_within(q, 2.0 * t, |seg| {
+                        .nearest_within(q, r, |seg| {
                             if seg.line == id {
                                 return false;
                             }
                             let c = super::index::closest_point(q, seg.a, seg.b);
                             (tangent.perp_dot(c - q) > 0.0) == left
                         })
-                        .map_or(f64::INFINITY, |(d, _)| d)
+                        .unwrap_or(f64::INFINITY)
                 };
-                side(true) + side(false) < 2.0 * t
+                // The second side only within what the first leaves.
+                let a = side(true, 2.0 * t);
+                a < 2.0 * t && side(false, 2.0 * t - a) < 2.0 * t - a
             };
             let mut first = 0;
             if matches!(bstop, Stop::Blocked | Stop::Border) {
@@ -352,10 +354,12 @@ impl Placer<'_> {
                 continue;
             }
             let q = probe(k);
-            let d = self.index.nearest(q).unwrap_or(f64::MAX);
-            if d <= scan {
+            // Most probes popped after a fill are covered: the early-exit
+            // test first.
+            if self.index.any_within(q, scan, |_| true) {
                 continue;
             }
+            let d = self.index.nearest(q).unwrap_or(f64::MAX);
             // Lines placed since it was queued: queue it again at its
             // distance now unless it is still the largest.
             if d.to_bits() < bits && heap.peek().is_some_and(|&(top, _)| top > d.to_bits()) {
