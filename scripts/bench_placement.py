@@ -167,17 +167,19 @@ def grid_critical(grid, domain):
     zero may lie there), for leaving probes near critical points out."""
     h, w, _ = grid.shape
     xmin, ymin, xmax, ymax = domain
-    out = []
     u, v = grid[..., 0], grid[..., 1]
 
+    def corners(c):
+        """The four node values of every cell, stacked on a new first axis."""
+        return np.stack([c[:-1, :-1], c[:-1, 1:], c[1:, :-1], c[1:, 1:]])
+
     def changes(c):
-        m = np.stack([c[:-1, :-1], c[:-1, 1:], c[1:, :-1], c[1:, 1:]])
+        m = corners(c)
         return (m.min(axis=0) <= 0) & (m.max(axis=0) >= 0)
-    speed = np.hypot(u, v)
-    live = np.stack([speed[:-1, :-1], speed[:-1, 1:], speed[1:, :-1], speed[1:, 1:]]).min(axis=0) > 0
-    for j, i in zip(*np.nonzero(changes(u) & changes(v) & live)):
-        out.append((xmin + (i + 0.5) * (xmax - xmin) / (w - 1), ymin + (j + 0.5) * (ymax - ymin) / (h - 1)))
-    return out
+
+    live = corners(np.hypot(u, v)).min(axis=0) > 0
+    return [(xmin + (i + 0.5) * (xmax - xmin) / (w - 1), ymin + (j + 0.5) * (ymax - ymin) / (h - 1))
+            for j, i in zip(*np.nonzero(changes(u) & changes(v) & live))]
 
 
 def sample(name):

@@ -9,7 +9,6 @@ use std::collections::BTreeMap;
 
 use flowmc::field::{Analytic, Subtracted, VectorField};
 use flowmc::scene::Subtract;
-use flowmc::streamlines::index::{Segment, SegmentIndex};
 use flowmc::streamlines::placement::{PlacementParams, place as place_with};
 use flowmc::streamlines::report::{PlacementReport, of_streamlines};
 use flowmc::streamlines::{LineKind, StreamlineParams, Streamlines, compute};
@@ -27,44 +26,18 @@ fn scene_field(name: &str) -> Box<dyn VectorField> {
 
 /// The CFD snapshot `file` (scenes/data) over its domain, in diameters.
 fn cfd(file: &str) -> Box<dyn VectorField> {
-    let dir = root().join("target").join("test-output");
-    std::fs::create_dir_all(&dir).unwrap();
-    let scene = dir.join(format!("{file}.toml"));
-    let data = root().join("scenes/data").join(file);
-    std::fs::write(&scene, format!("[field]\nfile = {:?}\ndomain = [0.0, 0.0, 20.0, 8.0]\n", data.to_str().unwrap()))
-        .unwrap();
-    let job = flowmc::scene::load_scene(&scene, &Default::default()).unwrap();
-    flowmc::job::build_field_of(&job, job.field.as_ref().unwrap()).unwrap()
+    let spec = flowmc::scene::FieldSpec::File {
+        path: root().join("scenes/data").join(file),
+        slice: None,
+        time: 0,
+        domain: Some(flowmc::field::Domain::new(0.0, 0.0, 20.0, 8.0)),
+    };
+    flowmc::job::build_field(&spec).unwrap()
 }
 
-/// Distances (in d_sep, capped at 2) from points of each line every d_sep/2,
-/// a d_sep or more from its ends, where `keep` holds, to the nearest other line.
+/// The report's spacing samples (in d_sep) of the lines where `keep` holds.
 fn spacings(lines: &Streamlines, d_sep: f64, keep: impl Fn(DVec2) -> bool) -> Vec<f64> {
-    let mut index = SegmentIndex::new(lines.domain, d_sep);
-    for (k, l) in lines.lines.iter().enumerate() {
-        for w in l.points.windows(2) {
-            index.insert(Segment { a: w[0], b: w[1], line: k as u32, s: 0.0 });
-        }
-    }
-    let mut out = Vec::new();
-    for (k, l) in lines.lines.iter().enumerate() {
-        let (mut s, mut next, len) = (0.0, d_sep, l.length());
-        for w in l.points.windows(2) {
-            let seg = (w[1] - w[0]).length();
-            while next <= s + seg && next <= len - d_sep {
-                let q = w[0] + (w[1] - w[0]) * ((next - s) / seg);
-                if keep(q) {
-                    out.push(
-                        index.nearest_within(q, 2.0 * d_sep, |g| g.line != k as u32).unwrap_or(2.0 * d_sep) / d_sep,
-                    );
-                }
-                next += 0.5 * d_sep;
-            }
-            s += seg;
-        }
-    }
-    out.sort_by(f64::total_cmp);
-    out
+    flowmc::streamlines::report::spacings(lines, d_sep, &keep)
 }
 
 fn median(v: &[f64]) -> f64 {

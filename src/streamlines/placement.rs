@@ -210,9 +210,9 @@ impl Placer<'_> {
         (pts, stop)
     }
 
-    /// Traces a full line from `seed`; cuts back its blocked ends while they
-    /// run closer than `trim` to another line (see the module doc), with
-    /// `grow` no shorter than `min_length`; keeps it if that long.
+    /// Traces a full line from `seed`; with `trim`, cuts its ends back
+    /// ([`Self::cut_back`], with `grow` no shorter than `min_length`); keeps
+    /// it if at least `min_length` long.
     fn trace_line(&mut self, seed: DVec2, trim: Option<f64>, min_length: f64, grow: bool) -> Option<usize> {
         let id = self.lines.len() as u32;
         let (fwd, fstop) = self.trace_half(id, seed, 1.0, self.p.max_length / 2.0);
@@ -226,55 +226,7 @@ impl Placer<'_> {
             (pts, bstop, at_seed)
         };
         if let Some(t) = trim.filter(|_| fstop != Stop::Closed) {
-            let index = &self.index;
-            // Whether the lines on both sides of point k (across the line)
-            // are less than 2 t apart: without it, no gap wider than t.
-            let close = |k: usize| {
-                let q = pts[k];
-                let tangent = pts[(k + 1).min(pts.len() - 1)] - pts[k.saturating_sub(1)];
-                let side = |left: bool, r: f64| {
-                    index
-                        .nearest_within(q, r, |seg| {
-                            if seg.line == id {
-                                return false;
-                            }
-                            let c = super::index::closest_point(q, seg.a, seg.b);
-                            (tangent.perp_dot(c - q) > 0.0) == left
-                        })
-                        .unwrap_or(f64::INFINITY)
-                };
-                // The second side only within what the first leaves.
-                let a = side(true, 2.0 * t);
-                a < 2.0 * t && side(false, 2.0 * t - a) < 2.0 * t - a
-            };
-            let mut first = 0;
-            if matches!(bstop, Stop::Blocked | Stop::Border) {
-                while first < at_seed && close(first) {
-                    first += 1;
-                }
-            }
-            let mut last = pts.len() - 1;
-            if matches!(fstop, Stop::Blocked | Stop::Border) {
-                while last > at_seed && close(last) {
-                    last -= 1;
-                }
-            }
-            if grow {
-                // Cut back no shorter than `min_length` where the whole line
-                // is that long: put points back, alternately at each end.
-                let seg = |k: usize| (pts[k + 1] - pts[k]).length();
-                let mut len: f64 = (first..last).map(seg).sum();
-                while len < min_length && (first > 0 || last + 1 < pts.len()) {
-                    if first > 0 {
-                        first -= 1;
-                        len += seg(first);
-                    }
-                    if len < min_length && last + 1 < pts.len() {
-                        len += seg(last);
-                        last += 1;
-                    }
-                }
-            }
+            let (first, last) = self.cut_back(id, &pts, at_seed, [bstop, fstop], t, grow.then_some(min_length));
             if first > 0 || last + 1 < pts.len() {
                 pts = pts[first..=last].to_vec();
                 self.index.remove_line(id);
@@ -298,6 +250,64 @@ impl Placer<'_> {
         let closed = fstop == Stop::Closed;
         self.lines.push(PlacedLine { points: pts, separatrix: false, closed, stops: [bstop, fstop] });
         Some(id as usize)
+    }
+
+    /// The range of `pts` (line `id`, seeded at `pts[at_seed]`, its ends
+    /// stopped for `stops`) kept after cutting its blocked and border ends
+    /// back while the lines on both sides of them are less than 2`t` apart:
+    /// without that stretch no gap is wider than `t`. With `keep`, points are
+    /// put back, alternately at each end, until the range is that long.
+    fn cut_back(
+        &self,
+        id: u32,
+        pts: &[DVec2],
+        at_seed: usize,
+        stops: [Stop; 2],
+        t: f64,
+        keep: Option<f64>,
+    ) -> (usize, usize) {
+        let close = |k: usize| {
+            let q = pts[k];
+            let tangent = pts[(k + 1).min(pts.len() - 1)] - pts[k.saturating_sub(1)];
+            let side = |left: bool, r: f64| {
+                self.index
+                    .nearest_within(q, r, |seg| {
+                        seg.line != id
+                            && (tangent.perp_dot(super::index::closest_point(q, seg.a, seg.b) - q) > 0.0) == left
+                    })
+                    .unwrap_or(f64::INFINITY)
+            };
+            // The second side only within what the first leaves.
+            let a = side(true, 2.0 * t);
+            a < 2.0 * t && side(false, 2.0 * t - a) < 2.0 * t - a
+        };
+        let cut = |s: Stop| matches!(s, Stop::Blocked | Stop::Border);
+        let (mut first, mut last) = (0, pts.len() - 1);
+        if cut(stops[0]) {
+            while first < at_seed && close(first) {
+                first += 1;
+            }
+        }
+        if cut(stops[1]) {
+            while last > at_seed && close(last) {
+                last -= 1;
+            }
+        }
+        if let Some(min_length) = keep {
+            let seg = |k: usize| (pts[k + 1] - pts[k]).length();
+            let mut len: f64 = (first..last).map(seg).sum();
+            while len < min_length && (first > 0 || last + 1 < pts.len()) {
+                if first > 0 {
+                    first -= 1;
+                    len += seg(first);
+                }
+                if len < min_length && last + 1 < pts.len() {
+                    len += seg(last);
+                    last += 1;
+                }
+            }
+        }
+        (first, last)
     }
 
     /// Seeds along line `li` at ±d_sep on its normal, every d_sep/2 of arclength.
@@ -366,8 +376,8 @@ impl Placer<'_> {
                 heap.push((d.to_bits(), Reverse(k)));
                 continue;
             }
-            let centre = self.hole_centre(q, h);
-            let deep = self.index.nearest(centre).unwrap_or(f64::MAX) > threshold;
+            let (centre, depth) = self.hole_centre(q, h);
+            let deep = depth > threshold;
             if deep && let Some(id) = self.fill_seed(centre, threshold) {
                 queue.push_back(id);
                 self.run_queue(queue);
@@ -393,12 +403,13 @@ impl Placer<'_> {
     }
 
     /// The point near probe `q` (within a probe spacing `h`) farthest from
-    /// every line: steps straight away from the nearest line (the distance's
-    /// gradient), halved whenever a step does not get farther.
-    fn hole_centre(&self, q: DVec2, h: f64) -> DVec2 {
+    /// every line, and its distance to them: steps straight away from the
+    /// nearest line (the distance's gradient), halved whenever a step does
+    /// not get farther.
+    fn hole_centre(&self, q: DVec2, h: f64) -> (DVec2, f64) {
         let domain = self.field.domain();
         let Some((mut d_best, mut near)) = self.index.nearest_point(q) else {
-            return q;
+            return (q, f64::MAX);
         };
         let mut best = q;
         let mut step = 0.5 * h;
@@ -413,7 +424,7 @@ impl Placer<'_> {
                 _ => step *= 0.5,
             }
         }
-        best
+        (best, d_best)
     }
 
     /// A gap-filling line from hole centre `q` (its ends cut back, but not

@@ -84,6 +84,45 @@ fn length(pts: &[DVec2]) -> f64 {
     pts.windows(2).map(|w| (w[1] - w[0]).length()).sum()
 }
 
+/// The distances (over d_sep, capped at 2, sorted) from points of each line
+/// every d_sep / 2 where `keep` holds, leaving out the last d_sep at the ends
+/// of open lines, to the nearest other line in `index`.
+fn spacing_samples(index: &SegmentIndex, lines: &[Line<'_>], d_sep: f64, keep: &dyn Fn(DVec2) -> bool) -> Vec<f64> {
+    let mut spacing = Vec::new();
+    for (li, l) in lines.iter().enumerate() {
+        let len = length(l.points);
+        for (q, s) in resample(l.points, 0.5 * d_sep) {
+            if (!l.closed && (s < d_sep || s > len - d_sep)) || !keep(q) {
+                continue;
+            }
+            let d = index.nearest_within(q, 2.0 * d_sep, |seg| seg.line != li as u32).unwrap_or(2.0 * d_sep);
+            spacing.push(d / d_sep);
+        }
+    }
+    spacing.sort_by(f64::total_cmp);
+    spacing
+}
+
+/// [`PlacementReport::spacing_median`]'s samples over the points of a placed
+/// set where `keep` holds (a region), sorted.
+pub fn spacings(lines: &super::Streamlines, d_sep: f64, keep: &dyn Fn(DVec2) -> bool) -> Vec<f64> {
+    let refs = line_refs(lines);
+    spacing_samples(&index_of(&lines.domain, &refs, d_sep), &refs, d_sep, keep)
+}
+
+/// The segments of `lines`, each with its arclength from the line's start.
+fn index_of(domain: &Domain, lines: &[Line<'_>], d_sep: f64) -> SegmentIndex {
+    let mut index = SegmentIndex::new(*domain, d_sep);
+    for (li, l) in lines.iter().enumerate() {
+        let mut s = 0.0;
+        for w in l.points.windows(2) {
+            index.insert(Segment { a: w[0], b: w[1], line: li as u32, s });
+            s += (w[1] - w[0]).length();
+        }
+    }
+    index
+}
+
 /// The report of `lines` over `domain` at separation `d_sep` (domain units),
 /// leaving probes near `critical` points, and those `still` says no line
 /// can reach (the field vanishes there), out of the gap figures.
@@ -99,20 +138,10 @@ pub fn report(
         return r;
     }
     r.separatrices = lines.iter().filter(|l| l.separatrix).count();
-    let mut index = SegmentIndex::new(*domain, d_sep);
-    let mut total = 0.0;
-    let mut sep_total = 0.0;
-    for (li, l) in lines.iter().enumerate() {
-        let mut s = 0.0;
-        for w in l.points.windows(2) {
-            index.insert(Segment { a: w[0], b: w[1], line: li as u32, s });
-            s += (w[1] - w[0]).length();
-        }
-        total += s;
-        if l.separatrix {
-            sep_total += s;
-        }
-    }
+    let index = index_of(domain, lines, d_sep);
+    // (A fold from +0: an empty f64 sum is −0.)
+    let total = lines.iter().fold(0.0, |a, l| a + length(l.points));
+    let sep_total = lines.iter().filter(|l| l.separatrix).fold(0.0, |a, l| a + length(l.points));
     r.length_d_sep = total / d_sep;
     r.separatrix_share = if total > 0.0 { sep_total / total } else { 0.0 };
 
@@ -153,19 +182,7 @@ pub fn report(
     }
     r.crowded_share = if counted > 0.0 { crowded / counted } else { 0.0 };
 
-    // Spacing to the nearest other line, on samples every d_sep / 2.
-    let mut spacing = Vec::new();
-    for (li, l) in lines.iter().enumerate() {
-        let len = length(l.points);
-        for (q, s) in resample(l.points, 0.5 * d_sep) {
-            if !l.closed && (s < d_sep || s > len - d_sep) {
-                continue;
-            }
-            let d = index.nearest_within(q, 2.0 * d_sep, |seg| seg.line != li as u32).unwrap_or(2.0 * d_sep);
-            spacing.push(d / d_sep);
-        }
-    }
-    spacing.sort_by(f64::total_cmp);
+    let spacing = spacing_samples(&index, lines, d_sep, &|_| true);
     if !spacing.is_empty() {
         r.spacing_p5 = spacing[spacing.len() / 20];
         r.spacing_median = spacing[spacing.len() / 2];
@@ -227,17 +244,13 @@ pub fn of_streamlines(
     let min_speed = field.map_or(0.0, super::min_speed);
     let still =
         |q: DVec2| field.is_some_and(|f| f.sample(q).is_none_or(|v| v.length().is_nan() || v.length() < min_speed));
-    of_lines(lines, d_sep, &critical, &still)
+    let refs = line_refs(lines);
+    report(&lines.domain, &refs, d_sep, &critical, &still)
 }
 
-/// [`report`] of a placed set.
-pub fn of_lines(
-    lines: &super::Streamlines,
-    d_sep: f64,
-    critical: &[DVec2],
-    still: &dyn Fn(DVec2) -> bool,
-) -> PlacementReport {
-    let refs: Vec<Line<'_>> = lines
+/// The report's view of a placed set's lines: kinds and closure from the set.
+fn line_refs(lines: &super::Streamlines) -> Vec<Line<'_>> {
+    lines
         .lines
         .iter()
         .map(|l| Line {
@@ -245,8 +258,7 @@ pub fn of_lines(
             closed: l.points.len() > 2 && l.points.first() == l.points.last(),
             separatrix: l.kind == super::LineKind::Separatrix,
         })
-        .collect();
-    report(&lines.domain, &refs, d_sep, critical, still)
+        .collect()
 }
 
 impl PlacementReport {
