@@ -51,6 +51,10 @@ const DEDUP_TOLERANCE: f64 = 1e-6;
 /// Rounding margin of the closed-form bilinear solve, on coefficients
 /// normalized to at most 1 in magnitude.
 const BILINEAR_EPS: f64 = 1e-12;
+
+/// A node value below this fraction of its cell's largest component counts
+/// as zero in the sign test (rounding of a formula that is 0 there).
+const ROUNDING_ZERO: f64 = 1e-10;
 /// Searching more cells than this per axis is refused silently (clamped): it
 /// bounds the work on absurd `topology_cells()` answers.
 const MAX_CELLS_PER_AXIS: usize = 1 << 16;
@@ -249,7 +253,11 @@ pub fn critical_points(field: &dyn VectorField) -> Vec<CriticalPoint> {
             if g.is_finite() {
                 gradient_scale = gradient_scale.max(g);
             }
-            if same_strict_sign(corners.map(|f| f.x)) || same_strict_sign(corners.map(|f| f.y)) {
+            // Values at rounding level of the cell's largest count as zero
+            // (sin 2π is −2.4e-16, not 0: a zero on the border or on a node
+            // line must not be skipped for it).
+            let zero = ROUNDING_ZERO * corners.iter().fold(0.0_f64, |m, f| m.max(f.abs().max_element()));
+            if same_strict_sign(corners.map(|f| f.x), zero) || same_strict_sign(corners.map(|f| f.y), zero) {
                 continue;
             }
             let origin = cells.node(i, j);
@@ -290,10 +298,10 @@ pub fn critical_points(field: &dyn VectorField) -> Vec<CriticalPoint> {
     out
 }
 
-/// True when all four values are > 0, or all < 0 (no zero of the bilinear
-/// interpolant is then possible in the cell).
-fn same_strict_sign(v: [f64; 4]) -> bool {
-    v.iter().all(|&x| x > 0.0) || v.iter().all(|&x| x < 0.0)
+/// True when all four values are > `zero`, or all < −`zero` (no zero of the
+/// bilinear interpolant is then possible in the cell).
+fn same_strict_sign(v: [f64; 4], zero: f64) -> bool {
+    v.iter().all(|&x| x > zero) || v.iter().all(|&x| x < -zero)
 }
 
 /// Zeros (s, t) of the bilinear interpolant of the corner values
@@ -915,6 +923,30 @@ mod tests {
                 Stop::Border => assert!(field.domain().distance_to_border(end) < 1e-12, "{end}"),
                 stop => panic!("{stop:?} from {}", cps[s.saddle].pos),
             }
+        }
+    }
+
+    #[test]
+    fn zeros_where_a_component_is_only_rounding_away_from_zero_are_found() {
+        // The built-in double gyre: u = −πA sin(πx) cos(πy) is 7.7e-17, not 0,
+        // at x = 2 (sin 2π rounds), so the corner saddle (2, 0) used to be
+        // skipped as "u > 0 at all four corners" while (0, 0) was found.
+        let f = crate::field::Analytic::new("double_gyre", &Default::default(), None).unwrap();
+        let cps = critical_points(&f);
+        let want = [
+            (DVec2::new(0.0, 0.0), CriticalKind::Saddle),
+            (DVec2::new(1.0, 0.0), CriticalKind::Saddle),
+            (DVec2::new(2.0, 0.0), CriticalKind::Saddle),
+            (DVec2::new(0.5, 0.5), CriticalKind::Center),
+            (DVec2::new(1.5, 0.5), CriticalKind::Center),
+            (DVec2::new(0.0, 1.0), CriticalKind::Saddle),
+            (DVec2::new(1.0, 1.0), CriticalKind::Saddle),
+            (DVec2::new(2.0, 1.0), CriticalKind::Saddle),
+        ];
+        let got: Vec<_> = cps.iter().map(|c| (c.pos, c.kind)).collect();
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        for ((p, k), (wp, wk)) in got.iter().zip(want) {
+            assert!((*p - wp).length() < 1e-9 && *k == wk, "{got:?}");
         }
     }
 

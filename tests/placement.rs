@@ -145,6 +145,29 @@ fn separatrices_end_where_they_meet_placed_lines() {
 }
 
 #[test]
+fn a_separatrix_leaves_a_saddle_that_another_one_reaches_from_the_side() {
+    // The double gyre: the border separatrix from the corner saddle (0, 0)
+    // arrives at the saddle (1, 0) along y = 0; the separatrix between the
+    // gyres leaves that saddle up x = 1 to the saddle (1, 1). It used to be
+    // cut to a single point there, for coming within d_test of the arriving
+    // line, and the gyres' divide was drawn by no line.
+    let field = analytic("double_gyre");
+    let (lines, _) = place(field.as_ref(), 0.01);
+    let d_sep = 0.01 * 2.0;
+    let seps: Vec<_> = lines.lines.iter().filter(|l| l.kind == LineKind::Separatrix).collect();
+    let divide = seps.iter().find(|l| {
+        l.points.iter().all(|p| (p.x - 1.0).abs() < 1e-3)
+            && l.points.iter().any(|p| p.y < 2.0 * d_sep)
+            && l.points.iter().any(|p| p.y > 1.0 - 2.0 * d_sep)
+    });
+    let ends: Vec<_> = seps.iter().map(|l| (l.points[0], *l.points.last().unwrap())).collect();
+    assert!(divide.is_some(), "no separatrix along x = 1; separatrices from/to {ends:?}");
+    // Each of the six saddles' branches along the divide is drawn once.
+    let along = seps.iter().filter(|l| l.points.iter().all(|p| (p.x - 1.0).abs() < 1e-3) && l.length() > d_sep);
+    assert_eq!(along.count(), 1, "{ends:?}");
+}
+
+#[test]
 fn a_homoclinic_loop_still_closes_at_its_saddle() {
     // center_saddle: the saddle at (0.3, 0) has a homoclinic loop around the
     // center at (-0.3, 0); its separatrix returns to the saddle.

@@ -106,6 +106,13 @@ fn far_along(q: DVec2, seg: &Segment, s: f64, window: f64) -> bool {
     ds > seg_len * 2.0 + 1e-12 && d < (ds - seg_len) / 3.0
 }
 
+/// Whether the point at offset `m` from a saddle lies on the branch through
+/// offset `q`: within 30° of its direction.
+fn same_branch(q: DVec2, m: DVec2) -> bool {
+    let (lq, lm) = (q.length(), m.length());
+    lq * lm <= 0.0 || q.dot(m) > 0.866 * lq * lm
+}
+
 struct Placer<'a> {
     field: &'a dyn VectorField,
     p: PlacementParams,
@@ -154,7 +161,14 @@ impl Placer<'_> {
                 if sibling(seg.line) && (seg.a - saddle).length() < start && (seg.b - saddle).length() < start {
                     return false;
                 }
-                !in_start || !sibling(seg.line)
+                // Within the start, another saddle's separatrix arriving
+                // here blocks only the branch it arrives along (the same
+                // curve), not the others (the double gyre's divide leaves
+                // the saddle that a border separatrix reaches from the side).
+                if !in_start {
+                    return true;
+                }
+                !sibling(seg.line) && same_branch(q - saddle, (seg.a + seg.b) * 0.5 - saddle)
             });
             if blocked {
                 return (kept, Stop::Blocked);
