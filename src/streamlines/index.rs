@@ -44,7 +44,6 @@ pub struct SegmentIndex {
     ny: usize,
     cells: Vec<Vec<u32>>,
     segments: Vec<Segment>,
-    dead: Vec<bool>,
 }
 
 impl SegmentIndex {
@@ -54,15 +53,7 @@ impl SegmentIndex {
         let cell = cell.max(domain.width().max(domain.height()) / 2048.0);
         let nx = ((domain.width() / cell).ceil() as usize).max(1);
         let ny = ((domain.height() / cell).ceil() as usize).max(1);
-        SegmentIndex {
-            origin: domain.min(),
-            cell,
-            nx,
-            ny,
-            cells: vec![Vec::new(); nx * ny],
-            segments: Vec::new(),
-            dead: Vec::new(),
-        }
+        SegmentIndex { origin: domain.min(), cell, nx, ny, cells: vec![Vec::new(); nx * ny], segments: Vec::new() }
     }
 
     fn cell_of(&self, p: DVec2) -> (isize, isize) {
@@ -87,16 +78,28 @@ impl SegmentIndex {
             }
         }
         self.segments.push(seg);
-        self.dead.push(false);
         id
     }
 
-    /// Drops every segment of `line` (a rejected line).
-    pub fn remove_line(&mut self, line: u32) {
-        for (k, s) in self.segments.iter().enumerate() {
-            if s.line == line {
-                self.dead[k] = true;
+    /// Drops the segments of `line` inserted last (a rejected line, or one
+    /// re-inserted after a cut): the run of `line`'s segments at the end.
+    /// Ids rise within a bucket, so each is its buckets' last entry: taking
+    /// them out is exact and costs only their own buckets (marking them dead
+    /// had every query skip them, and a scan over all segments per rejected
+    /// line).
+    pub fn pop_line(&mut self, line: u32) {
+        while let Some(seg) = self.segments.last().filter(|s| s.line == line).copied() {
+            let id = (self.segments.len() - 1) as u32;
+            let (i0, j0) = self.clamp(self.cell_of(seg.a.min(seg.b)));
+            let (i1, j1) = self.clamp(self.cell_of(seg.a.max(seg.b)));
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let bucket = &mut self.cells[j * self.nx + i];
+                    debug_assert_eq!(bucket.last(), Some(&id));
+                    bucket.pop();
+                }
             }
+            self.segments.pop();
         }
     }
 
@@ -120,9 +123,6 @@ impl SegmentIndex {
         for j in j0..=j1 {
             for i in i0..=i1 {
                 for &id in &self.cells[j * self.nx + i] {
-                    if self.dead[id as usize] {
-                        continue;
-                    }
                     let s = &self.segments[id as usize];
                     let d = point_segment_distance(p, s.a, s.b);
                     if d < best && keep(s) {
@@ -146,9 +146,6 @@ impl SegmentIndex {
         for j in j0..=j1 {
             for i in i0..=i1 {
                 for &id in &self.cells[j * self.nx + i] {
-                    if self.dead[id as usize] {
-                        continue;
-                    }
                     let s = &self.segments[id as usize];
                     let d = s.b - s.a;
                     let l2 = d.length_squared();
@@ -205,8 +202,10 @@ mod tests {
             let a = DVec2::new(-1.0 + 4.0 * r[0] as f64, -2.0 + 3.0 * r[1] as f64);
             let b = a + DVec2::new(r[2] as f64 - 0.5, r[3] as f64 - 0.5) * 0.02;
             let seg = Segment { a, b, line: i % 50, s: 0.0 };
-            idx.insert(seg);
-            segs.push(seg);
+            if seg.line != 7 {
+                idx.insert(seg);
+                segs.push(seg);
+            }
         }
         // Straight lines with identical coordinates too (what breaks kd-trees).
         for k in 0..400 {
@@ -215,7 +214,25 @@ mod tests {
             idx.insert(seg);
             segs.push(seg);
         }
-        idx.remove_line(7);
+        // A rejected line: inserted last, then taken out again (popping
+        // another line takes nothing: its segments are not at the end).
+        let mut len = idx.len();
+        for i in 0..200u32 {
+            let r = rnd(i, 2);
+            let a = DVec2::new(-1.0 + 4.0 * r[0] as f64, -2.0 + 3.0 * r[1] as f64);
+            let b = a + DVec2::new(r[2] as f64 - 0.5, r[3] as f64 - 0.5) * 0.3;
+            idx.insert(Segment { a, b, line: 7, s: 0.0 });
+        }
+        idx.pop_line(8);
+        assert_eq!(idx.len(), len + 200, "only a trailing run is taken");
+        idx.pop_line(7);
+        assert_eq!(idx.len(), len);
+        // The index still takes segments after it.
+        let late = Segment { a: DVec2::new(0.5, -0.5), b: DVec2::new(0.6, -0.5), line: 60, s: 0.0 };
+        idx.insert(late);
+        segs.push(late);
+        len += 1;
+        assert_eq!(idx.len(), len);
         for q in 0..2000u32 {
             let r = rnd(q, 1);
             let p = DVec2::new(-1.2 + 4.4 * r[0] as f64, -2.2 + 3.4 * r[1] as f64);

@@ -243,7 +243,7 @@ impl Placer<'_> {
             let (first, last) = self.cut_back(id, &pts, at_seed, [bstop, fstop], t, grow.then_some(min_length));
             if first > 0 || last + 1 < pts.len() {
                 pts = pts[first..=last].to_vec();
-                self.index.remove_line(id);
+                self.index.pop_line(id);
                 let mut s = 0.0;
                 for w in pts.windows(2) {
                     self.index.insert(Segment { a: w[0], b: w[1], line: id, s });
@@ -258,7 +258,7 @@ impl Placer<'_> {
         let min_length =
             if fstop == Stop::Border || bstop == Stop::Border { BORDER_MIN_LENGTH * self.p.d_sep } else { min_length };
         if pts.len() < 2 || length < min_length {
-            self.index.remove_line(id);
+            self.index.pop_line(id);
             return None;
         }
         let closed = fstop == Stop::Closed;
