@@ -11,12 +11,16 @@ are then scored with the same code:
 
   * every polyline is resampled at spacing d_sep / 20 and put in a cKDTree;
   * the cell centres of a probe grid of spacing d_sep / 8 over the domain,
-    minus those within 1.5 * d_sep of a known critical point, are queried;
+    minus those within 1.5 * d_sep of a critical point (those listed with
+    the field, and the grid cells where both components change sign), are
+    queried;
   * the distance to the nearest line, divided by d_sep, is reported as
     mean / std / max ("gap"), with the line count and total line length;
   * the crowded share and the 16 x 16 tile-density CV are flowmc's
     placement-report metrics (src/streamlines/report.rs), computed here on
-    both tools' lines.
+    both tools' lines; "tile CV 12–20" is the CV's mean over 12 to 20 tiles
+    per side (at coarse d_sep the 16 x 16 figure aliases with the line
+    spacing: a tile row holds one line or two).
 
 Fields: the textbook double_gyre, center_saddle and four_centers, and the
 hard flows of issue 12: hopf (a limit cycle), spiral_foci, and the Karman
@@ -147,7 +151,7 @@ FIELDS = {
         f=lambda x, y: vortex_street(x, y, subtract_mean=True), domain=(0.0, -1.0, 4.0, 1.0), critical=[]),
     "double_gyre": dict(
         f=double_gyre, domain=(0.0, 0.0, 2.0, 1.0),
-        critical=[(0.5, 0.5), (1.5, 0.5), (1.0, 0.0), (1.0, 1.0)]),
+        critical=[(0.5, 0.5), (1.5, 0.5), (1.0, 0.0), (1.0, 1.0), (0.0, 0.0), (2.0, 0.0), (0.0, 1.0), (2.0, 1.0)]),
     "center_saddle": dict(
         f=center_saddle, domain=(-1.0, -1.0, 1.0, 1.0),
         critical=[(-0.3, 0.0), (0.3, 0.0)]),
@@ -164,18 +168,22 @@ FIELDS = {
 
 def grid_critical(grid, domain):
     """Centres of the cells where both components change sign (a bilinear
-    zero may lie there), for leaving probes near critical points out."""
+    zero may lie there), for leaving probes near critical points out. Node
+    values below 1e-10 of the cell's largest component count as zero, as in
+    flowmc's topology (sin 2π is not 0)."""
     h, w, _ = grid.shape
     xmin, ymin, xmax, ymax = domain
-    u, v = grid[..., 0], grid[..., 1]
+    u, v = grid[..., 0].astype(np.float64), grid[..., 1].astype(np.float64)
 
     def corners(c):
         """The four node values of every cell, stacked on a new first axis."""
         return np.stack([c[:-1, :-1], c[:-1, 1:], c[1:, :-1], c[1:, 1:]])
 
+    zero = 1e-10 * np.maximum(np.abs(corners(u)).max(axis=0), np.abs(corners(v)).max(axis=0))
+
     def changes(c):
         m = corners(c)
-        return (m.min(axis=0) <= 0) & (m.max(axis=0) >= 0)
+        return (m.min(axis=0) <= zero) & (m.max(axis=0) >= -zero)
 
     live = corners(np.hypot(u, v)).min(axis=0) > 0
     return [(xmin + (i + 0.5) * (xmax - xmin) / (w - 1), ymin + (j + 0.5) * (ymax - ymin) / (h - 1))
@@ -298,8 +306,15 @@ def crowding(lines, domain, d_sep):
         spacing.append(min(other) / d_sep if other else 2.0)
     spacing = np.sort(np.array(spacing)) if spacing else np.array([float("nan")])
     xmin, ymin, xmax, ymax = domain
-    h, _, _ = np.histogram2d(P[:, 0], P[:, 1], bins=16, range=[[xmin, xmax], [ymin, ymax]])
-    return dict(crowded_share=crowded / max(counted, 1), tile_cv=float(h.std() / h.mean()) if h.mean() > 0 else float("nan"),
+    def tile_cv(n):
+        h, _, _ = np.histogram2d(P[:, 0], P[:, 1], bins=n, range=[[xmin, xmax], [ymin, ymax]])
+        return float(h.std() / h.mean()) if h.mean() > 0 else float("nan")
+
+    # The 16 x 16 CV aliases with the line spacing where only a few lines
+    # cross a tile row: its mean over 12 to 20 tiles per side, for reading it.
+    band = [tile_cv(n) for n in range(12, 21)]
+    return dict(crowded_share=crowded / max(counted, 1), tile_cv=tile_cv(16),
+                tile_cv_band=float(np.mean(band)), tile_cv_band_range=[float(min(band)), float(max(band))],
                 spacing_p5=float(spacing[len(spacing) // 20]), spacing_median=float(spacing[len(spacing) // 2]))
 
 
@@ -501,14 +516,14 @@ def fmt(v, spec):
 
 def markdown(rows):
     out = ["| field | d_sep | tool | time s | flowmc/VTK | lines | length | gap mean | gap std | gap max | crowded % "
-           "| tile CV | spacing p5 | spacing median | note |",
-           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
+           "| tile CV | tile CV 12–20 | spacing p5 | spacing median | note |",
+           "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for r in rows:
         out.append(f"| {r['field']} | {r['d_sep_frac']:g} ({r['d_sep']:g}) | {r['tool']} | {fmt(r['time_s'], '.3f')} | "
                    f"{fmt(r['ratio'], '.2f')} | {r['lines']} | {r['length']:.1f} | {fmt(r['gap_mean'], '.3f')} | "
                    f"{fmt(r['gap_std'], '.3f')} | {fmt(r['gap_max'], '.3f')} | "
                    f"{fmt(100 * r.get('crowded_share', float('nan')), '.2f')} | {fmt(r.get('tile_cv'), '.3f')} | "
-                   f"{fmt(r.get('spacing_p5'), '.3f')} | {fmt(r.get('spacing_median'), '.3f')} | {r['note']} |")
+                   f"{fmt(r.get('tile_cv_band'), '.3f')} | {fmt(r.get('spacing_p5'), '.3f')} | {fmt(r.get('spacing_median'), '.3f')} | {r['note']} |")
     return "\n".join(out)
 
 
@@ -617,8 +632,10 @@ def main():
         domain = spec["domain"]
         width = domain[2] - domain[0]
         grid = sample(name)
-        if spec["critical"] == "grid":
-            spec["critical"] = grid_critical(grid, domain)
+        # The critical points listed, and those of the grid (the saddles of
+        # the vortex streets and between the spiral foci are not listed).
+        listed = [] if spec["critical"] == "grid" else list(spec["critical"])
+        spec["critical"] = listed + grid_critical(grid, domain)
         np.save(workdir / f"{name}.npy", grid)
         for frac in args.fracs:
             d_sep = frac * width

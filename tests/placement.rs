@@ -130,6 +130,46 @@ fn hard_flows_meet_the_placement_goals() {
     assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
 
+/// The goals on every bundled scene, with its own streamline settings
+/// (separatrices on): crowded share ≤ 0.5 %, max gap ≤ 0.8·d_sep, tile CV
+/// ≤ 0.2 (these scenes have no VTK figure; they measure 0.10–0.17) but for
+/// the Borromean slice. Its max gap was 0.953 at a tube's edge when hole
+/// centres were sought in the still background, where no line starts.
+#[test]
+fn every_bundled_scene_meets_the_placement_goals() {
+    let dir = root().join("scenes");
+    let mut scenes: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    scenes.sort();
+    let mut bad = Vec::new();
+    for scene in &scenes {
+        let name = scene.file_stem().unwrap().to_str().unwrap();
+        let job = flowmc::scene::load_scene(scene, &Default::default()).unwrap();
+        let Some(spec) = job.field.as_ref() else { continue };
+        let field = flowmc::job::build_field_of(&job, spec).unwrap();
+        let lines = compute(field.as_ref(), &job.streamlines);
+        let r = of_streamlines(&lines, job.streamlines.d_sep * field.domain().width(), Some(field.as_ref()));
+        eprintln!("{name}: {r:?}");
+        // The Borromean slice: three tubes, whose edges cut tiles (0.382
+        // with the still background left out; 0.817 with it).
+        let cv_bound = if name == "borro_slice" { 0.45 } else { 0.2 };
+        if r.crowded_share > 0.005 || r.max_gap > 0.8 || r.tile_cv > cv_bound {
+            bad.push(format!(
+                "{name}: crowded {:.3} %, max gap {:.3} at {:?}, tile CV {:.3}",
+                100.0 * r.crowded_share,
+                r.max_gap,
+                r.max_gap_at,
+                r.tile_cv
+            ));
+        }
+    }
+    assert!(scenes.len() >= 15, "{scenes:?}");
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
 #[test]
 fn separatrices_end_where_they_meet_placed_lines() {
     // Before the placement rule, the lab-frame street's separatrices wound

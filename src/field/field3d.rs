@@ -89,7 +89,7 @@ struct Curve {
 }
 
 /// A slice's point to its 3D point and the two components kept.
-type PlaneMap = dyn Fn(DVec2) -> (DVec3, [usize; 2]);
+type PlaneMap = dyn Fn(DVec2) -> (DVec3, [usize; 2]) + Sync;
 
 /// Samples of the parameter for the coarse nearest-point search.
 const COARSE: usize = 48;
@@ -237,16 +237,30 @@ impl Field3 {
         let long = dom.width().max(dom.height());
         let nx = ((res as f64 * dom.width() / long).round() as usize).max(2);
         let ny = ((res as f64 * dom.height() / long).round() as usize).max(2);
-        let mut nodes = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let p = dom.min()
-                    + DVec2::new(dom.width() * i as f64 / (nx - 1) as f64, dom.height() * j as f64 / (ny - 1) as f64);
-                let (q, c) = plane(p);
-                let v = self.eval(q).to_array();
-                nodes.push(DVec2::new(v[c[0]], v[c[1]]));
-            }
-        }
+        let row = |j: usize| -> Vec<DVec2> {
+            (0..nx)
+                .map(|i| {
+                    let p = dom.min()
+                        + DVec2::new(
+                            dom.width() * i as f64 / (nx - 1) as f64,
+                            dom.height() * j as f64 / (ny - 1) as f64,
+                        );
+                    let (q, c) = plane(p);
+                    let v = self.eval(q).to_array();
+                    DVec2::new(v[c[0]], v[c[1]])
+                })
+                .collect()
+        };
+        // Rows on all cores (each node on its own: the same grid on any count).
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, ny);
+        let chunks: Vec<Vec<DVec2>> = std::thread::scope(|scope| {
+            let row = &row;
+            let handles: Vec<_> = (0..threads)
+                .map(|t| scope.spawn(move || (t * ny / threads..(t + 1) * ny / threads).flat_map(row).collect()))
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("slice worker")).collect()
+        });
+        let nodes: Vec<DVec2> = chunks.into_iter().flatten().collect();
         Grid::new(nx, ny, dom, nodes)
             .map_err(|m| FieldError::Invalid(format!("[field] analytic = {:?}: {m}", self.name)))
     }

@@ -122,9 +122,13 @@ struct Placer<'a> {
 
 impl Placer<'_> {
     fn seed_ok(&self, q: DVec2, clearance: f64) -> bool {
-        self.field.domain().contains(q)
-            && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
-            && !self.index.any_within(q, clearance, |_| true)
+        self.live(q) && !self.index.any_within(q, clearance, |_| true)
+    }
+
+    /// Whether a line can pass through `q`: inside the domain, the field
+    /// defined and faster than the critical speed there.
+    fn live(&self, q: DVec2) -> bool {
+        self.field.domain().contains(q) && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
     }
 
     /// Adds separatrix `sep` (traced from its saddle, `sep[0]`) under the
@@ -366,7 +370,9 @@ impl Placer<'_> {
         let mut heap = BinaryHeap::new();
         for k in 0..nx * ny {
             let q = probe(k);
-            if self.index.any_within(q, scan, |_| true) {
+            // Where no line can pass (the field vanishes or is undefined:
+            // the background of flux tubes, an obstacle) there is no hole.
+            if self.index.any_within(q, scan, |_| true) || !self.live(q) {
                 continue;
             }
             let d = self.index.nearest(q).unwrap_or(f64::MAX);
@@ -417,11 +423,12 @@ impl Placer<'_> {
     }
 
     /// The point near probe `q` (within a probe spacing `h`) farthest from
-    /// every line, and its distance to them: steps straight away from the
-    /// nearest line (the distance's gradient), halved whenever a step does
-    /// not get farther.
+    /// every line where a line can pass, and its distance to them: steps
+    /// straight away from the nearest line (the distance's gradient), halved
+    /// whenever a step does not get farther or leaves the flow (a hole at
+    /// the edge of a flux tube has its centre inside the tube, not in the
+    /// still background, where no seed starts a line).
     fn hole_centre(&self, q: DVec2, h: f64) -> (DVec2, f64) {
-        let domain = self.field.domain();
         let Some((mut d_best, mut near)) = self.index.nearest_point(q) else {
             return (q, f64::MAX);
         };
@@ -434,7 +441,7 @@ impl Placer<'_> {
             }
             let c = best + away / away.length() * step;
             match self.index.nearest_point_within(c, d_best + 2.0 * step, |_| true) {
-                Some((d, p)) if d > d_best && domain.contains(c) => (best, d_best, near) = (c, d, p),
+                Some((d, p)) if d > d_best && self.live(c) => (best, d_best, near) = (c, d, p),
                 _ => step *= 0.5,
             }
         }

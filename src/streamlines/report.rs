@@ -12,7 +12,8 @@
 //!   it, leaving out the last d_sep at each line end (where lines meet as
 //!   they should). Measured on the lines resampled at d_sep / 10.
 //! - **tile CV**: the coefficient of variation of line length per tile over
-//!   16 × 16 tiles of the domain (0 for perfectly even density).
+//!   16 × 16 tiles of the domain (0 for perfectly even density), leaving
+//!   out tiles where the field is still at every gap probe.
 
 use glam::DVec2;
 
@@ -43,7 +44,8 @@ pub struct PlacementReport {
     pub crowded_share: f64,
     /// The same share over the separatrices' length alone.
     pub separatrix_crowded_share: f64,
-    /// Coefficient of variation of line length per tile (16 × 16 tiles).
+    /// Coefficient of variation of line length per tile (16 × 16 tiles,
+    /// those where the field is still everywhere left out).
     pub tile_cv: f64,
     /// The distance from line points (away from line ends) to the nearest
     /// other line, over d_sep (capped at 2): its 5th percentile and median.
@@ -195,10 +197,22 @@ pub fn report(
     let ny = ((domain.height() / spacing).floor() as usize).clamp(1, 4096);
     let (sx, sy) = (domain.width() / nx as f64, domain.height() / ny as f64);
     let (mut n, mut sum, mut max) = (0usize, 0.0, 0.0f64);
+    let tile_of = |q: DVec2| {
+        let m = q - domain.min();
+        let i = ((m.x / domain.width() * TILES as f64).max(0.0) as usize).min(TILES - 1);
+        let j = ((m.y / domain.height() * TILES as f64).max(0.0) as usize).min(TILES - 1);
+        j * TILES + i
+    };
+    // Tiles with a probe where a line can pass.
+    let mut flowing = vec![false; TILES * TILES];
     for j in 0..ny {
         for i in 0..nx {
             let q = domain.min() + DVec2::new((i as f64 + 0.5) * sx, (j as f64 + 0.5) * sy);
-            if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) || still(q) {
+            if still(q) {
+                continue;
+            }
+            flowing[tile_of(q)] = true;
+            if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) {
                 continue;
             }
             let d = index.nearest(q).unwrap_or(f64::INFINITY) / d_sep;
@@ -213,18 +227,18 @@ pub fn report(
     r.mean_gap = sum / n.max(1) as f64;
     r.max_gap = max;
 
-    // Density per tile: line length, from the samples every d_sep / 10.
+    // Density per tile: line length, from the samples every d_sep / 10,
+    // over the tiles where the field flows (a tile of still background,
+    // such as around flux tubes, holds no line in any placement).
     let mut tiles = vec![0.0; TILES * TILES];
     for l in lines {
         for (q, _) in resample(l.points, step) {
-            let m = q - domain.min();
-            let i = ((m.x / domain.width() * TILES as f64).max(0.0) as usize).min(TILES - 1);
-            let j = ((m.y / domain.height() * TILES as f64).max(0.0) as usize).min(TILES - 1);
-            tiles[j * TILES + i] += step;
+            tiles[tile_of(q)] += step;
         }
     }
-    let mean = tiles.iter().sum::<f64>() / tiles.len() as f64;
-    let var = tiles.iter().map(|t| (t - mean) * (t - mean)).sum::<f64>() / tiles.len() as f64;
+    let tiles: Vec<f64> = tiles.into_iter().zip(&flowing).filter(|(_, f)| **f).map(|(t, _)| t).collect();
+    let mean = tiles.iter().sum::<f64>() / tiles.len().max(1) as f64;
+    let var = tiles.iter().map(|t| (t - mean) * (t - mean)).sum::<f64>() / tiles.len().max(1) as f64;
     r.tile_cv = if mean > 0.0 { var.sqrt() / mean } else { 0.0 };
     r
 }
@@ -312,6 +326,25 @@ mod tests {
         let r = report(&d, &lines, d_sep, &[], &|_| false);
         let want = 2.0 / 41.0;
         assert!((r.crowded_share - want).abs() < 0.005, "{} vs {want}", r.crowded_share);
+    }
+
+    #[test]
+    fn tiles_of_still_field_are_left_out_of_the_density_cv() {
+        // Even lines on the left half; the right half is still background.
+        let d = Domain::new(0.0, 0.0, 1.0, 1.0);
+        let d_sep = 1.0 / 32.0;
+        let rows: Vec<Vec<DVec2>> = (0..32)
+            .map(|k| vec![DVec2::new(0.0, (k as f64 + 0.5) * d_sep), DVec2::new(0.5, (k as f64 + 0.5) * d_sep)])
+            .collect();
+        let lines: Vec<Line<'_>> = rows.iter().map(|p| Line { points: p, closed: false, separatrix: false }).collect();
+        // Two lines per tile row: every tile of the left half holds the same length.
+        let r = report(&d, &lines, d_sep, &[], &|q| q.x > 0.5);
+        assert!(r.tile_cv < 0.05, "{r:?}");
+        assert!(r.max_gap < 0.5, "{r:?}");
+        // Counted as empty, the still half makes the CV 1.
+        let r = report(&d, &lines, d_sep, &[], &|_| false);
+        assert!((r.tile_cv - 1.0).abs() < 0.05, "{r:?}");
+        assert!(r.max_gap > 5.0, "{r:?}");
     }
 
     #[test]
