@@ -66,6 +66,29 @@ pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn Vecto
     }
 }
 
+/// A job's field, built on first use and then shared by placement, LIC, the
+/// placement report and colouring (a Borromean slice or a large grid file
+/// took as long to build as to place, once per use).
+struct JobField<'a> {
+    job: &'a RenderJob,
+    field: std::cell::OnceCell<Box<dyn VectorField>>,
+}
+
+impl<'a> JobField<'a> {
+    fn new(job: &'a RenderJob) -> JobField<'a> {
+        JobField { job, field: std::cell::OnceCell::new() }
+    }
+
+    /// The field of `spec` (the job's own), built the first time.
+    fn get(&self, spec: &FieldSpec) -> Result<&dyn VectorField, Error> {
+        if let Some(f) = self.field.get() {
+            return Ok(f.as_ref());
+        }
+        let built = build_field_of(self.job, spec)?;
+        Ok(self.field.get_or_init(|| built).as_ref())
+    }
+}
+
 /// The job's streamlines: read from its lines file, or placed in its field.
 pub fn streamlines_for(job: &RenderJob) -> Result<Streamlines, Error> {
     streamlines_timed(job).map(|(s, _)| s)
@@ -84,6 +107,11 @@ pub struct StreamlineTimes {
 
 /// [`streamlines_for`], timed.
 pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTimes), Error> {
+    streamlines_timed_in(job, &JobField::new(job))
+}
+
+/// [`streamlines_timed`], with the field from `field`.
+fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Streamlines, StreamlineTimes), Error> {
     let t = Instant::now();
     if let Some(path) = &job.lines {
         let text =
@@ -100,12 +128,12 @@ pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTime
         return Ok((lines, StreamlineTimes { field_s: 0.0, topology_s: 0.0, placement_s: t.elapsed().as_secs_f64() }));
     }
     let spec = job.field.as_ref().ok_or_else(|| Error::Input("no field and no lines file".into()))?;
-    let field = build_field_of(job, spec)?;
+    let field = field.get(spec)?;
     job.streamlines
         .check_work(&field.domain())
         .map_err(|m| Error::Input(format!("{}: {m}", field_file(job).display())))?;
     let field_s = t.elapsed().as_secs_f64();
-    let (lines, [topology_s, placement_s]) = streamlines::compute_timed(field.as_ref(), &job.streamlines);
+    let (lines, [topology_s, placement_s]) = streamlines::compute_timed(field, &job.streamlines);
     Ok((lines, StreamlineTimes { field_s, topology_s, placement_s }))
 }
 
@@ -357,6 +385,7 @@ pub fn render_raster(
     lines: Option<&Streamlines>,
 ) -> Result<(crate::raster::Raster, Encoding, RenderReport), Error> {
     let t0 = Instant::now();
+    let job_field = JobField::new(job);
     let owned: Arc<Streamlines>;
     let mut reused_streamlines = false;
     let mut stages = StreamlineTimes::default();
@@ -378,7 +407,7 @@ pub fn render_raster(
                     l
                 }
                 None => {
-                    let (l, times) = streamlines_timed(job)?;
+                    let (l, times) = streamlines_timed_in(job, &job_field)?;
                     stages = times;
                     let l = Arc::new(l);
                     if let Some(cache) = &options.cache
@@ -464,10 +493,10 @@ pub fn render_raster(
             let spec = job.field.as_ref().ok_or_else(|| {
                 Error::Input(format!("{}: lic needs a [field] (a lines file has no vectors)", job.source.display()))
             })?;
-            let field = build_field_of(job, spec)?;
+            let field = job_field.get(spec)?;
             on_gpu(options, &mut report, |ctx, report| {
                 let t1 = Instant::now();
-                let input = LicInput::new(field.as_ref(), size, job.seed);
+                let input = LicInput::new(field, size, job.seed);
                 let mut pass = LicPass::new(ctx, &input, &job.lic)?;
                 let mut acc = Accumulator::new(ctx, size[0], size[1])?;
                 report.build_s = t1.elapsed().as_secs_f64();
@@ -502,7 +531,7 @@ pub fn render_raster(
     };
     report.reused_streamlines = reused_streamlines;
     if options.stats.is_some() {
-        report.placement = Some(placement_report(job, lines)?);
+        report.placement = Some(placement_report_in(job, lines, &job_field)?);
     }
     let mut raster = raster;
     let contrast = crate::render::post::enhance(&mut raster, job.contrast);
@@ -511,8 +540,8 @@ pub fn render_raster(
     }
     if job.color != crate::render::color::ColorBy::None {
         let spec = job.field.as_ref().ok_or_else(|| Error::Input("--color needs a [field]".into()))?;
-        let field = build_field_of(job, spec)?;
-        let (colored, range) = crate::render::color::colorize_with_range(&raster, field.as_ref(), job.color);
+        let field = job_field.get(spec)?;
+        let (colored, range) = crate::render::color::colorize_with_range(&raster, field, job.color);
         raster = colored;
         report.color = Some(job.color);
         report.color_range = Some(range);
@@ -645,12 +674,20 @@ fn run_pass(
 /// The placement report of `lines` (the job's streamlines), measured
 /// against the job's field where the lines come from one.
 pub fn placement_report(job: &RenderJob, lines: &Streamlines) -> Result<streamlines::report::PlacementReport, Error> {
+    placement_report_in(job, lines, &JobField::new(job))
+}
+
+fn placement_report_in(
+    job: &RenderJob,
+    lines: &Streamlines,
+    field: &JobField<'_>,
+) -> Result<streamlines::report::PlacementReport, Error> {
     let field = match &job.field {
-        Some(spec) if job.lines.is_none() => Some(build_field_of(job, spec)?),
+        Some(spec) if job.lines.is_none() => Some(field.get(spec)?),
         _ => None,
     };
     let d_sep = job.streamlines.d_sep * lines.domain.width();
-    Ok(streamlines::report::of_streamlines(lines, d_sep, field.as_deref()))
+    Ok(streamlines::report::of_streamlines(lines, d_sep, field))
 }
 
 /// Writes the job's streamlines as an interchange file (atomically): JSON,
@@ -674,7 +711,8 @@ pub fn write_streamlines_with(
             out.display()
         )));
     }
-    let (lines, times) = streamlines_timed(job)?;
+    let job_field = JobField::new(job);
+    let (lines, times) = streamlines_timed_in(job, &job_field)?;
     let params = serde_json::json!({
         "d_sep": job.streamlines.d_sep,
         "d_test": job.streamlines.d_test,
@@ -692,6 +730,6 @@ pub fn write_streamlines_with(
         use std::io::Write;
         f.write_all(text.as_bytes()).map_err(|e| (what, e.to_string()))
     })?;
-    let r = if report { Some(placement_report(job, &lines)?) } else { None };
+    let r = if report { Some(placement_report_in(job, &lines, &job_field)?) } else { None };
     Ok((lines.lines.len(), times, r))
 }
