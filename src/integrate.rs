@@ -48,6 +48,20 @@ pub enum Stop {
 /// A step that advances less than this fraction of `step` ends the trace.
 pub const STALL_FRACTION: f64 = 0.05;
 
+/// A point outside the domain by less than this fraction of its larger side
+/// is put back onto the border: a line running along a border that is a
+/// streamline (the double gyre's y = 1, where v = πA cos(πx) sin(π) is
+/// 1e-17, not 0) drifts out by rounding alone, most near a saddle, where the
+/// field along the border is tiny too (2e-11 of the step at 2e-6 from one).
+pub const BORDER_SNAP: f64 = 1e-9;
+
+/// `q` clamped onto the border of `d` when it lies outside by at most `tol`
+/// on each axis; otherwise `q` itself.
+fn snap(d: &Domain, q: DVec2, tol: f64) -> DVec2 {
+    let c = DVec2::new(q.x.clamp(d.xmin, d.xmax), q.y.clamp(d.ymin, d.ymax));
+    if (c - q).abs().max_element() <= tol { c } else { q }
+}
+
 /// The unit field direction at `p` (times `dir` = ±1), or `None` where the
 /// field is undefined or slower than `min_speed`.
 pub fn direction(field: &dyn VectorField, p: DVec2, dir: f64, min_speed: f64) -> Option<DVec2> {
@@ -58,11 +72,26 @@ pub fn direction(field: &dyn VectorField, p: DVec2, dir: f64, min_speed: f64) ->
 
 /// One classic RK4 step of length `h` of the normalized field.
 pub fn rk4_step(field: &dyn VectorField, p: DVec2, h: f64, dir: f64, min_speed: f64) -> Option<DVec2> {
+    let d = field.domain();
+    rk4_step_in(field, &d, BORDER_SNAP * d.width().max(d.height()), p, h, dir, min_speed)
+}
+
+/// [`rk4_step`] with the stages and the result within `tol` outside the
+/// domain `d` put onto its border ([`BORDER_SNAP`]).
+fn rk4_step_in(
+    field: &dyn VectorField,
+    d: &Domain,
+    tol: f64,
+    p: DVec2,
+    h: f64,
+    dir: f64,
+    min_speed: f64,
+) -> Option<DVec2> {
     let k1 = direction(field, p, dir, min_speed)?;
-    let k2 = direction(field, p + k1 * (h / 2.0), dir, min_speed)?;
-    let k3 = direction(field, p + k2 * (h / 2.0), dir, min_speed)?;
-    let k4 = direction(field, p + k3 * h, dir, min_speed)?;
-    Some(p + (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (h / 6.0))
+    let k2 = direction(field, snap(d, p + k1 * (h / 2.0), tol), dir, min_speed)?;
+    let k3 = direction(field, snap(d, p + k2 * (h / 2.0), tol), dir, min_speed)?;
+    let k4 = direction(field, snap(d, p + k3 * h, tol), dir, min_speed)?;
+    Some(snap(d, p + (k1 + 2.0 * k2 + 2.0 * k3 + k4) * (h / 6.0), tol))
 }
 
 /// Where the segment from `a` (inside) towards `b` first crosses the border of `d`.
@@ -92,6 +121,7 @@ pub fn trace(
     mut stop: impl FnMut(DVec2) -> bool,
 ) -> (Vec<DVec2>, Stop) {
     let domain = field.domain();
+    let tol = BORDER_SNAP * domain.width().max(domain.height());
     let mut pts = vec![seed];
     let mut length = 0.0;
     let h = params.step;
@@ -103,7 +133,7 @@ pub fn trace(
             return (pts, Stop::MaxLength);
         }
         steps += 1;
-        let next = match rk4_step(field, p, h, dir, params.min_speed) {
+        let next = match rk4_step_in(field, &domain, tol, p, h, dir, params.min_speed) {
             Some(q) if domain.contains(q) => q,
             Some(q) => {
                 // Left the domain: end exactly on the border.

@@ -951,6 +951,37 @@ mod tests {
     }
 
     #[test]
+    fn separatrices_along_a_border_that_rounding_leaves_run_to_the_next_saddle() {
+        // The double gyre's borders are streamlines joining its six saddles.
+        // Along y = 1 and x = 2, v and u are 1e-17 rather than 0: at a saddle,
+        // where the field along the border is tiny as well, the first step
+        // left the domain and every such separatrix stopped after 2 points.
+        let f = crate::field::Analytic::new("double_gyre", &Default::default(), None).unwrap();
+        let cps = critical_points(&f);
+        let seps = separatrices(&f, &cps, &SeparatrixParams::for_domain(&f.domain()));
+        let d = f.domain();
+        let on_border = |p: DVec2| d.distance_to_border(p) < 1e-12;
+        let mut along = 0;
+        for s in &seps {
+            let end = *s.points.last().unwrap();
+            assert_eq!(s.stop, Stop::CriticalPoint, "from {} to {end}", cps[s.saddle].pos);
+            assert!(cps.iter().any(|c| c.kind == CriticalKind::Saddle && c.pos == end), "{end}");
+            if s.points.iter().all(|&p| on_border(p)) {
+                along += 1;
+                assert!((length(&s.points) - 1.0).abs() < 1e-6, "{} long", length(&s.points));
+            }
+        }
+        // Each border edge between neighbouring saddles, from both ends
+        // (one as unstable, one as stable separatrix): 6 edges on the border.
+        assert_eq!(
+            along,
+            12,
+            "{:?}",
+            seps.iter().map(|s| (s.points[0], *s.points.last().unwrap())).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
     fn grid_samples_give_the_same_critical_points() {
         let fields: [FieldFn; 4] = [linear_saddle, center_saddle, saddle_sink, spiral_source];
         let fields = fields.map(on_square).into_iter().chain([cellular_field()]);
