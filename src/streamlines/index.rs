@@ -67,13 +67,19 @@ impl SegmentIndex {
         (i.clamp(0, self.nx as isize - 1) as usize, j.clamp(0, self.ny as isize - 1) as usize)
     }
 
+    /// The bucket ranges (columns, rows) a segment is filed under.
+    fn buckets(&self, seg: &Segment) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (i0, j0) = self.clamp(self.cell_of(seg.a.min(seg.b)));
+        let (i1, j1) = self.clamp(self.cell_of(seg.a.max(seg.b)));
+        (i0..i1 + 1, j0..j1 + 1)
+    }
+
     /// Adds a segment; returns its id.
     pub fn insert(&mut self, seg: Segment) -> u32 {
         let id = self.segments.len() as u32;
-        let (i0, j0) = self.clamp(self.cell_of(seg.a.min(seg.b)));
-        let (i1, j1) = self.clamp(self.cell_of(seg.a.max(seg.b)));
-        for j in j0..=j1 {
-            for i in i0..=i1 {
+        let (cols, rows) = self.buckets(&seg);
+        for j in rows {
+            for i in cols.clone() {
                 self.cells[j * self.nx + i].push(id);
             }
         }
@@ -90,10 +96,9 @@ impl SegmentIndex {
     pub fn pop_line(&mut self, line: u32) {
         while let Some(seg) = self.segments.last().filter(|s| s.line == line).copied() {
             let id = (self.segments.len() - 1) as u32;
-            let (i0, j0) = self.clamp(self.cell_of(seg.a.min(seg.b)));
-            let (i1, j1) = self.clamp(self.cell_of(seg.a.max(seg.b)));
-            for j in j0..=j1 {
-                for i in i0..=i1 {
+            let (cols, rows) = self.buckets(&seg);
+            for j in rows {
+                for i in cols.clone() {
                     let bucket = &mut self.cells[j * self.nx + i];
                     debug_assert_eq!(bucket.last(), Some(&id));
                     bucket.pop();
