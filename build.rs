@@ -15,7 +15,9 @@
 //! Linking: shaderc is linked against Debian's static glslang and SPIRV-Tools
 //! archives (libshaderc-dev), as measured in VULKAN_NOTES.md: Debian's
 //! libshaderc.so is under-linked and the build-from-source fallback takes ~20
-//! minutes. `SHADERC_LIB_DIR` is set in `.cargo/config.toml`.
+//! minutes. shaderc-sys finds the archives through pkg-config's `shaderc.pc`
+//! (its libdir is the machine's own multiarch directory, so no
+//! architecture is written here); `SHADERC_LIB_DIR` overrides it.
 
 use std::fmt::Write as _;
 use std::path::{Component, Path, PathBuf};

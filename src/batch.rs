@@ -381,7 +381,11 @@ impl JobEntry {
                     x.as_integer()
                         .filter(|i| (0..=crate::scene::MAX_SIDE_PX as i64).contains(i))
                         .map(|i| i as u32)
-                        .ok_or(format!("size = {}: expected [width, height], each 0..=16384", show(&a[0])))
+                        .ok_or(format!(
+                            "size = {}: expected [width, height], each 0..={}",
+                            show(&a[0]),
+                            crate::scene::MAX_SIDE_PX
+                        ))
                 };
                 Some([side(&a[0])?, side(&a[1])?])
             }

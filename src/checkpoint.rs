@@ -30,7 +30,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::Error;
-use crate::scene::{FieldSpec, RenderJob};
+use crate::field::FieldSpec;
+use crate::scene::RenderJob;
 
 const MAGIC: &[u8; 8] = b"FLOWMCCK";
 /// Layout version of the data file and sidecar.

@@ -42,7 +42,7 @@ pub fn grid_file(data: &[u8], ext: &str) {
 pub fn scene(data: &[u8]) {
     let Some(path) = scratch(data, "toml") else { return };
     if let Ok(job) = crate::scene::load_scene(&path, &overrides())
-        && !matches!(job.field, Some(crate::scene::FieldSpec::File { .. }))
+        && !matches!(job.field, Some(crate::field::FieldSpec::File { .. }))
         && job.lines.is_none()
     {
         let _ = crate::job::streamlines_for(&job);

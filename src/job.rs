@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use crate::Error;
-use crate::field::{Analytic, Expr, Grid, VectorField, loaders};
+use crate::field::{FieldSpec, VectorField};
 use crate::gpu::{Backend, Context, ContextOptions, ValidationLog};
 use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
@@ -15,47 +15,20 @@ use crate::render::lic::{LicInput, LicPass};
 use crate::render::pathtrace::PtPass;
 use crate::render::runner::{Pass, Progress, RunOptions, StopRules, StoppedBy};
 use crate::render::wos::WosPass;
-use crate::scene::{FieldSpec, Method, RenderJob, resolve_size};
+use crate::scene::{Method, RenderJob, resolve_size};
 use crate::streamlines::{self, Streamlines};
 
-/// Builds the field a scene describes.
-pub fn build_field(spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
-    let input = |e: crate::field::FieldError| Error::Input(e.to_string());
-    Ok(match spec {
-        FieldSpec::Analytic { name, params, slice, .. } if crate::field::field3d::is_3d(name) => {
-            let (axis, at) = slice.unwrap_or((crate::field::SliceAxis::Z, 0.5));
-            Box::new(crate::field::field3d::Field3::new(name, params).map_err(input)?.slice(axis, at).map_err(input)?)
-        }
-        FieldSpec::Analytic { name, params, domain, .. } => {
-            Box::new(Analytic::new(name, params, *domain).map_err(input)?)
-        }
-        FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain).map_err(input)?),
-        FieldSpec::File { path, slice, time, domain } => {
-            let raw = loaders::load(path).map_err(input)?;
-            let grid = raw.slice(path, *slice, *time).map_err(input)?;
-            match domain {
-                Some(d) => {
-                    let [nx, ny] = grid.resolution().expect("grids have a resolution");
-                    Box::new(
-                        Grid::new(nx, ny, *d, grid.nodes().to_vec())
-                            .map_err(|m| Error::Input(format!("{}: {m}", path.display())))?,
-                    )
-                }
-                None => Box::new(grid),
-            }
-        }
-    })
-}
-
-/// [`build_field`] for a job: bad input names the scene file too (a data
-/// file's own errors already name that file, and a field file given
-/// directly is the job's source).
+/// The job's field (`spec`, then `[field] subtract`): bad input names the
+/// scene file too (a data file's own errors already name that file, and a
+/// field file given directly is the job's source).
 pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
-    let field = build_field(spec).map_err(|e| match e {
-        Error::Input(m) if !m.starts_with(&job.source.display().to_string()) => {
+    let field = crate::field::spec::build(spec).map_err(|e| {
+        let m = e.to_string();
+        if m.starts_with(&job.source.display().to_string()) {
+            Error::Input(m)
+        } else {
             Error::Input(format!("{}: {m}", job.source.display()))
         }
-        other => other,
     })?;
     match job.subtract {
         None => Ok(field),

@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::field::{Domain, SliceAxis};
+use crate::field::{Domain, FieldSpec, SliceAxis, Subtract};
 use crate::render::color::ColorBy;
-use crate::render::lic::{Kernel, LicSettings};
-use crate::render::pathtrace::{LineMaterial, PtSettings};
+use crate::render::lic::LicSettings;
+use crate::render::pathtrace::PtSettings;
 use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
@@ -60,29 +60,6 @@ impl Method {
     }
 }
 
-/// Where the field comes from.
-#[derive(Clone, Debug, PartialEq)]
-pub enum FieldSpec {
-    /// A built-in field; the 3D ones (field3d.rs) are seen through `slice`.
-    Analytic {
-        name: String,
-        params: BTreeMap<String, f64>,
-        domain: Option<Domain>,
-        slice: Option<(SliceAxis, f64)>,
-    },
-    Expr {
-        u: String,
-        v: String,
-        domain: Domain,
-    },
-    File {
-        path: PathBuf,
-        slice: Option<(SliceAxis, f64)>,
-        time: usize,
-        domain: Option<Domain>,
-    },
-}
-
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 struct SceneFile {
@@ -93,63 +70,11 @@ struct SceneFile {
     #[serde(default)]
     render: RenderSection,
     #[serde(default)]
-    wos: WosSection,
+    wos: WosSettings,
     #[serde(default)]
-    lic: LicSection,
+    lic: LicSettings,
     #[serde(default)]
-    pt: PtSection,
-}
-
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct PtSection {
-    half_width: Option<f64>,
-    height: Option<[f64; 2]>,
-    material: Option<LineMaterial>,
-    alpha: Option<f64>,
-    diffuse: Option<f64>,
-    specular: Option<f64>,
-    int_ior: Option<f64>,
-    ext_ior: Option<f64>,
-    ground: Option<f64>,
-    radiance: Option<f64>,
-    max_depth: Option<i64>,
-    rr_depth: Option<i64>,
-    light_sampling: Option<LightSampling>,
-    sampler: Option<Sampler>,
-}
-
-/// `[pt] sampler`.
-#[derive(Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum Sampler {
-    Sobol,
-    Independent,
-}
-
-/// `[pt] light_sampling`.
-#[derive(Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-enum LightSampling {
-    SolidAngle,
-    Area,
-}
-
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct LicSection {
-    length: Option<i64>,
-    kernel: Option<Kernel>,
-    speed: Option<bool>,
-}
-
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct WosSection {
-    epsilon: Option<f64>,
-    radius: Option<f64>,
-    max_steps: Option<i64>,
-    transmissive: Option<bool>,
+    pt: PtSettings,
 }
 
 #[derive(Deserialize, Default)]
@@ -198,16 +123,6 @@ pub struct Overrides {
     pub color: Option<ColorBy>,
 }
 
-/// `[field] subtract`: a constant velocity removed from the field before
-/// everything else (a co-moving frame for vortex streets, wakes, shear
-/// layers).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Subtract {
-    /// The mean velocity over a 64 × 64 probe grid of the domain.
-    Mean,
-    Velocity([f64; 2]),
-}
-
 /// A validated render: everything checked, paths resolved.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderJob {
@@ -240,6 +155,35 @@ pub struct RenderJob {
     pub color: ColorBy,
 }
 
+impl Default for RenderJob {
+    /// The defaults of every key a scene or the command line leaves out
+    /// (docs/scene.md); `apply` fills in those that depend on the method.
+    fn default() -> Self {
+        RenderJob {
+            source: PathBuf::new(),
+            field: None,
+            subtract: None,
+            lines: None,
+            streamlines: StreamlineParams::default(),
+            method: Method::Lines,
+            size: [512, 0],
+            spp: 64,
+            seed: 1,
+            output: PathBuf::new(),
+            line_width_px: 1.5,
+            png_bits: 8,
+            linear: false,
+            time_s: None,
+            target_error: None,
+            wos: WosSettings::default(),
+            lic: LicSettings::default(),
+            pt: PtSettings::default(),
+            contrast: Contrast::None,
+            color: ColorBy::None,
+        }
+    }
+}
+
 /// What the scene said about values whose defaults depend on the method.
 #[derive(Clone, Copy, Debug, Default)]
 struct MethodDefaults {
@@ -247,8 +191,8 @@ struct MethodDefaults {
     fade: Option<f64>,
 }
 
-/// The largest image side accepted.
-pub const MAX_SIDE_PX: u32 = 16384;
+/// The largest image side accepted (the accumulator's limit).
+pub use crate::render::accumulate::MAX_SIDE_PX;
 /// The most samples per pixel accepted.
 pub const MAX_SPP: u32 = 1 << 20;
 
@@ -434,64 +378,27 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     let lines = scene.lines.as_ref().map(|l| base.join(l));
     let r = &scene.render;
     let s = &scene.streamlines;
+    let d = RenderJob::default();
     let mut job = RenderJob {
         source: path.to_owned(),
         field,
         subtract,
         lines,
-        streamlines: StreamlineParams::default(),
-        method: r.method.unwrap_or(Method::Lines),
-        size: [512, 0],
-        spp: 64,
-        seed: 1,
-        output: PathBuf::new(),
-        line_width_px: r.line_width.unwrap_or(1.5),
-        png_bits: 8,
-        linear: r.linear.unwrap_or(false),
+        method: r.method.unwrap_or(d.method),
+        line_width_px: r.line_width.unwrap_or(d.line_width_px),
+        linear: r.linear.unwrap_or(d.linear),
         time_s: r.time,
         target_error: r.target_error,
-        wos: WosSettings::default(),
-        lic: LicSettings::default(),
-        pt: PtSettings::default(),
-        contrast: r.contrast.unwrap_or_default(),
-        color: r.color.unwrap_or_default(),
+        wos: scene.wos,
+        lic: scene.lic,
+        pt: scene.pt,
+        contrast: r.contrast.unwrap_or(d.contrast),
+        color: r.color.unwrap_or(d.color),
+        ..d
     };
-    let l = &scene.lic;
-    if let Some(v) = l.length {
-        job.lic.length = check_count(path, "[lic] length", v, 1, 1000)?;
-    }
-    job.lic.kernel = l.kernel.unwrap_or(job.lic.kernel);
-    job.lic.speed = l.speed.unwrap_or(false);
-    let p = &scene.pt;
-    let pt = &mut job.pt;
-    pt.half_width = p.half_width.unwrap_or(pt.half_width);
-    pt.height = p.height.unwrap_or(pt.height);
-    pt.material = p.material.unwrap_or(pt.material);
-    pt.alpha = p.alpha.unwrap_or(pt.alpha);
-    pt.diffuse = p.diffuse.unwrap_or(pt.diffuse);
-    pt.specular = p.specular.unwrap_or(pt.specular);
-    pt.int_ior = p.int_ior.unwrap_or(pt.int_ior);
-    pt.ext_ior = p.ext_ior.unwrap_or(pt.ext_ior);
-    pt.ground = p.ground.unwrap_or(pt.ground);
-    pt.radiance = p.radiance.unwrap_or(pt.radiance);
-    if let Some(v) = p.max_depth {
-        pt.max_depth = check_count(path, "[pt] max_depth", v, 1, 1024)?;
-    }
-    if let Some(v) = p.rr_depth {
-        pt.rr_depth = check_count(path, "[pt] rr_depth", v, 1, 1024)?;
-    }
-    pt.area_sampling = p.light_sampling == Some(LightSampling::Area);
-    pt.independent = p.sampler == Some(Sampler::Independent);
-    let w = &scene.wos;
-    job.wos.epsilon = w.epsilon.unwrap_or(job.wos.epsilon);
-    job.wos.radius = w.radius;
-    if let Some(v) = w.max_steps {
-        job.wos.max_steps = check_count(path, "[wos] max_steps", v, 1, 1_000_000)?;
-    }
-    job.wos.transmissive = w.transmissive.unwrap_or(true);
     let sp = &mut job.streamlines;
     sp.d_test = s.d_test.unwrap_or(sp.d_test);
-    sp.separatrices = s.separatrices.unwrap_or(true);
+    sp.separatrices = s.separatrices.unwrap_or(sp.separatrices);
     sp.gap_fill = s.gap_fill.unwrap_or(sp.gap_fill);
     if let Some([w, h]) = r.size {
         job.size = [
@@ -518,28 +425,10 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
 /// A job for a field file given directly (`flowmc render data.vtk`): defaults
 /// for everything else.
 pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
-    let sp = StreamlineParams::default();
     let job = RenderJob {
         source: path.to_owned(),
-        subtract: None,
         field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None }),
-        lines: None,
-        streamlines: sp,
-        method: Method::Lines,
-        size: [512, 0],
-        spp: 64,
-        seed: 1,
-        output: PathBuf::new(),
-        line_width_px: 1.5,
-        png_bits: 8,
-        linear: false,
-        time_s: None,
-        target_error: None,
-        wos: WosSettings::default(),
-        lic: LicSettings::default(),
-        pt: PtSettings::default(),
-        contrast: Contrast::None,
-        color: ColorBy::None,
+        ..RenderJob::default()
     };
     apply(job, overrides, MethodDefaults::default())
 }
@@ -753,6 +642,32 @@ output = "out.png"
         ] {
             let e = scene(&format!("[field]\nanalytic = \"four_centers\"\n{text}")).unwrap_err();
             assert!(e.contains(needle), "{needle:?} not in {e:?}");
+        }
+    }
+
+    #[test]
+    fn method_sections_are_their_settings_with_one_check_each() {
+        let j = scene(
+            "[field]\nanalytic = \"four_centers\"\n[pt]\nlight_sampling = \"area\"\nsampler = \"independent\"\nmax_depth = 3\n[lic]\nlength = 7\nkernel = \"hann\"\n",
+        )
+        .unwrap();
+        assert_eq!(j.pt.light_sampling, crate::render::pathtrace::LightSampling::Area);
+        assert_eq!(j.pt.sampler, crate::render::pathtrace::Sampler::Independent);
+        assert_eq!((j.pt.max_depth, j.pt.rr_depth), (3, PtSettings::default().rr_depth));
+        assert_eq!((j.lic.length, j.lic.kernel), (7, crate::render::lic::Kernel::Hann));
+        assert_eq!(j.wos, WosSettings::default());
+        for (text, needle) in [
+            ("[pt]\nmax_depth = 0\n", "[pt] max_depth = 0: must be in [1, 1024]"),
+            ("[pt]\nmax_depth = -3\n", "(max_depth = -3)"),
+            ("[pt]\nrr_depth = 2000\n", "[pt] rr_depth = 2000"),
+            ("[pt]\nsampler = \"halton\"\n", "unknown variant `halton`"),
+            ("[pt]\nlight = 1\n", "unknown field `light`"),
+            ("[lic]\nlength = 0\n", "[lic] length = 0"),
+            ("[lic]\nlen = 3\n", "unknown field `len`"),
+        ] {
+            let e = scene(&format!("[field]\nanalytic = \"four_centers\"\n{text}")).unwrap_err();
+            assert!(e.contains(needle), "{needle:?} not in {e:?}");
+            assert!(e.starts_with("DIR/s.toml: "), "{e}");
         }
     }
 

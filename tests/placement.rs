@@ -7,8 +7,8 @@
 
 use std::collections::BTreeMap;
 
+use flowmc::field::Subtract;
 use flowmc::field::{Analytic, Subtracted, VectorField};
-use flowmc::scene::Subtract;
 use flowmc::streamlines::placement::{PlacementParams, place as place_with};
 use flowmc::streamlines::report::{PlacementReport, of_streamlines};
 use flowmc::streamlines::{LineKind, StreamlineParams, Streamlines, compute};
@@ -26,13 +26,13 @@ fn scene_field(name: &str) -> Box<dyn VectorField> {
 
 /// The CFD snapshot `file` (scenes/data) over its domain, in diameters.
 fn cfd(file: &str) -> Box<dyn VectorField> {
-    let spec = flowmc::scene::FieldSpec::File {
+    let spec = flowmc::field::FieldSpec::File {
         path: root().join("scenes/data").join(file),
         slice: None,
         time: 0,
         domain: Some(flowmc::field::Domain::new(0.0, 0.0, 20.0, 8.0)),
     };
-    flowmc::job::build_field(&spec).unwrap()
+    flowmc::field::spec::build(&spec).unwrap()
 }
 
 /// The report's spacing samples (in d_sep) of the lines where `keep` holds.

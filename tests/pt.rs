@@ -17,7 +17,7 @@ use flowmc::geometry::strips::{Frame, StripMesh};
 use flowmc::gpu::shared::BsdfTestParams;
 use flowmc::gpu::{Backend, BackendRequest, Bind, BindingKind, Buffer, ComputePipeline, MemoryKind, groups_1d};
 use flowmc::render::accumulate::{Accumulator, pixel_mean_and_error};
-use flowmc::render::pathtrace::{LIGHT_SCALE, LineMaterial, MaterialWords, PtPass, PtSettings};
+use flowmc::render::pathtrace::{LIGHT_SCALE, LightSampling, LineMaterial, MaterialWords, PtPass, PtSettings, Sampler};
 use flowmc::render::runner::{RunOptions, StopRules, run};
 use flowmc::streamlines::{LineKind, Streamline, Streamlines};
 use glam::{DVec2, DVec3};
@@ -105,7 +105,11 @@ fn ground_without_strips_is_the_closed_form_irradiance() {
     for backend in [BackendRequest::Bvh, BackendRequest::Rq] {
         for (area, independent) in [(false, false), (true, false), (false, true)] {
             let gpu = Gpu::new(backend);
-            let settings = PtSettings { area_sampling: area, independent, ..PtSettings::default() };
+            let settings = PtSettings {
+                light_sampling: if area { LightSampling::Area } else { LightSampling::SolidAngle },
+                sampler: if independent { Sampler::Independent } else { Sampler::Sobol },
+                ..PtSettings::default()
+            };
             let mut pass =
                 PtPass::with_mesh(gpu.ctx(), &StripMesh::default(), unit_frame(), size, &settings, 5, 0).unwrap();
             let img = render(&gpu, &mut pass, size, 512, |_| {});
@@ -140,7 +144,8 @@ fn error_falls_with_spp_like_the_sampler_promises() {
     let exact = ground_image(size, LIGHT_SCALE, &PtSettings::default());
     let gpu = Gpu::new(BackendRequest::Bvh);
     let slope = |independent: bool| {
-        let settings = PtSettings { independent, ..PtSettings::default() };
+        let sampler = if independent { Sampler::Independent } else { Sampler::Sobol };
+        let settings = PtSettings { sampler, ..PtSettings::default() };
         let spps = [16u32, 64, 256, 1024];
         let mut pts = Vec::new();
         for (k, &spp) in spps.iter().enumerate() {

@@ -6,11 +6,13 @@ pub mod analytic;
 pub mod field3d;
 pub mod grid;
 pub mod loaders;
+pub mod spec;
 
 use glam::DVec2;
 
 pub use analytic::{Analytic, Expr};
 pub use grid::{Grid, RawGrid, SliceAxis};
+pub use spec::{FieldSpec, Subtract, Subtracted};
 
 /// An axis-aligned rectangle `[xmin, xmax] × [ymin, ymax]`.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -89,65 +91,5 @@ pub enum FieldError {
 impl FieldError {
     pub fn file(path: &std::path::Path, message: impl Into<String>) -> FieldError {
         FieldError::File { path: path.display().to_string(), message: message.into() }
-    }
-}
-
-/// A field seen from a frame moving at constant velocity: `v - v0`
-/// everywhere (`[field] subtract`).
-pub struct Subtracted {
-    inner: Box<dyn VectorField>,
-    v0: DVec2,
-}
-
-impl Subtracted {
-    /// `v0` given, or the mean of the field over a 64 × 64 probe grid. A
-    /// result that is zero everywhere (a uniform flow minus itself) is an
-    /// error.
-    pub fn new(inner: Box<dyn VectorField>, how: crate::scene::Subtract) -> Result<Subtracted, String> {
-        let d = inner.domain();
-        let probes: Vec<DVec2> = (0..64 * 64)
-            .filter_map(|k| {
-                let (i, j) = ((k % 64) as f64, (k / 64) as f64);
-                inner.sample(d.min() + DVec2::new(d.width() * (i + 0.5) / 64.0, d.height() * (j + 0.5) / 64.0))
-            })
-            .filter(|v| v.is_finite())
-            .collect();
-        let v0 = match how {
-            crate::scene::Subtract::Velocity([u, v]) => DVec2::new(u, v),
-            crate::scene::Subtract::Mean => {
-                if probes.is_empty() {
-                    return Err("the field is undefined everywhere".into());
-                }
-                probes.iter().copied().sum::<DVec2>() / probes.len() as f64
-            }
-        };
-        let scale = probes.iter().map(|v| v.length()).fold(0.0, f64::max);
-        if probes.iter().all(|v| (*v - v0).length() <= 1e-9 * scale.max(f64::MIN_POSITIVE)) {
-            return Err(format!(
-                "subtracting ({:.6}, {:.6}) leaves a zero field (a uniform flow minus itself)",
-                v0.x, v0.y
-            ));
-        }
-        Ok(Subtracted { inner, v0 })
-    }
-
-    /// The velocity removed.
-    pub fn velocity(&self) -> DVec2 {
-        self.v0
-    }
-}
-
-impl VectorField for Subtracted {
-    fn domain(&self) -> Domain {
-        self.inner.domain()
-    }
-    fn sample(&self, p: DVec2) -> Option<DVec2> {
-        self.inner.sample(p).map(|v| v - self.v0)
-    }
-    fn resolution(&self) -> Option<[usize; 2]> {
-        self.inner.resolution()
-    }
-    fn topology_cells(&self) -> [usize; 2] {
-        self.inner.topology_cells()
     }
 }

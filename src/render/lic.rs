@@ -35,8 +35,10 @@ pub enum Kernel {
     Hann,
 }
 
-/// The `[lic]` settings.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// The `[lic]` settings: the scene section itself, with its defaults and
+/// one range check ([`LicSettings::check`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct LicSettings {
     /// Kernel half-length L in pixels (2L + 1 samples one pixel apart).
     pub length: u32,

@@ -59,8 +59,32 @@ impl LineMaterial {
     }
 }
 
-/// The `[pt]` settings (docs/scene.md).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// `[pt] light_sampling`: how the area light is sampled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LightSampling {
+    /// Uniform in the solid angle the light subtends (lower variance).
+    #[default]
+    SolidAngle,
+    /// Uniform by area, as Mitsuba's area emitter.
+    Area,
+}
+
+/// `[pt] sampler`: where the paths' random numbers come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sampler {
+    /// Owen-scrambled Sobol' points.
+    #[default]
+    Sobol,
+    /// Independent numbers, as Mitsuba's `independent` sampler.
+    Independent,
+}
+
+/// The `[pt]` settings: the scene section itself (docs/scene.md), with its
+/// defaults and one range check ([`PtSettings::check`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PtSettings {
     /// Strip half-width at fade 1, in units of d_sep.
     pub half_width: f64,
@@ -85,11 +109,8 @@ pub struct PtSettings {
     pub max_depth: u32,
     /// Russian roulette from this depth on (Mitsuba's rr_depth).
     pub rr_depth: u32,
-    /// Light samples uniform by area, as Mitsuba's (else by solid angle).
-    pub area_sampling: bool,
-    /// Independent random numbers, as Mitsuba's `independent` sampler
-    /// (else Owen-scrambled Sobol').
-    pub independent: bool,
+    pub light_sampling: LightSampling,
+    pub sampler: Sampler,
 }
 
 impl Default for PtSettings {
@@ -107,8 +128,8 @@ impl Default for PtSettings {
             radiance: 3.0,
             max_depth: 8,
             rr_depth: 5,
-            area_sampling: false,
-            independent: false,
+            light_sampling: LightSampling::SolidAngle,
+            sampler: Sampler::Sobol,
         }
     }
 }
@@ -604,8 +625,8 @@ impl PtPass {
             max_depth: settings.max_depth,
             rr_depth: settings.rr_depth,
             flags: words.kind
-                | if settings.area_sampling { PT_FLAG_AREA_SAMPLING } else { 0 }
-                | if settings.independent { PT_FLAG_INDEPENDENT } else { 0 },
+                | if settings.light_sampling == LightSampling::Area { PT_FLAG_AREA_SAMPLING } else { 0 }
+                | if settings.sampler == Sampler::Independent { PT_FLAG_INDEPENDENT } else { 0 },
             film: [
                 frame.half_extent.x as f32,
                 frame.half_extent.y as f32,
@@ -628,8 +649,8 @@ impl PtPass {
             lines: line_count,
             material: settings.material.name(),
             max_depth: settings.max_depth,
-            light_sampling: if settings.area_sampling { "area" } else { "solid angle" },
-            sampler: if settings.independent { "independent" } else { "sobol" },
+            light_sampling: if settings.light_sampling == LightSampling::Area { "area" } else { "solid angle" },
+            sampler: if settings.sampler == Sampler::Independent { "independent" } else { "sobol" },
             ..Default::default()
         };
         Ok(PtPass {

@@ -24,8 +24,10 @@ use crate::render::accumulate::Accumulator;
 use crate::render::runner::{Batch, Pass, persistent_groups};
 use crate::streamlines::Streamlines;
 
-/// The `[wos]` settings, in the scene's units.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+/// The `[wos]` settings, in the scene's units: the scene section itself,
+/// with its defaults and one range check ([`WosSettings::check`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct WosSettings {
     /// A walk ends this close to a closed boundary: a fraction of the domain width.
     pub epsilon: f64,

@@ -1,0 +1,138 @@
+//! What describes a field and what builds it: a scene's `[field]` table
+//! becomes a [`FieldSpec`] (scene.rs parses it) and [`build`] turns that into
+//! a [`VectorField`]. Both live here, below the scene and the job, so that
+//! dependencies point one way (main → job → render/streamlines → field):
+//! the field module never needs the scene's types.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use glam::DVec2;
+
+use super::{Analytic, Domain, Expr, FieldError, Grid, SliceAxis, VectorField, loaders};
+
+/// Where the field comes from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub enum FieldSpec {
+    /// A built-in field; the 3D ones (field3d.rs) are seen through `slice`.
+    Analytic {
+        name: String,
+        params: BTreeMap<String, f64>,
+        domain: Option<Domain>,
+        slice: Option<(SliceAxis, f64)>,
+    },
+    Expr {
+        u: String,
+        v: String,
+        domain: Domain,
+    },
+    File {
+        path: PathBuf,
+        slice: Option<(SliceAxis, f64)>,
+        time: usize,
+        domain: Option<Domain>,
+    },
+}
+
+impl FieldSpec {
+    /// The data file the field is read from, if any.
+    pub fn file(&self) -> Option<&std::path::Path> {
+        match self {
+            FieldSpec::File { path, .. } => Some(path),
+            _ => None,
+        }
+    }
+}
+
+/// `[field] subtract`: a constant velocity removed from the field before
+/// everything else (a co-moving frame for vortex streets, wakes, shear
+/// layers).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub enum Subtract {
+    /// The mean velocity over a 64 × 64 probe grid of the domain.
+    Mean,
+    Velocity([f64; 2]),
+}
+
+/// Builds the field `spec` describes (without any `subtract`).
+pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
+    Ok(match spec {
+        FieldSpec::Analytic { name, params, slice, .. } if super::field3d::is_3d(name) => {
+            let (axis, at) = slice.unwrap_or((SliceAxis::Z, 0.5));
+            Box::new(super::field3d::Field3::new(name, params)?.slice(axis, at)?)
+        }
+        FieldSpec::Analytic { name, params, domain, .. } => Box::new(Analytic::new(name, params, *domain)?),
+        FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain)?),
+        FieldSpec::File { path, slice, time, domain } => {
+            let raw = loaders::load(path)?;
+            let grid = raw.slice(path, *slice, *time)?;
+            match domain {
+                Some(d) => {
+                    let [nx, ny] = grid.resolution().expect("grids have a resolution");
+                    Box::new(Grid::new(nx, ny, *d, grid.nodes().to_vec()).map_err(|m| FieldError::file(path, m))?)
+                }
+                None => Box::new(grid),
+            }
+        }
+    })
+}
+
+/// A field seen from a frame moving at constant velocity: `v - v0`
+/// everywhere (`[field] subtract`).
+pub struct Subtracted {
+    inner: Box<dyn VectorField>,
+    v0: DVec2,
+}
+
+impl Subtracted {
+    /// `v0` given, or the mean of the field over a 64 × 64 probe grid. A
+    /// result that is zero everywhere (a uniform flow minus itself) is an
+    /// error.
+    pub fn new(inner: Box<dyn VectorField>, how: Subtract) -> Result<Subtracted, String> {
+        let d = inner.domain();
+        let probes: Vec<DVec2> = (0..64 * 64)
+            .filter_map(|k| {
+                let (i, j) = ((k % 64) as f64, (k / 64) as f64);
+                inner.sample(d.min() + DVec2::new(d.width() * (i + 0.5) / 64.0, d.height() * (j + 0.5) / 64.0))
+            })
+            .filter(|v| v.is_finite())
+            .collect();
+        let v0 = match how {
+            Subtract::Velocity([u, v]) => DVec2::new(u, v),
+            Subtract::Mean => {
+                if probes.is_empty() {
+                    return Err("the field is undefined everywhere".into());
+                }
+                probes.iter().copied().sum::<DVec2>() / probes.len() as f64
+            }
+        };
+        let scale = probes.iter().map(|v| v.length()).fold(0.0, f64::max);
+        if probes.iter().all(|v| (*v - v0).length() <= 1e-9 * scale.max(f64::MIN_POSITIVE)) {
+            return Err(format!(
+                "subtracting ({:.6}, {:.6}) leaves a zero field (a uniform flow minus itself)",
+                v0.x, v0.y
+            ));
+        }
+        Ok(Subtracted { inner, v0 })
+    }
+
+    /// The velocity removed.
+    pub fn velocity(&self) -> DVec2 {
+        self.v0
+    }
+}
+
+impl VectorField for Subtracted {
+    fn domain(&self) -> Domain {
+        self.inner.domain()
+    }
+    fn sample(&self, p: DVec2) -> Option<DVec2> {
+        self.inner.sample(p).map(|v| v - self.v0)
+    }
+    fn resolution(&self) -> Option<[usize; 2]> {
+        self.inner.resolution()
+    }
+    fn topology_cells(&self) -> [usize; 2] {
+        self.inner.topology_cells()
+    }
+}
