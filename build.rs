@@ -1,7 +1,7 @@
 //! Compiles every `glsl/*.comp` entry point to SPIR-V with shaderc, twice: once
 //! with `FLOWMC_RQ` (geometry queries through VK_KHR_ray_query) and once with
 //! `FLOWMC_BVH` (the same queries through a compute-shader BVH traversal). See
-//! DESIGN.md "GPU backends". Shaders that never touch geometry queries come out
+//! docs/architecture.md "GPU backends". Shaders that never touch geometry queries come out
 //! the same in both; compiling every entry point the same way keeps one rule.
 //!
 //! `#include "x.glsl"` resolves only inside `glsl/` (no absolute paths, no `..`),
@@ -13,7 +13,7 @@
 //! names (`<name>.<variant>.debug.spv`) are kept for the struct-layout tests.
 //!
 //! Linking: shaderc is linked against Debian's static glslang and SPIRV-Tools
-//! archives (libshaderc-dev), as measured in VULKAN_NOTES.md: Debian's
+//! archives (libshaderc-dev), as measured in docs/architecture.md "Lavapipe and shaderc": Debian's
 //! libshaderc.so is under-linked and the build-from-source fallback takes ~20
 //! minutes. shaderc-sys finds the archives through pkg-config's `shaderc.pc`
 //! (its libdir is the machine's own multiarch directory, so no
@@ -22,7 +22,7 @@
 use std::fmt::Write as _;
 use std::path::{Component, Path, PathBuf};
 
-// The archives shaderc_combined needs, in link order (VULKAN_NOTES.md). The
+// The archives shaderc_combined needs, in link order (docs/architecture.md "Lavapipe and shaderc"). The
 // `+whole-archive` on shaderc_combined is what GNU ld needs to keep its objects.
 // clippy reads several #[link] attributes as duplicates; each names another archive.
 #[allow(clippy::duplicated_attributes)]
@@ -46,6 +46,7 @@ fn main() {
     let out_dir = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     println!("cargo:rerun-if-changed=glsl");
     println!("cargo:rerun-if-env-changed=SHADERC_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=CARGO_FEATURE_TEST_HOOKS");
 
     let mut entries = Vec::new();
     for item in std::fs::read_dir(&glsl_dir).unwrap_or_else(|e| fail(&format!("glsl/: {e}"))) {
@@ -55,6 +56,11 @@ fn main() {
             println!("cargo:rerun-if-changed=glsl/{name}");
         }
         if let Some(stem) = name.strip_suffix(".comp") {
+            // Test-only entry points (`*_test.comp`) ship only with the
+            // `test-hooks` feature, which the tests turn on.
+            if stem.ends_with("_test") && std::env::var_os("CARGO_FEATURE_TEST_HOOKS").is_none() {
+                continue;
+            }
             entries.push((stem.to_owned(), path));
         }
     }
@@ -123,7 +129,7 @@ fn main() {
 
 fn options<'a>(glsl_dir: &'a Path, define: &str, debug: bool) -> shaderc::CompileOptions<'a> {
     let mut o = shaderc::CompileOptions::new().unwrap_or_else(|e| fail(&format!("shaderc options: {e}")));
-    // Ray queries need SPIR-V 1.4+ on a Vulkan 1.2+ environment (VULKAN_NOTES.md).
+    // Ray queries need SPIR-V 1.4+ on a Vulkan 1.2+ environment (docs/architecture.md "Lavapipe and shaderc").
     o.set_target_env(shaderc::TargetEnv::Vulkan, shaderc::EnvVersion::Vulkan1_2 as u32);
     o.set_target_spirv(shaderc::SpirvVersion::V1_5);
     o.set_source_language(shaderc::SourceLanguage::GLSL);

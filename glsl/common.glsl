@@ -291,7 +291,7 @@ uint linear_invocation(uint local_size) {
 // ---- random numbers ----------------------------------------------------------
 // Counter-based: every number is a hash of (seed, pixel, sample index,
 // dimension), never state carried between batches, so a render split into
-// batches, resumed or sharded gives the same image bit for bit (DESIGN.md).
+// batches, resumed or sharded gives the same image bit for bit (docs/architecture.md).
 // pcg4d: Jarzynski & Olano, "Hash Functions for GPU Rendering", JCGT 2020.
 // Mirrored exactly by src/rng.rs.
 uvec4 pcg4d(uvec4 v) {

@@ -1,6 +1,6 @@
 // resolve.comp — turns the progressive accumulation buffer (per pixel: sum of
 // sample values in .rgb, number of samples in .w) into the mean image. Every
-// pass (wos, pt, lic, lines) accumulates into this layout (DESIGN.md
+// pass (wos, pt, lic, lines) accumulates into this layout (docs/architecture.md
 // "accumulate"), so resuming a render only needs the sum buffer.
 #version 460
 #include "common.glsl"

@@ -580,7 +580,7 @@ pub fn run(
         let outcome = (|| -> Result<&'static str, Error> {
             let job = entry.render_job(&base)?;
             result.method = Some(job.method);
-            let hash = format!("{:016x}", crate::checkpoint::output_hash(&job)?);
+            let hash = format!("{:016x}", crate::keys::JobKeys::of(&job)?.output());
             let stats = stats_path(&job.output);
             result.stats = Some(stats.display().to_string());
             if !options.force && already_done(&job.output, &hash) {
@@ -594,7 +594,7 @@ pub fn run(
                     .map_err(|e| Error::Input(format!("{}: cannot create: {e}", dir.display())))?;
             }
             let mc = job.method.is_monte_carlo();
-            if mc || job.method == Method::Lic {
+            if job.method.on_gpu() {
                 if context.is_none() {
                     context = Some(crate::gpu::Context::new(&options.render.gpu)?);
                     summary.contexts += 1;
@@ -675,7 +675,7 @@ pub fn run(
 }
 
 fn write_summary(path: &Path, summary: &Summary) -> Result<(), Error> {
-    let text = serde_json::to_string_pretty(summary).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+    let text = serde_json::to_string_pretty(summary).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
     crate::output::write_atomic(path, |f| {
         use std::io::Write;
         f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))

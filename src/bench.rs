@@ -4,7 +4,7 @@
 //! timestamps, plus build times. Figures are printed, never asserted.
 //!
 //! The inputs are Morton-ordered (lavapipe's BVH builder does not sort,
-//! VULKAN_NOTES.md): N short segments uniformly in the unit square with
+//! docs/architecture.md "Lavapipe and shaderc"): N short segments uniformly in the unit square with
 //! random fades and R = 2/sqrt(N), or with `--scene` the streamlines of a
 //! scene (fades as placed) and R = 2 d_sep; queried at uniform points of the
 //! domain (in Morton order, as walks of neighbouring pixels are) with random

@@ -22,112 +22,26 @@
 //! sidecar is replaced by rename: that rename is the commit, so a kill at
 //! any moment leaves the last complete checkpoint readable.
 //!
-//! The hash is 64-bit FNV-1a over the job's accumulation inputs: it tells
-//! a changed scene from the same one, nothing cryptographic is asked of it,
-//! so no hashing crate is pulled in for it.
+//! The scene hash is the job's render key (keys.rs: everything that decides
+//! the accumulation); the data's checksum is FNV-1a too.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use crate::Error;
-use crate::field::FieldSpec;
-use crate::scene::RenderJob;
+use crate::keys::Fnv;
 
 const MAGIC: &[u8; 8] = b"FLOWMCCK";
 /// Layout version of the data file and sidecar.
 pub const FORMAT: u32 = 1;
 const HEADER_BYTES: usize = 8 + 4 * 4;
 
-/// 64-bit FNV-1a, incrementally.
-#[derive(Clone, Copy, Debug)]
-pub struct Fnv(u64);
-
-impl Default for Fnv {
-    fn default() -> Self {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Fnv {
-    pub fn update(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    pub fn finish(self) -> u64 {
-        self.0
-    }
-    pub fn of(bytes: &[u8]) -> u64 {
-        let mut h = Fnv::default();
-        h.update(bytes);
-        h.finish()
-    }
-}
-
-/// Hashes the files a job reads (a grid field, a lines file): their bytes,
-/// so an edited data file is a different scene.
-pub(crate) fn hash_inputs(job: &RenderJob, h: &mut Fnv) -> Result<(), Error> {
-    let mut files: Vec<&Path> = Vec::new();
-    if let Some(FieldSpec::File { path, .. }) = &job.field {
-        files.push(path);
-    }
-    if let Some(lines) = &job.lines {
-        files.push(lines);
-    }
-    for f in files {
-        let bytes = std::fs::read(f).map_err(|e| Error::Input(format!("{}: cannot read: {e}", f.display())))?;
-        h.update(&(bytes.len() as u64).to_le_bytes());
-        h.update(&bytes);
-    }
-    Ok(())
-}
-
-/// The hash of everything that decides a render's accumulation (the field
-/// and its data files, the streamlines, the method and its settings, the
-/// image size), but not the seed (checked on its own), the sample count,
-/// the stop rules or the post-processing.
-pub fn render_hash(job: &RenderJob, size: [u32; 2]) -> Result<u64, Error> {
-    let mut h = Fnv::default();
-    // Debug output prints floats exactly (shortest round trip); the version
-    // is checked as well, so its form may change between versions.
-    let parts = format!(
-        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
-        job.field, job.subtract, job.lines, job.streamlines, job.method, size, job.wos, job.lic, job.pt
-    );
-    h.update(parts.as_bytes());
-    hash_inputs(job, &mut h)?;
-    Ok(h.finish())
-}
-
-/// [`render_hash`] and everything else that decides the output file: the
-/// seed, the sample count and stop rules, line width, post-processing and
-/// encoding (a batch skips a job whose output was made with the same one).
-pub fn output_hash(job: &RenderJob) -> Result<u64, Error> {
-    let mut h = Fnv::default();
-    h.update(&render_hash(job, job.size)?.to_le_bytes());
-    let rest = format!(
-        "{}|{}|{:?}|{:?}|{:?}|{:?}|{:?}|{}|{}",
-        job.seed,
-        job.spp,
-        job.time_s,
-        job.target_error,
-        job.line_width_px,
-        job.contrast,
-        job.color,
-        job.png_bits,
-        job.linear
-    );
-    h.update(rest.as_bytes());
-    Ok(h.finish())
-}
-
 /// The sidecar, `OUT.ckpt.json`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sidecar {
     pub format: u32,
     pub flowmc_version: String,
-    /// [`render_hash`], hex.
+    /// The job's render key (`keys::JobKeys::render`), hex.
     pub scene_hash: String,
     /// The scene file (for people; the hash decides).
     pub scene: String,
@@ -240,7 +154,7 @@ impl Checkpointer {
                 .map(|d| d.as_secs())
                 .unwrap_or(0),
         };
-        let text = serde_json::to_string_pretty(&sidecar).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+        let text = serde_json::to_string_pretty(&sidecar).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
         crate::output::write_atomic(&sidecar_path(&self.output), |f| {
             f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
         })?;

@@ -141,7 +141,7 @@ pub fn compare(
         }
     }
     // One streamline set for lines, lic and wos: the scene's at the
-    // diffusion-curve density. pt has its own denser set (DESIGN.md: strips
+    // diffusion-curve density. pt has its own denser set (docs/architecture.md: strips
     // want more lines), d_sep scaled by the methods' default ratio.
     let base = Overrides { method: Some(Method::Wos), ..overrides.clone() };
     let job = crate::scene::load_scene(scene, &base).map_err(Error::Input)?;

@@ -3,7 +3,7 @@
 //! Walk-on-Spheres, path-traced streamline strips, and the LIC and
 //! evenly-spaced-lines baselines, on the GPU through Vulkan.
 //!
-//! The pipeline (DESIGN.md): scene -> field -> topology -> streamlines ->
+//! The pipeline (docs/architecture.md): scene -> field -> topology -> streamlines ->
 //! geometry -> gpu -> pass -> accumulate -> post -> output. Everything before
 //! `gpu` is plain Rust on plain data; only `gpu` and `render` touch Vulkan.
 
@@ -20,6 +20,7 @@ pub mod gpu;
 pub mod info;
 pub mod integrate;
 pub mod job;
+pub mod keys;
 pub mod output;
 pub mod raster;
 pub mod reference;
@@ -32,8 +33,9 @@ pub mod topology;
 pub use error::Error;
 
 /// The crate's dependency rule: top-level modules import each other without
-/// a cycle (main → job → render/streamlines → field → gpu/rng), read off
-/// the sources' `crate::` paths. A test, so that a new import that closes
+/// a cycle (main → batch/compare → job → checkpoint/keys → scene → render →
+/// geometry → streamlines → topology → integrate → field), read off the
+/// sources' `crate::` paths. A test, so that a new import that closes
 /// a loop fails here rather than in a reader's head.
 #[cfg(test)]
 mod architecture {

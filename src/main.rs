@@ -374,7 +374,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             };
             let report = flowmc::job::render(&job, &render_options)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
+                );
             } else {
                 let spp = match (report.spp, report.stopped_by) {
                     (Some(n), Some(by)) => format!(", {n} spp (stopped by {})", by.name()),
@@ -402,7 +405,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let render_options = flowmc::job::RenderOptions { gpu: options, quiet: true, ..Default::default() };
             let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
+                );
             } else {
                 let labels: Vec<&str> = report.panels.iter().map(|p| p.label.as_str()).collect();
                 println!("{}: {}x{}, {}", report.output, report.size[0], report.size[1], labels.join(", "));
@@ -428,7 +434,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 use std::io::Write;
                 let mut out = std::io::stdout().lock();
                 for j in m.jobs.iter().filter(|j| which.contains(j.index)) {
-                    let line = serde_json::to_string(j).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+                    let line = serde_json::to_string(j).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
                     // A closed pipe (`| head`) ends the listing, not in a panic.
                     if writeln!(out, "{line}").is_err() {
                         break;
@@ -512,7 +518,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             };
             let report = flowmc::bench::wos::run(&options, &o)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
+                );
             } else {
                 print!("{}", report.to_text());
             }
@@ -528,7 +537,10 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             };
             let report = flowmc::bench::queries(&options, &o)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
+                );
             } else {
                 print!("{}", report.to_text());
             }
@@ -537,7 +549,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         Command::Info { json } => {
             let (report, instance) = flowmc::info::gather(&options)?;
             if json {
-                let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Input(format!("JSON: {e}")))?;
+                let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
                 println!("{text}");
             } else {
                 print!("{}", report.to_text());

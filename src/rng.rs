@@ -1,7 +1,7 @@
 //! The counter-based random numbers every pass uses: a hash of (seed, pixel,
 //! sample index, dimension block), never state carried between batches, so a
 //! render split into batches, resumed or sharded is the same bit for bit
-//! (DESIGN.md "Determinism and resumption"). The hash is pcg4d (Jarzynski &
+//! (docs/architecture.md "Determinism and resumption"). The hash is pcg4d (Jarzynski &
 //! Olano, "Hash Functions for GPU Rendering", JCGT 2020). This is the exact
 //! mirror of glsl/common.glsl; tests/gpu.rs checks the two word for word.
 //!

@@ -19,46 +19,7 @@ use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
 
-/// The render methods.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// Diffusion curves solved by Walk-on-Spheres.
-    Wos,
-    /// Path-traced streamline strips.
-    Pt,
-    /// Line integral convolution (baseline).
-    Lic,
-    /// Evenly-spaced anti-aliased lines (baseline).
-    Lines,
-}
-
-impl Method {
-    /// d_sep (a fraction of the domain width) where neither the scene nor
-    /// the command line gives one: diffusion images read best with fewer
-    /// lines than strips, LIC-like densities and plain lines (DESIGN.md).
-    pub fn default_d_sep(self) -> f64 {
-        match self {
-            Method::Wos => 0.025,
-            Method::Pt => 0.01,
-            _ => 0.02,
-        }
-    }
-
-    /// Whether the method accumulates samples (and so can checkpoint).
-    pub fn is_monte_carlo(self) -> bool {
-        matches!(self, Method::Wos | Method::Pt)
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Wos => "wos",
-            Method::Pt => "pt",
-            Method::Lic => "lic",
-            Method::Lines => "lines",
-        }
-    }
-}
+pub use crate::render::Method;
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]

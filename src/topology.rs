@@ -1,6 +1,6 @@
 //! Vector field topology: the critical points of a 2D field, their
 //! classification by the Jacobian, and the separatrices of the saddles. This is
-//! the topological skeleton the paper draws first (DESIGN.md: "separatrices
+//! the topological skeleton the paper draws first (docs/architecture.md: "separatrices
 //! first, then Jobard–Lefer"), so that the evenly spaced streamlines placed
 //! afterwards never hide where the flow splits.
 //!

@@ -89,7 +89,7 @@ fn info_text_names_the_choice() {
     let o = flowmc(&["info"], &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8(o.stdout).unwrap();
-    assert!(out.contains("render would use: device 0") || out.contains("render would use: device"), "{out}");
+    assert!(out.contains("render would use: device "), "{out}");
     assert!(out.contains("backend: "), "{out}");
     assert!(out.contains("ray query"), "{out}");
 }

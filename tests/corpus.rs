@@ -204,3 +204,20 @@ fn a_grid_with_a_huge_value_places_its_lines_in_bounded_time() {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert!(v["lines"].as_array().unwrap().len() > 10);
 }
+
+/// The README's figures about the corpus and the fuzzing are read off the
+/// files that decide them, so they cannot drift apart.
+#[test]
+fn the_readme_states_the_corpus_size_and_the_fuzz_limit_as_they_are() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).expect("README.md");
+    let text = std::fs::read_to_string(corpus().join("cases.toml")).expect("tests/corpus/cases.toml");
+    let cases = text.lines().filter(|l| l.trim() == "[[case]]").count();
+    let want = format!("`tests/corpus/` holds {cases} malformed-input cases");
+    assert!(readme.contains(&want), "README.md should say {want:?}");
+    let fuzz = std::fs::read_to_string(root.join("scripts/fuzz.sh")).expect("scripts/fuzz.sh");
+    let limit: String =
+        fuzz.split("-timeout=").nth(1).expect("fuzz.sh: -timeout=").chars().take_while(char::is_ascii_digit).collect();
+    let want = format!("with a {limit} s limit per input");
+    assert!(readme.contains(&want), "README.md should say {want:?} (scripts/fuzz.sh: -timeout={limit})");
+}

@@ -72,7 +72,9 @@ fn resolve_matches_cpu_on_both_variants() {
         for options in [ResolveOptions::default(), ResolveOptions { scale: 0.7, clamp: true }] {
             let mut acc = Accumulator::with_variant(gpu.ctx(), w as u32, h as u32, variant).unwrap();
             acc.load(&sums).unwrap();
+            let t = std::time::Instant::now();
             let (img, report) = acc.resolve(options).unwrap();
+            let wall_s = t.elapsed().as_secs_f64();
             assert_eq!((img.width, img.height, img.channels), (w as u32, h as u32, 4));
             assert_close(&img.data, &resolve_cpu(&sums, options), &format!("{variant} {options:?}"));
             assert!(img.data.iter().all(|v| v.is_finite()), "no NaN for pixels without samples");
@@ -80,7 +82,9 @@ fn resolve_matches_cpu_on_both_variants() {
             if gpu.ctx().info().timestamp_period_ns.is_some() {
                 assert_eq!(report.timings.len(), 1);
                 assert_eq!(report.timings[0].label, "resolve");
-                assert!(report.timings[0].gpu_ms >= 0.0 && report.timings[0].gpu_ms < 10_000.0, "{:?}", report.timings);
+                // GPU time within the submission's own wall time (not just "a few seconds").
+                let t = report.timings[0].gpu_ms;
+                assert!(t > 0.0 && t <= 1e3 * wall_s + 1.0, "{t} ms GPU in {wall_s} s wall: {:?}", report.timings);
             }
         }
     }

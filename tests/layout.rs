@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 
 use flowmc::gpu::shaders::SHADERS;
-use flowmc::gpu::shared::ALL;
+use flowmc::gpu::shared::{ALL, StructLayout};
 use rspirv::dr::{Module, Operand};
 use rspirv::spirv::{Decoration, Op};
 
@@ -175,6 +175,27 @@ fn glsl_uint_constants() -> HashMap<String, u32> {
     out
 }
 
+/// What differs between a host layout and a struct found in SPIR-V.
+fn mismatches(layout: &StructLayout, f: &Found) -> Vec<String> {
+    let names: Vec<&str> = layout.members.iter().map(|m| m.0).collect();
+    let offsets: Vec<u32> = layout.members.iter().map(|m| m.1 as u32).collect();
+    let types: Vec<&str> = layout.members.iter().map(|m| m.2).collect();
+    let mut out = Vec::new();
+    if f.names != names {
+        out.push(format!("member names {:?} vs host {names:?}", f.names));
+    }
+    if f.offsets != offsets {
+        out.push(format!("offsets {:?} vs host {offsets:?}", f.offsets));
+    }
+    if f.types != types {
+        out.push(format!("member types {:?} vs host {types:?}", f.types));
+    }
+    if f.size != Some(layout.size as u32) {
+        out.push(format!("size {:?} vs host {}", f.size, layout.size));
+    }
+    out
+}
+
 #[test]
 fn host_structs_match_the_compiled_shaders() {
     let mut seen = HashMap::new();
@@ -191,13 +212,8 @@ fn host_structs_match_the_compiled_shaders() {
             .get(layout.glsl_name)
             .unwrap_or_else(|| panic!("struct {} is declared by no shader", layout.glsl_name));
         for (shader, f) in found {
-            let names: Vec<&str> = layout.members.iter().map(|m| m.0).collect();
-            let offsets: Vec<u32> = layout.members.iter().map(|m| m.1 as u32).collect();
-            let types: Vec<&str> = layout.members.iter().map(|m| m.2).collect();
-            assert_eq!(f.names, names, "{} in {shader}: member names", layout.glsl_name);
-            assert_eq!(f.offsets, offsets, "{} in {shader}: offsets", layout.glsl_name);
-            assert_eq!(f.types, types, "{} in {shader}: member types", layout.glsl_name);
-            assert_eq!(f.size, Some(layout.size as u32), "{} in {shader}: size", layout.glsl_name);
+            let wrong = mismatches(layout, f);
+            assert!(wrong.is_empty(), "{} in {shader}: {}", layout.glsl_name, wrong.join("; "));
         }
         for (shader, _, stride) in strides.iter().filter(|(_, n, _)| n == layout.glsl_name) {
             assert_eq!(*stride, layout.size as u32, "{}[] in {shader}: array stride", layout.glsl_name);
@@ -249,12 +265,53 @@ fn constants_shared_with_the_shaders_agree() {
 }
 
 #[test]
-fn the_checker_notices_a_wrong_offset() {
-    // The same SPIR-V read with a deliberately wrong expectation must differ.
+fn the_checker_notices_wrong_layouts() {
+    // The checker itself, run on deliberately wrong host layouts of a struct
+    // the resolve shader declares: each wrong one must be reported.
     let blob = SHADERS.iter().find(|s| s.name == "resolve").expect("resolve shader");
     let found = &structs_in(&blob.debug_words())["ResolveParams"][0];
-    assert_eq!(found.offsets, [0, 4, 8, 12]);
-    assert_ne!(found.offsets, [0, 4, 8, 16]);
-    assert_eq!(found.types, ["uint", "uint", "float", "uint"]);
-    assert_ne!(found.types, ["uint", "uint", "uint", "uint"]);
+    let right = flowmc::gpu::shared::ResolveParams::LAYOUT;
+    assert!(mismatches(&right, found).is_empty(), "{:?}", mismatches(&right, found));
+    let m = right.members;
+    let offset: &'static [(&str, usize, &str)] = Box::leak(vec![m[0], m[1], m[2], (m[3].0, m[3].1 + 4, m[3].2)].into());
+    let ty: &'static [(&str, usize, &str)] = Box::leak(vec![m[0], m[1], (m[2].0, m[2].1, "uint"), m[3]].into());
+    let name: &'static [(&str, usize, &str)] = Box::leak(vec![m[1], m[0], m[2], m[3]].into());
+    for (what, wrong) in [
+        ("offset", StructLayout { members: offset, ..right }),
+        ("type", StructLayout { members: ty, ..right }),
+        ("order", StructLayout { members: name, ..right }),
+        ("size", StructLayout { size: right.size + 16, ..right }),
+    ] {
+        assert!(!mismatches(&wrong, found).is_empty(), "a wrong {what} passed the checker");
+    }
+}
+
+/// The `LocalSize` execution mode of an entry point's SPIR-V.
+fn local_size(words: &[u32]) -> [u32; 3] {
+    let m = rspirv::dr::load_words(words).expect("SPIR-V");
+    m.execution_modes
+        .iter()
+        .find(|i| matches!(i.operands.get(1), Some(Operand::ExecutionMode(rspirv::spirv::ExecutionMode::LocalSize))))
+        .map(|i| [lit(&i.operands[2]), lit(&i.operands[3]), lit(&i.operands[4])])
+        .expect("LocalSize")
+}
+
+#[test]
+fn workgroup_sizes_the_host_dispatches_with_are_the_shaders_own() {
+    use flowmc::render::runner::PERSISTENT_LOCAL;
+    let [lx, ly] = flowmc::render::lic::LIC_GROUP;
+    for (entry, want) in [
+        ("wos", [PERSISTENT_LOCAL, 1, 1]),
+        ("pt", [PERSISTENT_LOCAL, 1, 1]),
+        ("lic", [lx, ly, 1]),
+        ("resolve", [flowmc::render::accumulate::RESOLVE_LOCAL, 1, 1]),
+    ] {
+        let blobs: Vec<_> = SHADERS.iter().filter(|s| s.name == entry).collect();
+        assert!(!blobs.is_empty(), "no shader {entry}");
+        for b in blobs {
+            assert_eq!(local_size(&b.debug_words()), want, "{entry}: local size");
+        }
+    }
+    // The reader sees a wrong size as wrong.
+    assert_ne!(local_size(&SHADERS.iter().find(|s| s.name == "lic").unwrap().debug_words()), [PERSISTENT_LOCAL, 1, 1]);
 }

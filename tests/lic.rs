@@ -92,16 +92,21 @@ fn gpu_lic_matches_the_cpu_reference() {
 
 #[test]
 fn a_uniform_field_gives_streaks_along_it() {
+    // 128²: a streak image has about one independent value per 2L + 1
+    // pixels of a row, so the across-correlation's standard error is about
+    // 1/sqrt(128 · 128 / 21) ≈ 0.036 (at 64² it was 0.07, and one seed's
+    // noise gave −0.21 there): the bound 0.15 is 4 standard errors.
+    let n = 128;
     let field = Expr::new("1", "0", square()).unwrap();
-    let input = LicInput::new(&field, [64, 64], 5);
+    let input = LicInput::new(&field, [n as u32, n as u32], 5);
     let gpu = Gpu::new(BackendRequest::Bvh);
     let img = gpu_lic(&gpu, &input, &LicSettings { length: 10, ..Default::default() });
-    let along = correlation(&img, 64, 64, 3, 0, 12, |_, _| true);
-    let across = correlation(&img, 64, 64, 0, 3, 12, |_, _| true);
+    let along = correlation(&img, n, n, 3, 0, 12, |_, _| true);
+    let across = correlation(&img, n, n, 0, 3, 12, |_, _| true);
     assert!(along > 0.6 && across.abs() < 0.15, "along {along:.3}, across {across:.3}");
     // The same check on the input noise finds no streaks: it can fail.
     let noise: Vec<f64> = input.noise.iter().map(|&n| n as f64).collect();
-    assert!(correlation(&noise, 64, 64, 3, 0, 12, |_, _| true).abs() < 0.15);
+    assert!(correlation(&noise, n, n, 3, 0, 12, |_, _| true).abs() < 0.15);
 }
 
 #[test]

@@ -389,6 +389,7 @@ fn ggx_normalizations_hold_white_furnace() {
     // normalization and the half-vector Jacobian. At other angles, ≤ 1.
     let gpu = Gpu::new(BackendRequest::Bvh);
     let m = 500;
+    let mut normal_totals = Vec::new();
     for alpha in [0.2, 0.5] {
         let b = bsdf(&gpu, LineMaterial::Conductor, alpha);
         for cos_i in [1.0, 0.7] {
@@ -414,11 +415,19 @@ fn ggx_normalizations_hold_white_furnace() {
             if cos_i == 1.0 {
                 let want = 1.0 / (1.0 + alpha * alpha);
                 assert!((total - want).abs() < 2e-3, "α {alpha}: ∫ pdf = {total}, want {want}");
-                // A wrong normalization (α² for α in D's numerator) would be far off.
-                assert!((total * alpha - want).abs() > 0.1);
+                normal_totals.push((alpha, total));
             } else {
                 assert!(total <= 1.0 + 2e-3 && total > 0.8, "α {alpha} cos θi {cos_i}: ∫ pdf = {total}");
             }
+        }
+    }
+    // The check tells lobes apart: each roughness's measured integral fails
+    // the other roughness's known answer (a lobe with the wrong α, as a
+    // wrong normalization would give, is caught).
+    for &(alpha, total) in &normal_totals {
+        for &(other, _) in normal_totals.iter().filter(|(a, _)| *a != alpha) {
+            let want = 1.0 / (1.0 + other * other);
+            assert!((total - want).abs() >= 2e-3, "α {alpha}'s lobe passes α {other}'s check");
         }
     }
 }

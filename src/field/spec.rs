@@ -27,6 +27,7 @@ pub enum FieldSpec {
         domain: Domain,
     },
     File {
+        #[serde(serialize_with = "lossy_path")]
         path: PathBuf,
         slice: Option<(SliceAxis, f64)>,
         time: usize,
@@ -42,6 +43,11 @@ impl FieldSpec {
             _ => None,
         }
     }
+}
+
+/// A path as text in keys and reports (a non-UTF-8 name is still a name).
+fn lossy_path<S: serde::Serializer>(p: &std::path::Path, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&p.to_string_lossy())
 }
 
 /// `[field] subtract`: a constant velocity removed from the field before

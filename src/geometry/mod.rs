@@ -1,5 +1,5 @@
 //! Geometry: what the render passes draw, built from the streamlines
-//! (DESIGN.md pipeline): the WoS boundary segments with fades and grays,
+//! (docs/architecture.md pipeline): the WoS boundary segments with fades and grays,
 //! and the path tracer's extruded strips.
 
 pub mod segments;

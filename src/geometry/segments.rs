@@ -1,5 +1,5 @@
 //! Segments: the diffusion-curve boundary that Walk-on-Spheres queries
-//! (DESIGN.md "geometry"): one segment per pair of consecutive streamline
+//! (docs/architecture.md "The pipeline"): one segment per pair of consecutive streamline
 //! points with the fades at its ends (the closed part at walk height h is
 //! where the linearly interpolated fade exceeds h, eq. 6) and its line,
 //! whose two grays ([`line_grays`]) a walk takes where it ends.
@@ -11,7 +11,7 @@ use crate::streamlines::Streamlines;
 /// segment per pair of consecutive points of every line, with the fades at
 /// its ends and the line's index, in Morton order of the segment centres
 /// over the domain (lavapipe's BVH builder needs a spatial order,
-/// VULKAN_NOTES.md; the bvh backend reorders them anyway). Coordinates are
+/// docs/architecture.md "Lavapipe and shaderc"; the bvh backend reorders them anyway). Coordinates are
 /// the domain's, in f32.
 pub fn boundary(lines: &Streamlines) -> Vec<Segment> {
     let mut segs = Vec::with_capacity(lines.lines.iter().map(|l| l.points.len().saturating_sub(1)).sum());

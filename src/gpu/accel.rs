@@ -1,7 +1,7 @@
 //! Acceleration structures for the `rq` backend: one bottom-level structure
 //! (AABBs for segment capsules, or triangles) under a top-level structure
 //! with one identity instance, both built on the device (lavapipe has no
-//! host builds, VULKAN_NOTES.md). Primitive indices in the shaders follow
+//! host builds, docs/architecture.md "Lavapipe and shaderc"). Primitive indices in the shaders follow
 //! the input order; callers put primitives in Morton order first (lavapipe's
 //! builder does not sort).
 //!

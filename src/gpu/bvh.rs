@@ -16,7 +16,7 @@
 //! primitives `prim_index[first .. first + count]`.
 //!
 //! Why Morton order: lavapipe's BVH builder splits in input order, so
-//! spatially random input makes every ray query O(N) (VULKAN_NOTES.md);
+//! spatially random input makes every ray query O(N) (docs/architecture.md "Lavapipe and shaderc");
 //! sorting by Morton code first is harmless on real GPUs. [`build`] itself
 //! does not care about the input order.
 //!

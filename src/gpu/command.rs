@@ -169,7 +169,7 @@ impl Recorder<'_> {
                 .descriptor_type(expected.descriptor_type());
             let w = match (b, expected) {
                 (Bind::Buffer(_), BindingKind::StorageBuffer) => w.buffer_info(&buffer_infos[i]),
-                // ash leaves descriptor_count at 0 with push_next (VULKAN_NOTES.md).
+                // ash leaves descriptor_count at 0 with push_next (docs/architecture.md "Lavapipe and shaderc").
                 (Bind::Accel(_), BindingKind::AccelerationStructure) => w.push_next(accel_write).descriptor_count(1),
                 _ => return Err(GpuError::Internal(format!("'{name}': binding {i} expects {expected:?}"))),
             };
@@ -392,10 +392,18 @@ pub fn groups_1d(n: u64, local: u32) -> [u32; 3] {
     }
 }
 
-/// Fault injection for the tests of device loss (tests/batch.rs):
-/// `FLOWMC_FAULT=device_lost:LABEL:N` makes the N-th submission labelled
-/// LABEL in this process fail as if the device were lost. Nothing else reads
-/// the variable; unset, this costs one cached lookup.
+/// Without the `test-hooks` feature (the shipped binary) nothing is injected.
+#[cfg(not(feature = "test-hooks"))]
+fn injected_device_loss(_label: &str) -> bool {
+    false
+}
+
+/// Fault injection for the tests of device loss (tests/batch.rs), with the
+/// `test-hooks` feature only: `FLOWMC_FAULT=device_lost:LABEL:N` makes the
+/// N-th submission labelled LABEL in this process fail as if the device
+/// were lost. Nothing else reads the variable; unset, this costs one cached
+/// lookup.
+#[cfg(feature = "test-hooks")]
 fn injected_device_loss(label: &str) -> bool {
     use std::sync::OnceLock;
     use std::sync::atomic::{AtomicU64, Ordering};

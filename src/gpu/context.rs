@@ -444,7 +444,7 @@ impl Context {
 
     /// Makes one deliberate, harmless validation error (a buffer with no usage
     /// flags), so a test can show that the layer really is active.
-    #[doc(hidden)]
+    #[cfg(feature = "test-hooks")]
     pub fn provoke_validation_error(&self) {
         let info = vk::BufferCreateInfo::default().size(16).usage(vk::BufferUsageFlags::empty());
         // SAFETY: an invalid-usage buffer is reported by the layer; lavapipe and
@@ -460,7 +460,7 @@ impl Context {
 impl Context {
     /// Creates a buffer and never destroys it, so a test can show that the
     /// validation layer reports leaked objects when the device is destroyed.
-    #[doc(hidden)]
+    #[cfg(feature = "test-hooks")]
     pub fn leak_buffer_for_test(&self) {
         let info = vk::BufferCreateInfo::default().size(16).usage(vk::BufferUsageFlags::STORAGE_BUFFER);
         // SAFETY: a valid create info; the handle is dropped on purpose.

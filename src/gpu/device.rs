@@ -1,6 +1,6 @@
 //! What flowmc knows about each Vulkan device (for `flowmc info` and for
 //! choosing one), the `--device` selector, and the backend choice
-//! (`--backend auto|rq|bvh`, DESIGN.md "GPU backends").
+//! (`--backend auto|rq|bvh`, docs/architecture.md "GPU backends").
 //!
 //! The choice logic works on plain [`DeviceInfo`] values so it is unit tested
 //! without a GPU; [`query_device`] fills them from Vulkan.
@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use super::error::{GpuError, GpuResult};
 
-/// Extensions the `rq` backend needs (VULKAN_NOTES.md "Ray queries").
+/// Extensions the `rq` backend needs (docs/architecture.md "Lavapipe and shaderc").
 pub const RQ_EXTENSIONS: [&CStr; 3] =
     [ash::khr::acceleration_structure::NAME, ash::khr::ray_query::NAME, ash::khr::deferred_host_operations::NAME];
 

@@ -127,7 +127,7 @@ gpu_struct! {
 gpu_struct! {
     /// The one storage buffer queries.glsl reads a segment scene through:
     /// device addresses of its arrays (loads through them are gathers on
-    /// lavapipe, not per-lane loops; VULKAN_NOTES.md), the capsule radius R
+    /// lavapipe, not per-lane loops; measured in the src/gpu/queries.rs module doc), the capsule radius R
     /// that bounds every WoS ball (so no shader can use another), the
     /// largest fade, and the bvh frame.
     pub struct SegmentSceneHeader {

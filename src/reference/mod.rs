@@ -1,5 +1,5 @@
 //! CPU reference implementations that the GPU passes are tested against
-//! (STYLE.md "Tests"): plain, brute-force, f64 math, written for obviousness
+//! (docs/architecture.md "House rules"): plain, brute-force, f64 math, written for obviousness
 //! rather than speed. GPU results (f32) are compared with them within a
 //! tolerance, ray-query results and compute-BVH results alike.
 //!

@@ -19,7 +19,7 @@ use crate::gpu::{
 use crate::raster::Raster;
 
 /// Workgroup size of resolve.comp.
-const LOCAL: u32 = 64;
+pub const RESOLVE_LOCAL: u32 = 64;
 /// The largest image side flowmc accepts (a 16384² RGBA float sum is 4 GiB).
 pub const MAX_SIDE_PX: u32 = 16384;
 
@@ -157,7 +157,7 @@ impl Accumulator {
                     &self.pipeline,
                     &[Bind::Buffer(&self.sum), Bind::Buffer(&self.resolved)],
                     bytemuck::bytes_of(&params),
-                    groups_1d(n, LOCAL),
+                    groups_1d(n, RESOLVE_LOCAL),
                 )
             })
         })?;

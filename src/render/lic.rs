@@ -10,14 +10,15 @@
 //! image is interpolated by its own bilinear sampler on the host first.
 //! Where the field is undefined the sample is NaN and streamlines stop.
 //!
-//! The noise texture is white noise from `rand`'s `StdRng` under the seed:
-//! the GPU only reads it, so it need not come from the counter hash.
+//! The noise texture is white noise from the counter hash (rng.rs) of
+//! (seed, pixel) in a block of its own ([`noise_value`]): a pure function
+//! that this crate owns, so a seed means the same picture in every version
+//! (`rand`'s `StdRng`, used before, promises no stable stream).
 
 use std::sync::Arc;
 
 use ash::vk;
 use glam::DVec2;
-use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::field::VectorField;
@@ -25,7 +26,8 @@ use crate::gpu::shared::{LIC_FLAG_HANN, LIC_FLAG_SPEED, LicParams};
 use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
-use crate::render::runner::{Batch, Pass};
+use crate::render::method::MethodStats;
+use crate::render::runner::{Batch, Pass, RunReport};
 
 /// The LIC kernel over its 2L + 1 samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -60,6 +62,19 @@ impl LicSettings {
         }
         Ok(())
     }
+}
+
+/// lic.comp's workgroup size (`local_size_x`, `local_size_y`; tests/layout.rs
+/// reads it from the SPIR-V).
+pub const LIC_GROUP: [u32; 2] = [8, 8];
+
+/// The counter hash's dimension block of LIC's noise ("LICN"): no pass
+/// draws from it, so the noise is independent of every other stream.
+const NOISE_BLOCK: u32 = 0x4c49_434e;
+
+/// The noise of pixel `pixel` (row-major index) under `seed`, in [0, 1).
+pub fn noise_value(seed: u32, pixel: u32) -> f32 {
+    crate::rng::rand4(seed, pixel, 0, NOISE_BLOCK)[0]
 }
 
 /// The inputs of lic.comp, also what the CPU reference reads.
@@ -98,8 +113,7 @@ impl LicInput {
         speeds.sort_by(f32::total_cmp);
         let min_speed = speeds.get(speeds.len() / 2).map_or(f32::MIN_POSITIVE, |m| (m * 1e-4).max(f32::MIN_POSITIVE));
         let max_pixel_speed = speeds.last().copied().unwrap_or(0.0);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(seed as u64 ^ 0x4c49_435f_4e4f_4953);
-        let noise = (0..w * h).map(|_| rng.random::<f32>()).collect();
+        let noise = (0..(w * h) as u32).map(|p| noise_value(seed, p)).collect();
         LicInput {
             width: size[0],
             height: size[1],
@@ -131,6 +145,16 @@ impl LicInput {
             noise: [0; 2],
         }
     }
+}
+
+/// The figures of a LIC render (the stats' per-method object).
+#[derive(Clone, Debug, Serialize)]
+pub struct LicFigures {
+    pub length: u32,
+    pub kernel: Kernel,
+    pub speed: bool,
+    /// Samples of the convolution: 2 length + 1.
+    pub taps: u32,
 }
 
 pub struct LicPass {
@@ -169,17 +193,13 @@ impl Pass for LicPass {
         if (acc.width(), acc.height()) != (self.params.width, self.params.height) {
             return Err(GpuError::Internal("lic: accumulator size differs from the pass's".into()));
         }
-        // Deterministic: one sample a pixel; later sample ranges add nothing.
-        if batch.s0 > 0 {
-            return Ok(());
-        }
         let params = LicParams { row0: batch.row0, rows: batch.rows, ..self.params };
         rec.time("lic", |rec| {
             rec.dispatch(
                 &self.pipeline,
                 &[Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2())],
                 bytemuck::bytes_of(&params),
-                [self.params.width.div_ceil(8), batch.rows.div_ceil(8), 1],
+                [self.params.width.div_ceil(LIC_GROUP[0]), batch.rows.div_ceil(LIC_GROUP[1]), 1],
             )
         })
     }
@@ -192,12 +212,39 @@ impl Pass for LicPass {
         1
     }
 
-    fn stats(&self) -> serde_json::Value {
-        serde_json::json!({
-            "length": self.settings.length,
-            "kernel": self.settings.kernel,
-            "speed": self.settings.speed,
-            "taps": 2 * self.settings.length + 1,
-        })
+    /// Deterministic: one sample a pixel is the image.
+    fn max_spp(&self) -> u32 {
+        1
     }
+
+    fn stats(&self, _run: &RunReport) -> MethodStats {
+        let s = self.settings;
+        MethodStats::Lic(LicFigures { length: s.length, kernel: s.kernel, speed: s.speed, taps: 2 * s.length + 1 })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_is_a_pinned_pure_function_of_seed_and_pixel() {
+        // Pinned: a change of generator (or of its block) changes every LIC
+        // image made so far, and fails here first.
+        let first: Vec<f32> = (0..4).map(|p| noise_value(1, p)).collect();
+        assert_eq!(first, PINNED, "LIC noise for seed 1 changed: {first:?}");
+        assert_ne!(noise_value(2, 0), noise_value(1, 0));
+        // White noise: uniform mean and variance, neighbours uncorrelated.
+        let n = 1 << 16;
+        let v: Vec<f64> = (0..n).map(|p| noise_value(7, p) as f64).collect();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;
+        let cov = v.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f64>() / (n - 1) as f64;
+        // Standard errors at n = 65536: mean 0.0011, variance 0.0003.
+        assert!((mean - 0.5).abs() < 0.006, "mean {mean}");
+        assert!((var - 1.0 / 12.0).abs() < 0.0015, "variance {var}");
+        assert!((cov / var).abs() < 0.02, "lag-1 correlation {}", cov / var);
+    }
+
+    const PINNED: [f32; 4] = [0.13909036, 0.0972538, 0.78167045, 0.6935262];
 }

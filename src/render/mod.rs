@@ -7,7 +7,10 @@ pub mod accumulate;
 pub mod color;
 pub mod lic;
 pub mod lines;
+pub mod method;
 pub mod pathtrace;
 pub mod post;
 pub mod runner;
 pub mod wos;
+
+pub use method::{Method, MethodStats, make_pass};

@@ -29,7 +29,8 @@ use crate::gpu::{
 };
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
-use crate::render::runner::{Batch, Pass, persistent_groups};
+use crate::render::method::MethodStats;
+use crate::render::runner::{Batch, Pass, RunReport, persistent_groups};
 use crate::streamlines::{MAX_HEIGHT, Streamlines};
 
 /// Entries of the plastic's transmittance table over cos θ ∈ [0, 1]
@@ -562,13 +563,6 @@ pub struct PtPass {
 }
 
 impl PtPass {
-    /// Zeroes the counters (the pass renders another job; a batch reuses it).
-    pub fn reset_counters(&mut self) {
-        (self.paths, self.rays, self.vertices) = (0, 0, 0);
-    }
-}
-
-impl PtPass {
     /// Uploads the strips of `lines` for a `size` image; `d_sep` is in
     /// domain units.
     pub fn new(
@@ -726,8 +720,12 @@ impl Pass for PtPass {
         1
     }
 
-    fn stats(&self) -> serde_json::Value {
-        serde_json::to_value(self.figures(0.0)).unwrap_or_default()
+    fn reset_counters(&mut self) {
+        (self.paths, self.rays, self.vertices) = (0, 0, 0);
+    }
+
+    fn stats(&self, run: &RunReport) -> MethodStats {
+        MethodStats::Pt(self.figures(run.render_s))
     }
 }
 

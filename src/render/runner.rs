@@ -1,5 +1,5 @@
 //! The render runner: the one seam every GPU Monte Carlo method plugs into
-//! (DESIGN.md "The render runner"). A [`Pass`] prepares its own geometry
+//! (docs/architecture.md "The render runner"). A [`Pass`] prepares its own geometry
 //! and acceleration structure when it is made, records one batch over a
 //! sample range of some image rows, and says how its output is encoded; the
 //! runner owns everything else: bounded batches, accumulation on the GPU,
@@ -35,7 +35,7 @@ pub struct Batch {
 }
 
 /// A render method on the GPU.
-pub trait Pass {
+pub trait Pass: Send {
     /// The method's name (`wos`, `pt`, ...).
     fn name(&self) -> &'static str;
     /// Records `batch` into the accumulator's sums.
@@ -50,8 +50,16 @@ pub trait Pass {
     fn channels(&self) -> u32 {
         3
     }
-    /// The method's own figures for the stats file.
-    fn stats(&self) -> serde_json::Value;
+    /// The most samples per pixel that add anything: 1 for a deterministic
+    /// method (lic, a grid solver), whatever the stop rules ask; the runner
+    /// stops there, and such a pass is never checkpointed.
+    fn max_spp(&self) -> u32 {
+        u32::MAX
+    }
+    /// Zeroes the pass's counters (a batch renders another job with it).
+    fn reset_counters(&mut self) {}
+    /// The method's own figures for the stats file, from the finished run.
+    fn stats(&self, run: &RunReport) -> crate::render::method::MethodStats;
 }
 
 /// When to stop: whichever rule is met first.
@@ -111,6 +119,7 @@ pub struct RunOptions {
     /// The wall time one submission should take.
     pub batch_target_s: f64,
     /// Largest samples per pixel in one batch (tests use 1 to force splits).
+    #[cfg(feature = "test-hooks")]
     pub max_batch_spp: u32,
     /// Samples every pixel of the accumulator already has (a resumed
     /// render): the run goes on from this sample index.
@@ -127,6 +136,7 @@ impl RunOptions {
             progress: Progress::None,
             interrupt: None,
             batch_target_s: 0.25,
+            #[cfg(feature = "test-hooks")]
             max_batch_spp: u32::MAX,
             start_spp: 0,
             checkpoint_every_s: 60.0,
@@ -149,7 +159,6 @@ pub struct RunReport {
     pub gpu_s: f64,
 }
 
-/// Runs `pass` into `acc` until a stop rule is met.
 /// Workgroup size of the passes whose lanes take pixels from a batch-wide
 /// counter (wos.comp, pt.comp).
 pub const PERSISTENT_LOCAL: u32 = 64;
@@ -176,6 +185,7 @@ pub fn persistent_groups(ctx: &Context, pixels: u64) -> [u32; 3] {
     [lanes.div_ceil(PERSISTENT_LOCAL as u64) as u32, 1, 1]
 }
 
+/// Runs `pass` into `acc` until a stop rule is met.
 pub fn run(ctx: &Arc<Context>, pass: &mut dyn Pass, acc: &Accumulator, options: &RunOptions) -> GpuResult<RunReport> {
     run_with(ctx, pass, acc, options, None).map_err(|e| match e {
         crate::Error::Gpu(g) => g,
@@ -198,7 +208,7 @@ pub fn run_with(
 ) -> Result<RunReport, crate::Error> {
     let (width, height) = (acc.width(), acc.height());
     let pixels = width as f64 * height as f64;
-    let stop = options.stop;
+    let stop = StopRules { spp: options.stop.spp.min(pass.max_spp().max(1)), ..options.stop };
     let start = Instant::now();
     let bar = progress_bar(options.progress == Progress::Bar, stop.spp);
     let mut last_event: Option<Instant> = None;
@@ -234,7 +244,11 @@ pub fn run_with(
             Some(r) => ((r * target / pixels).floor() as u32).max(MIN_PASS_SPP),
             None => 1,
         };
-        k = k.min(stop.spp - spp).min(options.max_batch_spp.max(1));
+        k = k.min(stop.spp - spp);
+        #[cfg(feature = "test-hooks")]
+        {
+            k = k.min(options.max_batch_spp.max(1));
+        }
         if let (Some(limit), Some(r)) = (stop.time_s, rate) {
             let left = limit - elapsed;
             let one = pixels / r;

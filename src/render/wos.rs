@@ -21,7 +21,8 @@ use crate::gpu::shared::{WOS_FLAG_OPAQUE, WosCounters, WosParams};
 use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
-use crate::render::runner::{Batch, Pass, persistent_groups};
+use crate::render::method::MethodStats;
+use crate::render::runner::{Batch, Pass, RunReport, persistent_groups};
 use crate::streamlines::Streamlines;
 
 /// The `[wos]` settings, in the scene's units: the scene section itself,
@@ -197,11 +198,6 @@ impl WosPass {
         })
     }
 
-    /// Zeroes the counters (the pass renders another job; a batch reuses it).
-    pub fn reset_counters(&mut self) {
-        (self.walks, self.steps, self.slots, self.limited) = (0, 0, 0, 0);
-    }
-
     /// The figures so far.
     pub fn figures(&self) -> WosFigures {
         let mut f = self.figures.clone();
@@ -258,8 +254,12 @@ impl Pass for WosPass {
         1
     }
 
-    fn stats(&self) -> serde_json::Value {
-        serde_json::to_value(self.figures()).unwrap_or_default()
+    fn reset_counters(&mut self) {
+        (self.walks, self.steps, self.slots, self.limited) = (0, 0, 0, 0);
+    }
+
+    fn stats(&self, _run: &RunReport) -> MethodStats {
+        MethodStats::Wos(self.figures())
     }
 }
 
