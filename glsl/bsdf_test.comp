@@ -1,5 +1,5 @@
 // bsdf_test.comp — runs pt_bsdf.glsl's sample, eval and pdf on given inputs
-// so that tests/pt.rs can check the GPU code itself (chi-square of sampled
+// so that tests/it/pt.rs can check the GPU code itself (chi-square of sampled
 // directions against the pdf, white furnace, reciprocity).
 // Per record:
 //   in[3i] = wi, in[3i + 1] = wo, in[3i + 2] = u (xyz);

@@ -21,8 +21,8 @@ layout(local_size_x = 8, local_size_y = 8) in;
 // buffer-reference load one gather (src/gpu/queries.rs).
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly restrict buffer FieldArray { vec2 v[]; };
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly restrict buffer NoiseArray { float v[]; };
-layout(std430, binding = 0) restrict buffer Accum { vec4 accum[]; };
-layout(std430, binding = 1) restrict buffer Accum2 { float accum2[]; };
+#define ACCUM_BINDING 0
+#include "accum.glsl"
 layout(scalar, push_constant) uniform Push { LicParams params; };
 
 // Bilinear lookup at pixel position q (pixel centres at +0.5), clamped at the borders.

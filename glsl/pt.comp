@@ -28,8 +28,8 @@
 
 layout(local_size_x = 64) in;
 
-layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
-layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
+#define ACCUM_BINDING 2
+#include "accum.glsl"
 layout(std430, binding = 4) restrict buffer Counters { PtCounters counters; };
 layout(scalar, push_constant) uniform Push { PtParams params; };
 

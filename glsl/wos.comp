@@ -26,8 +26,8 @@ layout(local_size_x = 64) in;
 
 layout(buffer_reference, std430, buffer_reference_align = 8) readonly restrict buffer LineGrayArray { LineGray v[]; };
 // Per pixel: sum of values in .rgb, sample count in .w; sum of squares.
-layout(std430, binding = 2) restrict buffer Accum { vec4 accum[]; };
-layout(std430, binding = 3) restrict buffer Accum2 { float accum2[]; };
+#define ACCUM_BINDING 2
+#include "accum.glsl"
 layout(std430, binding = 4) restrict buffer Counters { WosCounters counters; };
 layout(scalar, push_constant) uniform Push { WosParams params; };
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Writes tests/corpus/: malformed inputs of every kind flowmc reads, and
 tests/corpus/cases.toml, which says for each how `flowmc` is run on it and
-what its one-line error must say (tests/corpus.rs runs them all: exit 2, one
+what its one-line error must say (tests/it/corpus.rs runs them all: exit 2, one
 line naming the file, no panic, no output file left).
 
 The grids start from scripts/make_sample_data.py's double gyre on a small
@@ -219,7 +219,7 @@ def main():
     )
 
     with open(os.path.join(OUT, "cases.toml"), "w") as f:
-        f.write("# Written by scripts/make_corpus.py: what tests/corpus.rs runs on each file.\n")
+        f.write("# Written by scripts/make_corpus.py: what tests/it/corpus.rs runs on each file.\n")
         f.write("# args: {file} is the corpus file, {out} an output in a fresh folder (default: a lines render).\n")
         f.write("# expect: a part of the one-line error (besides the file's name, in `names`).\n\n")
         for c in CASES:

@@ -13,7 +13,7 @@ in each format flowmc loads:
     double_gyre.npy   NumPy (64, 128, 2) little-endian float32, row 0 at y = 0
     double_gyre.nrrd  NRRD, gzip, little-endian, space directions / space origin
 
-tests/loaders.rs checks that all five load to the same grid. Python 3
+tests/it/loaders.rs checks that all five load to the same grid. Python 3
 standard library only (struct, zlib, gzip), so it runs anywhere:
 
     python3 scripts/make_sample_data.py [output-dir]

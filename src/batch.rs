@@ -54,7 +54,7 @@ const VALUE_KEYS: [&str; 13] = [
 /// Keys a `grid` may vary.
 const GRID_KEYS: [&str; 9] = ["method", "size", "spp", "seed", "d_sep", "time", "target_error", "contrast", "color"];
 /// The most jobs one manifest may expand to.
-pub const MAX_JOBS: usize = 100_000;
+pub(crate) const MAX_JOBS: usize = 100_000;
 
 /// One expanded job of the manifest: its settings, not yet checked against
 /// its scene (a bad scene fails that job only, when its turn comes).
@@ -487,7 +487,7 @@ impl Summary {
 
 /// The summary's default path: `jobs.summary.json`, or
 /// `jobs.shard-I-of-N.summary.json` for a shard.
-pub fn default_summary_path(manifest: &Path, shard: Shard) -> PathBuf {
+pub(crate) fn default_summary_path(manifest: &Path, shard: Shard) -> PathBuf {
     let stem = manifest.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "batch".into());
     let name = if shard.count == 1 {
         format!("{stem}.summary.json")
@@ -498,7 +498,7 @@ pub fn default_summary_path(manifest: &Path, shard: Shard) -> PathBuf {
 }
 
 /// A job's stats file: `OUTPUT.stats.json`.
-pub fn stats_path(output: &Path) -> PathBuf {
+pub(crate) fn stats_path(output: &Path) -> PathBuf {
     let mut s = output.as_os_str().to_owned();
     s.push(".stats.json");
     PathBuf::from(s)

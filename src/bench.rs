@@ -102,7 +102,7 @@ pub struct QueryBench {
 }
 
 /// N random segments in Morton order.
-pub fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
+pub(crate) fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
     let len = 0.5 / (n as f32).sqrt().max(1.0);
     let segs: Vec<Segment> = (0..n as u32)
         .map(|i| {
@@ -119,7 +119,7 @@ pub fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
 
 /// About `n` triangles of a height field over the unit square (z within
 /// ±0.05, like the strip scene's relief), row by row, so already coherent.
-pub fn terrain(n: usize) -> Vec<[f32; 4]> {
+pub(crate) fn terrain(n: usize) -> Vec<[f32; 4]> {
     let k = ((n as f64 / 2.0).sqrt().ceil() as usize).max(1);
     let z = |i: usize, j: usize| {
         let (x, y) = (i as f32 / k as f32, j as f32 / k as f32);

@@ -7,7 +7,7 @@
 //! other in sample order (wos.comp, pt.comp), and every sample's random
 //! numbers depend only on (seed, pixel, sample index), a render resumed
 //! from a checkpoint at spp k adds exactly the floats, in exactly the order,
-//! an uninterrupted one does: the image is bit-identical (tests/checkpoint.rs
+//! an uninterrupted one does: the image is bit-identical (tests/it/checkpoint.rs
 //! kills a render with SIGKILL to show it).
 //!
 //! Files, next to the output `OUT`:
@@ -33,7 +33,7 @@ use crate::keys::Fnv;
 
 const MAGIC: &[u8; 8] = b"FLOWMCCK";
 /// Layout version of the data file and sidecar.
-pub const FORMAT: u32 = 1;
+pub(crate) const FORMAT: u32 = 1;
 const HEADER_BYTES: usize = 8 + 4 * 4;
 
 /// The sidecar, `OUT.ckpt.json`.

@@ -84,7 +84,7 @@ fn gray(v: f64) -> String {
 }
 
 /// The scene.xml text; `top` is the highest strip point.
-pub fn scene_xml(pt: &PtSettings, frame: Frame, size: [u32; 2], spp: u32, seed: u32, top: f64) -> String {
+pub(crate) fn scene_xml(pt: &PtSettings, frame: Frame, size: [u32; 2], spp: u32, seed: u32, top: f64) -> String {
     let (hx, hy) = (frame.half_extent.x, frame.half_extent.y);
     let aspect = size[0] as f64 / size[1] as f64;
     // Between the strips and the light, so that the light never blocks the

@@ -3,7 +3,7 @@
 //! and runs everything flowmc does with it on the CPU. They must never
 //! panic and must end in bounded time; errors are the expected outcome.
 //! Kept in the library so `cargo test` replays the malformed-input corpus
-//! through them too (tests/corpus.rs).
+//! through them too (tests/it/corpus.rs).
 
 use std::io::Write;
 use std::path::PathBuf;

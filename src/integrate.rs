@@ -46,14 +46,14 @@ pub enum Stop {
 }
 
 /// A step that advances less than this fraction of `step` ends the trace.
-pub const STALL_FRACTION: f64 = 0.05;
+pub(crate) const STALL_FRACTION: f64 = 0.05;
 
 /// A point outside the domain by less than this fraction of its larger side
 /// is put back onto the border: a line running along a border that is a
 /// streamline (the double gyre's y = 1, where v = πA cos(πx) sin(π) is
 /// 1e-17, not 0) drifts out by rounding alone, most near a saddle, where the
 /// field along the border is tiny too (2e-11 of the step at 2e-6 from one).
-pub const BORDER_SNAP: f64 = 1e-9;
+pub(crate) const BORDER_SNAP: f64 = 1e-9;
 
 /// `q` clamped onto the border of `d` when it lies outside by at most `tol`
 /// on each axis; otherwise `q` itself.
@@ -70,8 +70,9 @@ pub fn direction(field: &dyn VectorField, p: DVec2, dir: f64, min_speed: f64) ->
     (len.is_finite() && len >= min_speed && len > 0.0).then(|| v * (dir / len))
 }
 
+#[cfg(test)]
 /// One classic RK4 step of length `h` of the normalized field.
-pub fn rk4_step(field: &dyn VectorField, p: DVec2, h: f64, dir: f64, min_speed: f64) -> Option<DVec2> {
+pub(crate) fn rk4_step(field: &dyn VectorField, p: DVec2, h: f64, dir: f64, min_speed: f64) -> Option<DVec2> {
     let d = field.domain();
     rk4_step_in(field, &d, BORDER_SNAP * d.width().max(d.height()), p, h, dir, min_speed)
 }
@@ -95,7 +96,7 @@ fn rk4_step_in(
 }
 
 /// Where the segment from `a` (inside) towards `b` first crosses the border of `d`.
-pub fn clip_to_border(d: &Domain, a: DVec2, b: DVec2) -> DVec2 {
+pub(crate) fn clip_to_border(d: &Domain, a: DVec2, b: DVec2) -> DVec2 {
     let mut t: f64 = 1.0;
     let delta = b - a;
     for (pa, pd, lo, hi) in [(a.x, delta.x, d.xmin, d.xmax), (a.y, delta.y, d.ymin, d.ymax)] {

@@ -3,7 +3,7 @@
 //! render split into batches, resumed or sharded is the same bit for bit
 //! (docs/architecture.md "Determinism and resumption"). The hash is pcg4d (Jarzynski &
 //! Olano, "Hash Functions for GPU Rendering", JCGT 2020). This is the exact
-//! mirror of glsl/common.glsl; tests/gpu.rs checks the two word for word.
+//! mirror of glsl/common.glsl; tests/it/gpu.rs checks the two word for word.
 //!
 //! The host uses this hash, not `rand`, wherever a number must be a pure
 //! function of its indices: a line's grays and height depend on the seed and
@@ -13,7 +13,7 @@
 //! in `reference::wos` draw from `StdRng`, independent of the GPU's stream).
 
 /// pcg4d: four 32-bit words in, four well-mixed words out.
-pub fn pcg4d(v: [u32; 4]) -> [u32; 4] {
+pub(crate) fn pcg4d(v: [u32; 4]) -> [u32; 4] {
     let mut v = v.map(|x| x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223));
     mix(&mut v);
     for x in &mut v {
@@ -38,7 +38,7 @@ pub fn rand_u32x4(seed: u32, pixel: u32, sample: u32, block: u32) -> [u32; 4] {
 }
 
 /// A word to a uniform float in [0, 1) with 24 random bits.
-pub fn u32_to_unit(x: u32) -> f32 {
+pub(crate) fn u32_to_unit(x: u32) -> f32 {
     (x >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 

@@ -65,16 +65,16 @@ const MAX_CELLS_PER_AXIS: usize = 1 << 16;
 /// zero degenerate where ‖J‖_F is below this times the steepest gradient seen
 /// on its lattice: there J vanishes with the field (a monkey saddle, x³), and
 /// the J measured at the refined zero, a rounding distance away, means nothing.
-pub const DEGENERATE_TOLERANCE: f64 = 1e-6;
+pub(crate) const DEGENERATE_TOLERANCE: f64 = 1e-6;
 /// A complex pair with |Re λ| ≤ this · |Im λ| is a center. A linear spiral
 /// grows its radius by exp(2π Re/Im) per turn, so 0.01 means under 6.5 % per
 /// turn: visually closed orbits. It also absorbs the spurious divergence that
 /// bilinear interpolation gives divergence-free data (O(cell size)).
-pub const CENTER_TOLERANCE: f64 = 0.01;
+pub(crate) const CENTER_TOLERANCE: f64 = 0.01;
 /// tr² − 4 det ≥ −this · (tr² + 4 |det|) counts as real (repeated) eigenvalues:
 /// a star node (J = λI) has a discriminant of exactly 0 and rounding must not
 /// turn it into a spiral.
-pub const REPEATED_TOLERANCE: f64 = 1e-6;
+pub(crate) const REPEATED_TOLERANCE: f64 = 1e-6;
 
 /// What kind of critical point: the linear flow its Jacobian describes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -120,7 +120,7 @@ pub struct CriticalPoint {
 
 impl CriticalPoint {
     /// Classifies a zero at `pos` by its Jacobian (row-major, see `jacobian`).
-    pub fn from_jacobian(pos: DVec2, jacobian: [[f64; 2]; 2]) -> CriticalPoint {
+    pub(crate) fn from_jacobian(pos: DVec2, jacobian: [[f64; 2]; 2]) -> CriticalPoint {
         let [[a, b], [c, d]] = jacobian;
         let tr = a + d;
         let det = a * d - b * c;
@@ -202,14 +202,6 @@ impl Cells {
         let y = if j >= self.n[1] { d.ymax } else { d.ymin + d.height() * j as f64 / self.n[1] as f64 };
         DVec2::new(x, y)
     }
-}
-
-/// The Jacobian of `field` at `p` by central differences (one-sided where a
-/// neighbour falls outside the domain or the field is undefined), with a step
-/// of 1e-4 of a `topology_cells()` cell. Row-major, as in [`CriticalPoint`].
-pub fn jacobian(field: &dyn VectorField, p: DVec2) -> Option<[[f64; 2]; 2]> {
-    let cells = Cells::of(field)?;
-    fd_jacobian(field, p, cells.size * JACOBIAN_STEP)
 }
 
 fn fd_jacobian(field: &dyn VectorField, p: DVec2, h: DVec2) -> Option<[[f64; 2]; 2]> {

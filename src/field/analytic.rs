@@ -58,13 +58,8 @@ const BUILTINS: &[Builtin] = &[
 const STREET_PERIODS: i32 = 20;
 
 /// The names of the built-in fields.
-pub fn builtin_names() -> Vec<&'static str> {
+pub(crate) fn builtin_names() -> Vec<&'static str> {
     BUILTINS.iter().map(|b| b.name).collect()
-}
-
-/// The parameter names and defaults of a built-in field.
-pub fn builtin_params(name: &str) -> Option<&'static [(&'static str, f64)]> {
-    BUILTINS.iter().find(|b| b.name == name).map(|b| b.params)
 }
 
 /// Checks that `params` names only parameters of the built-in `name`

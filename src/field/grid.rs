@@ -152,8 +152,9 @@ impl Grid {
         &self.data
     }
 
+    #[cfg(test)]
     /// Position of node (i, j).
-    pub fn node_position(&self, i: usize, j: usize) -> DVec2 {
+    pub(crate) fn node_position(&self, i: usize, j: usize) -> DVec2 {
         let d = &self.domain;
         DVec2::new(
             d.xmin + d.width() * i as f64 / (self.nx - 1) as f64,

@@ -99,11 +99,12 @@ impl Bvh {
         max
     }
 
+    #[cfg(test)]
     /// The tree's SAH cost relative to its root: Σ over interior nodes of
     /// `TRAVERSAL_COST · area(node)` plus Σ over leaves of
     /// `count · area(leaf)`, divided by area(root) (half surface areas; the
     /// sum of the extents where the root is flat in two axes). 0 when empty.
-    pub fn sah_cost(&self) -> f64 {
+    pub(crate) fn sah_cost(&self) -> f64 {
         let Some(root) = self.nodes.first() else { return 0.0 };
         let use_area = Aabb::of_node(root).half_area() > 0.0;
         let metric = |n: &BvhNode| Aabb::of_node(n).metric(use_area);
@@ -215,6 +216,7 @@ struct Aabb {
 impl Aabb {
     const EMPTY: Aabb = Aabb { lo: [f32::INFINITY; 3], hi: [f32::NEG_INFINITY; 3] };
 
+    #[cfg(test)]
     fn of_node(n: &BvhNode) -> Aabb {
         Aabb { lo: [n.lo_x, n.lo_y, n.lo_z], hi: [n.hi_x, n.hi_y, n.hi_z] }
     }
@@ -735,7 +737,7 @@ pub const LEAF_BIT: u32 = 1 << 31;
 pub const MAX_LEAF_PRIMS: usize = 1 << 28;
 
 /// The child code of a leaf; `count` ≤ 7, `first` < [`MAX_LEAF_PRIMS`].
-pub fn leaf_code(first: u32, count: u32) -> u32 {
+pub(crate) fn leaf_code(first: u32, count: u32) -> u32 {
     assert!(count <= 7 && (first as usize) < MAX_LEAF_PRIMS, "leaf ({first}, {count}) does not fit a child code");
     LEAF_BIT | (count << 28) | first
 }
@@ -866,10 +868,10 @@ pub struct EntryGrid {
 
 /// Subtrees per [`EntryGrid`] cell: a region cut by one split in x and one
 /// in y needs four.
-pub const ENTRIES: usize = 4;
+pub(crate) const ENTRIES: usize = 4;
 
 /// An unused [`EntryGrid`] slot.
-pub const NO_ENTRY: u32 = u32::MAX;
+pub(crate) const NO_ENTRY: u32 = u32::MAX;
 
 /// The [`segment_nodes`] slot (`node << 1 | child`) of every node of `bvh`:
 /// which wide node holds its box and code. The root has none (it is never

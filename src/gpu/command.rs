@@ -398,7 +398,7 @@ fn injected_device_loss(_label: &str) -> bool {
     false
 }
 
-/// Fault injection for the tests of device loss (tests/batch.rs), with the
+/// Fault injection for the tests of device loss (tests/it/batch.rs), with the
 /// `test-hooks` feature only: `FLOWMC_FAULT=device_lost:LABEL:N` makes the
 /// N-th submission labelled LABEL in this process fail as if the device
 /// were lost. Nothing else reads the variable; unset, this costs one cached

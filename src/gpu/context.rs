@@ -36,9 +36,6 @@ impl ValidationLog {
     pub fn errors(&self) -> u64 {
         self.errors.load(Ordering::SeqCst)
     }
-    pub fn warnings(&self) -> u64 {
-        self.warnings.load(Ordering::SeqCst)
-    }
     /// The first messages (errors and warnings), verbatim.
     pub fn messages(&self) -> Vec<String> {
         self.messages.lock().map(|m| m.clone()).unwrap_or_default()

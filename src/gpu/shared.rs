@@ -1,6 +1,6 @@
 //! Host copies of every struct the shaders share with the host (their one
 //! GLSL home is glsl/common.glsl). `#[repr(C)]` + bytemuck, explicit `_pad`
-//! fields, const size checks; tests/layout.rs checks each member's name,
+//! fields, const size checks; tests/it/layout.rs checks each member's name,
 //! offset and type, the size, and the stride of every runtime array of it,
 //! against the compiled SPIR-V, and that common.glsl declares no shared
 //! struct this file lacks.
@@ -407,7 +407,7 @@ gpu_struct! {
     size = 16;
 }
 
-/// Every shared struct, for tests/layout.rs.
+/// Every shared struct, for tests/it/layout.rs.
 pub const ALL: &[StructLayout] = &[
     ResolveParams::LAYOUT,
     RngTestParams::LAYOUT,

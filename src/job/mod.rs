@@ -34,7 +34,7 @@ pub fn streamlines_for(job: &RenderJob) -> Result<Streamlines, Error> {
 }
 
 /// [`streamlines_for`], timed.
-pub fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTimes), Error> {
+pub(crate) fn streamlines_timed(job: &RenderJob) -> Result<(Streamlines, StreamlineTimes), Error> {
     streamlines_timed_in(job, &JobField::new(job))
 }
 
@@ -126,7 +126,7 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
 }
 
 /// Seconds between checkpoints with `--resume` and no `--checkpoint`.
-pub const DEFAULT_CHECKPOINT_S: f64 = 60.0;
+pub(crate) const DEFAULT_CHECKPOINT_S: f64 = 60.0;
 
 /// Runs the job and writes its image (and, if asked, its stats).
 pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, Error> {
@@ -426,10 +426,6 @@ fn run_pass(
 
 /// The placement report of `lines` (the job's streamlines), measured
 /// against the job's field where the lines come from one.
-pub fn placement_report(job: &RenderJob, lines: &Streamlines) -> Result<streamlines::report::PlacementReport, Error> {
-    placement_report_in(job, lines, &JobField::new(job))
-}
-
 fn placement_report_in(
     job: &RenderJob,
     lines: &Streamlines,
@@ -444,14 +440,9 @@ fn placement_report_in(
 }
 
 /// Writes the job's streamlines as an interchange file (atomically): JSON,
-/// or VTK XML PolyData for ParaView (`.vtp`).
-/// Returns the line count and the time spent building the field and placing
-/// the lines (not writing them).
-pub fn write_streamlines(job: &RenderJob, out: &Path) -> Result<(usize, StreamlineTimes), Error> {
-    write_streamlines_with(job, out, false).map(|(n, t, _)| (n, t))
-}
-
-/// [`write_streamlines`], and with `report` the placement report.
+/// or VTK XML PolyData for ParaView (`.vtp`); with `report`, the placement
+/// report too. Returns the line count and the time spent building the field
+/// and placing the lines (not writing them).
 pub fn write_streamlines_with(
     job: &RenderJob,
     out: &Path,

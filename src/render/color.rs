@@ -87,9 +87,10 @@ fn scale(values: &[f64]) -> f64 {
     if s > 0.0 { s } else { 1.0 }
 }
 
+#[cfg(test)]
 /// The gray image `gray` (1 channel) times the colormap of `by`; `None`
 /// gives the gray unchanged. Pixels where the field is undefined stay gray.
-pub fn colorize(gray: &Raster, field: &dyn VectorField, by: ColorBy) -> Raster {
+pub(crate) fn colorize(gray: &Raster, field: &dyn VectorField, by: ColorBy) -> Raster {
     colorize_with_range(gray, field, by).0
 }
 

@@ -64,7 +64,7 @@ impl LicSettings {
     }
 }
 
-/// lic.comp's workgroup size (`local_size_x`, `local_size_y`; tests/layout.rs
+/// lic.comp's workgroup size (`local_size_x`, `local_size_y`; tests/it/layout.rs
 /// reads it from the SPIR-V).
 pub const LIC_GROUP: [u32; 2] = [8, 8];
 
@@ -73,7 +73,7 @@ pub const LIC_GROUP: [u32; 2] = [8, 8];
 const NOISE_BLOCK: u32 = 0x4c49_434e;
 
 /// The noise of pixel `pixel` (row-major index) under `seed`, in [0, 1).
-pub fn noise_value(seed: u32, pixel: u32) -> f32 {
+pub(crate) fn noise_value(seed: u32, pixel: u32) -> f32 {
     crate::rng::rand4(seed, pixel, 0, NOISE_BLOCK)[0]
 }
 

@@ -41,10 +41,6 @@ impl View {
             self.offset.y + (self.domain.ymax - p.y) * self.scale,
         )
     }
-
-    pub fn px_per_unit(&self) -> f64 {
-        self.scale
-    }
 }
 
 /// Renders `lines` into a gray raster (1 = white background, 0 = full ink).

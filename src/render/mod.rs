@@ -5,6 +5,7 @@
 
 pub mod accumulate;
 pub mod color;
+pub mod kernel;
 pub mod lic;
 pub mod lines;
 pub mod method;

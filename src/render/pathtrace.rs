@@ -4,7 +4,7 @@
 //! [`TriangleScene`] (rq or bvh); glsl/pt.comp traces paths through it with
 //! the ground and the light analytic. The scene is exactly the one
 //! `export::mitsuba` writes for Mitsuba 3, which is this method's reference
-//! (scripts/compare_mitsuba.py, tests/pt.rs).
+//! (scripts/compare_mitsuba.py, tests/it/pt.rs).
 //!
 //! The host half of the roughplastic material lives here: the tabulated
 //! external transmittance T(cos θ) = 1 − R(cos θ) of the rough interface and
@@ -14,28 +14,26 @@
 
 use std::sync::Arc;
 
-use ash::vk;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::strips::{Frame, StripMesh};
-use crate::gpu::queries::{TriangleScene, device_buffer, scene_binding_kinds};
+use crate::gpu::queries::{TriangleScene, device_buffer};
 use crate::gpu::shared::{
     PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PT_MATERIAL_CONDUCTOR, PT_MATERIAL_DIFFUSE, PT_MATERIAL_PLASTIC,
     PtCounters, PtParams, StripNode, StripSceneHeader,
 };
-use crate::gpu::{
-    Backend, Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder,
-};
+use crate::gpu::{Backend, Bind, Buffer, Context, GpuResult, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
+use crate::render::kernel::PersistentKernel;
 use crate::render::method::MethodStats;
-use crate::render::runner::{Batch, Pass, RunReport, persistent_groups};
+use crate::render::runner::{Batch, Pass, RunReport};
 use crate::streamlines::{MAX_HEIGHT, Streamlines};
 
 /// Entries of the plastic's transmittance table over cos θ ∈ [0, 1]
 /// (Mitsuba's MI_ROUGH_TRANSMITTANCE_RES).
-pub const TRANSMITTANCE_RES: usize = 64;
+pub(crate) const TRANSMITTANCE_RES: usize = 64;
 
 /// The line material (`[pt] material`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -186,7 +184,7 @@ impl PtSettings {
     }
 
     /// Mitsuba's specular sampling weight s / (d + s).
-    pub fn specular_sampling_weight(&self) -> f64 {
+    pub(crate) fn specular_sampling_weight(&self) -> f64 {
         let (d, s) = (self.diffuse, self.specular);
         if d + s > 0.0 { s / (d + s) } else { 0.5 }
     }
@@ -218,7 +216,7 @@ fn ggx_g1(v: DVec3, m: DVec3, alpha: f64) -> f64 {
 
 /// Unpolarized dielectric Fresnel, eta = η_t/η_i for cos_i > 0: the
 /// reflectance and the signed cosine of the refracted direction.
-pub fn fresnel_dielectric(cos_i: f64, eta: f64) -> (f64, f64) {
+pub(crate) fn fresnel_dielectric(cos_i: f64, eta: f64) -> (f64, f64) {
     let eta_it = if cos_i >= 0.0 { eta } else { 1.0 / eta };
     let eta_ti = 1.0 / eta_it;
     let cos_t2 = 1.0 - (1.0 - cos_i * cos_i) * eta_ti * eta_ti;
@@ -317,7 +315,7 @@ fn over_visible_normals(n: usize, wi: DVec3, alpha: f64, g: impl Fn(DVec3) -> f6
 }
 
 /// The specular albedo of the rough interface lit from cos θ = `mu`.
-pub fn rough_reflectance(mu: f64, eta: f64, alpha: f64) -> f64 {
+pub(crate) fn rough_reflectance(mu: f64, eta: f64, alpha: f64) -> f64 {
     let wi = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
     let n = if eta > 1.0 { 32 } else { 128 };
     over_visible_normals(n, wi, alpha, |m| {
@@ -327,7 +325,7 @@ pub fn rough_reflectance(mu: f64, eta: f64, alpha: f64) -> f64 {
 }
 
 /// The transmittance of the rough interface lit from cos θ = `mu`.
-pub fn rough_transmittance(mu: f64, eta: f64, alpha: f64) -> f64 {
+pub(crate) fn rough_transmittance(mu: f64, eta: f64, alpha: f64) -> f64 {
     let wi = DVec3::new((1.0 - mu * mu).max(0.0).sqrt(), 0.0, mu);
     let n = if eta > 1.0 { 32 } else { 128 };
     over_visible_normals(n, wi, alpha, |m| {
@@ -378,7 +376,7 @@ pub fn albedo(settings: &PtSettings, mu: f64) -> f64 {
 
 /// The plastic's tables: T at cos θ = k/(TRANSMITTANCE_RES − 1), and the
 /// internal reflectance, as Mitsuba computes them (η in f32 as Mitsuba has it).
-pub fn plastic_tables(settings: &PtSettings) -> (Vec<f32>, f64) {
+pub(crate) fn plastic_tables(settings: &PtSettings) -> (Vec<f32>, f64) {
     let eta = (settings.int_ior as f32 / settings.ext_ior as f32) as f64;
     let mus: Vec<f64> = (0..TRANSMITTANCE_RES).map(|k| (k as f64 / (TRANSMITTANCE_RES - 1) as f64).max(1e-6)).collect();
     let table = mus.iter().map(|&mu| rough_transmittance(mu, eta, settings.alpha).clamp(0.0, 1.0) as f32).collect();
@@ -550,11 +548,9 @@ impl StripScene {
 }
 
 pub struct PtPass {
-    ctx: Arc<Context>,
-    pipeline: ComputePipeline,
+    kernel: PersistentKernel<PtParams, PtCounters>,
     scene: StripScene,
     _table: Buffer,
-    counters: Buffer,
     params: PtParams,
     paths: u64,
     rays: u64,
@@ -597,20 +593,7 @@ impl PtPass {
         let scene = StripScene::new(ctx, mesh)?;
         let words = MaterialWords::of(settings);
         let table = device_buffer(ctx, "pt.table", &words.table)?;
-        let k = scene_binding_kinds(ctx.backend());
-        let pipeline = ComputePipeline::new(
-            ctx,
-            "pt",
-            &[k[0], k[1], BindingKind::StorageBuffer, BindingKind::StorageBuffer, BindingKind::StorageBuffer],
-            std::mem::size_of::<PtParams>() as u32,
-        )?;
-        let counters = Buffer::new(
-            ctx,
-            "pt.counters",
-            std::mem::size_of::<PtCounters>() as u64,
-            MemoryKind::Device,
-            vk::BufferUsageFlags::empty(),
-        )?;
+        let kernel = PersistentKernel::new(ctx, "pt", size)?;
         let top = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p[2]));
         let params = PtParams {
             width: size[0],
@@ -647,18 +630,7 @@ impl PtPass {
             sampler: if settings.sampler == Sampler::Independent { "independent" } else { "sobol" },
             ..Default::default()
         };
-        Ok(PtPass {
-            ctx: ctx.clone(),
-            pipeline,
-            scene,
-            _table: table,
-            counters,
-            params,
-            paths: 0,
-            rays: 0,
-            vertices: 0,
-            figures,
-        })
+        Ok(PtPass { kernel, scene, _table: table, params, paths: 0, rays: 0, vertices: 0, figures })
     }
 
     /// The figures so far; `render_s` gives rays_per_s.
@@ -674,10 +646,6 @@ impl PtPass {
         }
         f
     }
-
-    pub fn context(&self) -> &Arc<Context> {
-        &self.ctx
-    }
 }
 
 impl Pass for PtPass {
@@ -686,26 +654,12 @@ impl Pass for PtPass {
     }
 
     fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()> {
-        if (acc.width(), acc.height()) != (self.params.width, self.params.height) {
-            return Err(GpuError::Internal("pt: accumulator size differs from the pass's".into()));
-        }
         let params = PtParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
-        let b = self.scene.binds();
-        let groups = persistent_groups(&self.ctx, self.params.width as u64 * batch.rows as u64);
-        rec.zero_buffer(&self.counters);
-        rec.time("pt", |rec| {
-            rec.dispatch(
-                &self.pipeline,
-                &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
-                bytemuck::bytes_of(&params),
-                groups,
-            )
-        })
+        self.kernel.record(rec, acc, batch, self.scene.binds(), &params)
     }
 
     fn after_batch(&mut self) -> GpuResult<()> {
-        let c: Vec<PtCounters> = self.counters.read_as()?;
-        let c = c.first().copied().unwrap_or_default();
+        let c = self.kernel.counters()?;
         self.paths += c.paths as u64;
         self.rays += c.rays_lo as u64 | (c.rays_hi as u64) << 32;
         self.vertices += c.vertices_lo as u64 | (c.vertices_hi as u64) << 32;

@@ -66,7 +66,7 @@ pub fn gray(r: &Raster) -> Vec<f32> {
 }
 
 /// RMS contrast: the standard deviation of the gray values.
-pub fn rms_contrast(values: &[f32]) -> f64 {
+pub(crate) fn rms_contrast(values: &[f32]) -> f64 {
     let n = values.len().max(1) as f64;
     let m = values.iter().map(|&v| v as f64).sum::<f64>() / n;
     (values.iter().map(|&v| (v as f64 - m).powi(2)).sum::<f64>() / n).sqrt()

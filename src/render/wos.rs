@@ -7,22 +7,22 @@
 //! Units: `epsilon` and `radius` are fractions of the domain width, like
 //! `d_sep`. Defaults (measured; see docs/scene.md): ε = 5e-4 W (halving it
 //! changes the default scene's 256-spp image by far less than its noise,
-//! tests/wos.rs; 1e-4 W takes 8.0 steps a walk against 5.6), the ball radius
+//! tests/it/wos.rs; 1e-4 W takes 8.0 steps a walk against 5.6), the ball radius
 //! cap R = 2 d_sep (4 d_sep changed neither steps nor time), a step limit
 //! of 256 (no walk of the default scene reaches it).
 
 use std::sync::Arc;
 
-use ash::vk;
 use serde::Serialize;
 
-use crate::gpu::queries::{SegmentScene, scene_binding_kinds};
+use crate::gpu::queries::SegmentScene;
 use crate::gpu::shared::{WOS_FLAG_OPAQUE, WosCounters, WosParams};
-use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
+use crate::gpu::{Context, GpuResult, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
+use crate::render::kernel::PersistentKernel;
 use crate::render::method::MethodStats;
-use crate::render::runner::{Batch, Pass, RunReport, persistent_groups};
+use crate::render::runner::{Batch, Pass, RunReport};
 use crate::streamlines::Streamlines;
 
 /// The `[wos]` settings, in the scene's units: the scene section itself,
@@ -49,9 +49,9 @@ impl Default for WosSettings {
 }
 
 /// Default ε as a fraction of the domain width.
-pub const DEFAULT_EPSILON: f64 = 5e-4;
+pub(crate) const DEFAULT_EPSILON: f64 = 5e-4;
 /// Default step limit.
-pub const DEFAULT_MAX_STEPS: u32 = 256;
+pub(crate) const DEFAULT_MAX_STEPS: u32 = 256;
 /// Default R in units of d_sep.
 pub const DEFAULT_RADIUS_D_SEP: f64 = 2.0;
 
@@ -109,10 +109,8 @@ pub struct WosFigures {
 }
 
 pub struct WosPass {
-    ctx: Arc<Context>,
-    pipeline: ComputePipeline,
+    kernel: PersistentKernel<WosParams, WosCounters>,
     scene: SegmentScene,
-    counters: Buffer,
     params: WosParams,
     steps: u64,
     slots: u64,
@@ -146,20 +144,7 @@ impl WosPass {
         // Points between evenly-spaced lines are within d_sep/2 of one.
         let entry_radius = (0.5 * d_sep) as f32;
         let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius, entry_radius.min(radius))?;
-        let k = scene_binding_kinds(ctx.backend());
-        let pipeline = ComputePipeline::new(
-            ctx,
-            "wos",
-            &[k[0], k[1], BindingKind::StorageBuffer, BindingKind::StorageBuffer, BindingKind::StorageBuffer],
-            std::mem::size_of::<WosParams>() as u32,
-        )?;
-        let counters = Buffer::new(
-            ctx,
-            "wos.counters",
-            std::mem::size_of::<WosCounters>() as u64,
-            MemoryKind::Device,
-            vk::BufferUsageFlags::empty(),
-        )?;
+        let kernel = PersistentKernel::new(ctx, "wos", size)?;
         let epsilon = settings.epsilon * w;
         let shrink = step_shrink(&d, epsilon);
         let params = WosParams {
@@ -184,18 +169,7 @@ impl WosPass {
             max_fade: scene.max_fade,
             ..Default::default()
         };
-        Ok(WosPass {
-            ctx: ctx.clone(),
-            pipeline,
-            scene,
-            counters,
-            params,
-            steps: 0,
-            slots: 0,
-            limited: 0,
-            walks: 0,
-            figures,
-        })
+        Ok(WosPass { kernel, scene, params, steps: 0, slots: 0, limited: 0, walks: 0, figures })
     }
 
     /// The figures so far.
@@ -219,26 +193,12 @@ impl Pass for WosPass {
     }
 
     fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()> {
-        if (acc.width(), acc.height()) != (self.params.width, self.params.height) {
-            return Err(GpuError::Internal("wos: accumulator size differs from the pass's".into()));
-        }
         let params = WosParams { row0: batch.row0, rows: batch.rows, s0: batch.s0, s1: batch.s1, ..self.params };
-        let b = self.scene.binds();
-        let groups = persistent_groups(&self.ctx, self.params.width as u64 * batch.rows as u64);
-        rec.zero_buffer(&self.counters);
-        rec.time("wos", |rec| {
-            rec.dispatch(
-                &self.pipeline,
-                &[b[0], b[1], Bind::Buffer(acc.sum()), Bind::Buffer(acc.sum2()), Bind::Buffer(&self.counters)],
-                bytemuck::bytes_of(&params),
-                groups,
-            )
-        })
+        self.kernel.record(rec, acc, batch, self.scene.binds(), &params)
     }
 
     fn after_batch(&mut self) -> GpuResult<()> {
-        let c: Vec<WosCounters> = self.counters.read_as()?;
-        let c = c.first().copied().unwrap_or_default();
+        let c = self.kernel.counters()?;
         self.walks += c.walks as u64;
         self.steps += c.steps_lo as u64 | (c.steps_hi as u64) << 32;
         self.slots += c.slots_lo as u64 | (c.slots_hi as u64) << 32;
@@ -264,11 +224,6 @@ impl Pass for WosPass {
 }
 
 impl WosPass {
-    /// The context the pass was made on.
-    pub fn context(&self) -> &Arc<Context> {
-        &self.ctx
-    }
-
     /// The boundary as the queries see it.
     pub fn scene(&self) -> &SegmentScene {
         &self.scene

@@ -17,7 +17,7 @@ use glam::DVec2;
 use crate::field::Domain;
 
 /// Other ends within 2·d_sep that make an end "clustered".
-pub const CLUSTER_ENDS: usize = 3;
+pub(crate) const CLUSTER_ENDS: usize = 3;
 
 /// The smoothstep fade of eq. (2) for r in [0, 1].
 pub fn fade(r: f64) -> f64 {

@@ -108,12 +108,12 @@ impl StreamlineParams {
 
 /// The most RK4 steps a placement may ask for (about 3 GiB of points):
 /// beyond it an input is refused rather than left running for hours.
-pub const MAX_PLACEMENT_STEPS: f64 = 2e8;
+pub(crate) const MAX_PLACEMENT_STEPS: f64 = 2e8;
 
 impl StreamlineParams {
     /// About how many RK4 steps evenly-spaced lines over `domain` take: their
     /// total length (area / d_sep) over the step (d_sep / 5).
-    pub fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
+    pub(crate) fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
         let d_sep = self.d_sep * domain.width();
         domain.width() * domain.height() / (d_sep * d_sep / 5.0)
     }
@@ -211,7 +211,7 @@ pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Str
 
 /// The saddle separatrices of `field` (topology.rs), traced finely and then
 /// thinned to about the placement's step, so they weigh like other lines.
-pub fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) -> Vec<Vec<DVec2>> {
+pub(crate) fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) -> Vec<Vec<DVec2>> {
     let points = crate::topology::critical_points(field);
     let mut sp = crate::topology::SeparatrixParams::for_domain(&field.domain());
     sp.max_length = sp.max_length.min(p.max_length);

@@ -73,7 +73,7 @@ pub struct PlacedLine {
 /// saddle's other separatrices do not stop it (they all start there); other
 /// lines do (a heteroclinic connection arriving at the saddle is the same
 /// curve as the branch leaving along it).
-pub const SEPARATRIX_START: f64 = 2.0;
+pub(crate) const SEPARATRIX_START: f64 = 2.0;
 
 /// The shortest line kept that ends at the domain border (in d_sep).
 const BORDER_MIN_LENGTH: f64 = 0.5;

@@ -21,9 +21,9 @@ use super::index::{Segment, SegmentIndex};
 use crate::field::Domain;
 
 /// Tiles per side for the density coefficient of variation.
-pub const TILES: usize = 16;
+pub(crate) const TILES: usize = 16;
 /// Closer than this (in d_sep) counts as crowded.
-pub const CROWDED: f64 = 0.4;
+pub(crate) const CROWDED: f64 = 0.4;
 
 /// The figures of one streamline set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]

@@ -10,7 +10,7 @@
 
 mod amira;
 mod common;
-mod npy;
+pub mod npy;
 mod nrrd;
 mod vti;
 mod vtk;
@@ -20,7 +20,7 @@ use std::path::Path;
 use super::{FieldError, RawGrid};
 
 /// The extensions [`load`] understands, as listed in errors.
-pub const SUPPORTED: &str = ".vtk, .vti, .am, .npy, .nrrd, .nhdr";
+pub(crate) const SUPPORTED: &str = ".vtk, .vti, .am, .npy, .nrrd, .nhdr";
 
 /// Loads a grid file, the format chosen by its extension (case-insensitive).
 pub fn load(path: &Path) -> Result<RawGrid, FieldError> {

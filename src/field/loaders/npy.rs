@@ -33,8 +33,17 @@ enum Role {
     C,
 }
 
-pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
-    let buf = common::read_file(path)?;
+/// A `.npy` array of any shape, as float32 in the file's memory order.
+pub struct NpyArray {
+    pub shape: Vec<usize>,
+    /// Fortran (column-major) order; else C order.
+    pub fortran: bool,
+    pub data: Vec<f32>,
+}
+
+/// The header of a `.npy` file in `buf`: its dict, where the data start, and
+/// the data's scalar type and byte order; every number checked.
+fn header(path: &Path, buf: &[u8]) -> Result<(Header, usize, Scalar, Endian), FieldError> {
     let err = |m: String| FieldError::file(path, m);
     if buf.len() < 10 || &buf[..6] != b"\x93NUMPY" {
         return Err(err("not a NumPy .npy file (no \\x93NUMPY magic)".into()));
@@ -52,13 +61,43 @@ pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
         .ok_or_else(|| err(format!("truncated: the header claims {len} bytes, the file has {}", buf.len() - start)))?;
     let text = std::str::from_utf8(header).map_err(|_| err("header is not text".into()))?;
     let head = parse_header(text).map_err(|m| err(format!("bad header: {m} in {}", show(text.trim().as_bytes()))))?;
-    let data_start = start + len;
-    let shape = head.shape;
     let (scalar, endian) = match head.descr.as_bytes() {
         [e @ (b'<' | b'>' | b'='), b'f', b'4'] => (Scalar::F32, byte_order(*e)),
         [e @ (b'<' | b'>' | b'='), b'f', b'8'] => (Scalar::F64, byte_order(*e)),
         _ => return Err(err(format!("dtype '{}': float32 or float64 needed", show(head.descr.as_bytes())))),
     };
+    Ok((head, start + len, scalar, endian))
+}
+
+/// The data after the header, as float32 in the file's order.
+fn data(
+    path: &Path,
+    buf: &[u8],
+    shape: &[usize],
+    start: usize,
+    scalar: Scalar,
+    endian: Endian,
+) -> Result<Vec<f32>, FieldError> {
+    let total = common::product(path, shape)?;
+    let bytes = common::mul(path, total, scalar.size())?;
+    Ok(common::decode(common::take(path, buf, start, bytes, "")?, scalar, endian))
+}
+
+/// Reads any float32/float64 `.npy` array, every header number checked
+/// against the file first (the field loader below and the tests' reference
+/// images read through this).
+pub fn read_array(path: &Path) -> Result<NpyArray, FieldError> {
+    let buf = common::read_file(path)?;
+    let (head, start, scalar, endian) = header(path, &buf)?;
+    let data = data(path, &buf, &head.shape, start, scalar, endian)?;
+    Ok(NpyArray { shape: head.shape, fortran: head.fortran, data })
+}
+
+pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
+    let err = |m: String| FieldError::file(path, m);
+    let buf = common::read_file(path)?;
+    let (head, start, scalar, endian) = header(path, &buf)?;
+    let (shape, fortran) = (head.shape, head.fortran);
     let comp = |n: usize| (2..=3).contains(&n);
     let roles: Vec<Role> = match shape[..] {
         [_, _, c] if comp(c) => vec![Role::Y, Role::X, Role::C],
@@ -72,10 +111,8 @@ pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
     };
     let size_of = |r: Role| roles.iter().position(|&q| q == r).map_or(1, |i| shape[i]);
     let (nx, ny, nz, nc) = (size_of(Role::X), size_of(Role::Y), size_of(Role::Z), size_of(Role::C));
-    let total = common::product(path, &shape)?;
-    let bytes = common::mul(path, total, scalar.size())?;
-    let flat = common::decode(common::take(path, &buf, data_start, bytes, "")?, scalar, endian);
-    let order = if head.fortran { Order::Fortran } else { Order::C };
+    let flat = data(path, &buf, &shape, start, scalar, endian)?;
+    let order = if fortran { Order::Fortran } else { Order::C };
     let identity = order == Order::C && roles.last() == Some(&Role::C);
     let data = if identity { flat } else { reorder(&flat, &shape, &roles, order, [nx, ny, nz, nc]) };
     let raw = RawGrid {

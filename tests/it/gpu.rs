@@ -3,7 +3,7 @@
 //! accumulation/resolve kernel and the RNG against their CPU versions on both
 //! shader variants, timestamps, and error paths that must not fault.
 
-mod common;
+use crate::common;
 
 use ash::vk;
 use common::Gpu;

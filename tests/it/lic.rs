@@ -3,7 +3,7 @@
 //! image must have: streaks along the flow, nothing undefined at the image
 //! border or at critical points. Validation layer on.
 
-mod common;
+use crate::common;
 
 use common::Gpu;
 use flowmc::field::{Analytic, Domain, Expr, VectorField};
@@ -146,9 +146,39 @@ fn borders_critical_points_and_undefined_regions_stay_finite() {
     for (u, v) in [("x * y * y", "x * x * y"), ("sqrt(x)", "1"), ("x", "-y")] {
         let field = Expr::new(u, v, square()).unwrap();
         let input = LicInput::new(&field, [32, 32], 1);
+        let speed_at = |p: usize| {
+            let [a, b] = input.field[p];
+            (a * a + b * b).sqrt()
+        };
+        // A pixel whose streamline cannot start (undefined, or below the
+        // critical-point speed) is its own noise, exactly; with `speed` it is
+        // black where undefined. Elsewhere the convolution changes it.
+        let stopped: Vec<bool> =
+            (0..input.field.len()).map(|p| speed_at(p).is_nan() || speed_at(p) < input.min_speed).collect();
+        let moving: Vec<bool> = (0..input.field.len()).map(|p| speed_at(p) >= 10.0 * input.min_speed).collect();
+        if u == "sqrt(x)" {
+            let n = stopped.iter().filter(|s| **s).count();
+            assert!(n >= 32 * 16, "sqrt(x) is undefined on half the image: {n} stopped pixels");
+        }
         for speed in [false, true] {
             let img = gpu_lic(&gpu, &input, &LicSettings { length: 12, kernel: Kernel::Hann, speed });
             assert!(img.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "({u}, {v}) speed {speed}: {img:?}");
+            for p in (0..img.len()).filter(|&p| stopped[p]) {
+                let want = if !speed {
+                    input.noise[p] as f64
+                } else if speed_at(p).is_nan() {
+                    0.0
+                } else {
+                    img[p]
+                };
+                assert!((img[p] - want).abs() < 1e-6, "({u}, {v}) speed {speed}: pixel {p} = {}, want {want}", img[p]);
+            }
+            if !speed {
+                let n = moving.iter().filter(|m| **m).count();
+                let changed =
+                    (0..img.len()).filter(|&p| moving[p] && (img[p] - input.noise[p] as f64).abs() > 1e-4).count();
+                assert!(n > 100 && changed * 10 >= n * 8, "({u}, {v}): {changed} of {n} moving pixels convolved");
+            }
         }
     }
 }

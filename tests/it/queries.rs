@@ -2,9 +2,9 @@
 //! references of src/reference/queries.rs: nearest closed segment at a walk
 //! height (capped and uncapped, plain and with mirrored image borders),
 //! closest-hit and any-hit triangle rays; the height semantics; degenerate
-//! input. All with the validation layer on (tests/common).
+//! input. All with the validation layer on (tests/it/common).
 
-mod common;
+use crate::common;
 
 use common::Gpu;
 use flowmc::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};

@@ -99,3 +99,32 @@ pub fn erfc(x: f64) -> f64 {
             .exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
+
+/// Pearson's chi-square of `observed` against `n · expected` (bins with an
+/// expectation under 5 pooled), as the upper-tail p-value (Wilson–Hilferty):
+/// the one chi-square harness of every sampling test (Mitsuba's shared
+/// chi2 test is the model).
+pub fn chi_square_p(observed: &[f64], expected: &[f64], n: f64) -> f64 {
+    let mut chi2 = 0.0;
+    let mut dof = 0usize;
+    let (mut pool_o, mut pool_e) = (0.0, 0.0);
+    for (&o, &e) in observed.iter().zip(expected) {
+        let e = e * n;
+        if e < 5.0 {
+            pool_o += o;
+            pool_e += e;
+            continue;
+        }
+        chi2 += (o - e) * (o - e) / e;
+        dof += 1;
+    }
+    if pool_e >= 5.0 {
+        chi2 += (pool_o - pool_e) * (pool_o - pool_e) / pool_e;
+        dof += 1;
+    } else if pool_o > 5.0 + 5.0 * pool_e {
+        return 0.0; // samples where the pdf says there are none
+    }
+    let k = (dof - 1) as f64;
+    let z = ((chi2 / k).powf(1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
+    0.5 * erfc(z / std::f64::consts::SQRT_2)
+}

@@ -4,7 +4,7 @@
 //! with a Bonferroni correction; each is also run against a deliberately
 //! wrong reference (sides swapped, a fixed walk height) and must fail there.
 
-mod common;
+use crate::common;
 
 use common::{Gpu, normal_quantile_upper, z_test_failures};
 use flowmc::field::{Analytic, Domain};
@@ -382,17 +382,12 @@ fn halving_the_default_epsilon_on_the_default_scene_stays_within_noise() {
     assert!(changed < 0.25 * noise, "halving epsilon changes {changed:.2e} per pixel, noise {noise:.2e}");
 }
 
-/// The .npy of the finite-difference reference: float32, C order.
+/// The .npy of the finite-difference reference (float32, C order), read by
+/// the crate's own .npy reader.
 fn read_npy_f32(path: &std::path::Path) -> (Vec<usize>, Vec<f32>) {
-    let bytes = std::fs::read(path).unwrap();
-    assert_eq!(&bytes[..6], b"\x93NUMPY");
-    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
-    let header = std::str::from_utf8(&bytes[10..10 + header_len]).unwrap();
-    assert!(header.contains("'<f4'") && header.contains("'fortran_order': False"), "{header}");
-    let shape = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
-    let shape: Vec<usize> = shape.split(',').filter_map(|s| s.trim().parse().ok()).collect();
-    let data = bytes[10 + header_len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    (shape, data)
+    let a = flowmc::field::loaders::npy::read_array(path).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!a.fortran, "{}: C order expected", path.display());
+    (a.shape, a.data)
 }
 
 /// Renders the reference's lines at 64² (each pixel against the mean of a

@@ -6,9 +6,9 @@
 //! (white furnace), the materials are reciprocal; rq and bvh agree within
 //! noise; a seed gives the same bits whatever the batches. Each statistical
 //! check also runs against a deliberately wrong answer and must fail there.
-//! The comparison with Mitsuba 3 itself is tests/mitsuba.rs.
+//! The comparison with Mitsuba 3 itself is tests/it/mitsuba.rs.
 
-mod common;
+use crate::common;
 
 use ash::vk;
 use common::{Gpu, z_test_failures};
@@ -284,33 +284,6 @@ fn sample_bins(gpu: &Gpu, b: &Bsdf, wi: [f32; 3], n: usize, seed: u64) -> (Vec<f
     (bins, out)
 }
 
-/// Pearson's chi-square of `observed` against `n · expected` (bins with an
-/// expectation under 5 pooled), as the upper-tail p-value (Wilson–Hilferty).
-fn chi_square_p(observed: &[f64], expected: &[f64], n: f64) -> f64 {
-    let mut chi2 = 0.0;
-    let mut dof = 0usize;
-    let (mut pool_o, mut pool_e) = (0.0, 0.0);
-    for (&o, &e) in observed.iter().zip(expected) {
-        let e = e * n;
-        if e < 5.0 {
-            pool_o += o;
-            pool_e += e;
-            continue;
-        }
-        chi2 += (o - e) * (o - e) / e;
-        dof += 1;
-    }
-    if pool_e >= 5.0 {
-        chi2 += (pool_o - pool_e) * (pool_o - pool_e) / pool_e;
-        dof += 1;
-    } else if pool_o > 5.0 + 5.0 * pool_e {
-        return 0.0; // samples where the pdf says there are none
-    }
-    let k = (dof - 1) as f64;
-    let z = ((chi2 / k).powf(1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
-    0.5 * common::erfc(z / std::f64::consts::SQRT_2)
-}
-
 #[test]
 fn sampled_directions_follow_the_pdf() {
     let gpu = Gpu::new(BackendRequest::Bvh);
@@ -321,7 +294,7 @@ fn sampled_directions_follow_the_pdf() {
             let wi = dir(cos_i, 0.3);
             let expected = pdf_bins(&gpu, &b, wi);
             let (observed, _) = sample_bins(&gpu, &b, wi, n, 17 + k as u64);
-            let p = chi_square_p(&observed, &expected, n as f64);
+            let p = common::chi_square_p(&observed, &expected, n as f64);
             assert!(p > 1e-4, "{material:?} cos θi {cos_i}: chi-square p = {p:.2e}");
         }
     }
@@ -330,7 +303,7 @@ fn sampled_directions_follow_the_pdf() {
     let wrong = bsdf(&gpu, LineMaterial::Conductor, 0.23);
     let wi = dir(0.6, 0.3);
     let (observed, _) = sample_bins(&gpu, &sampled, wi, n, 3);
-    let p = chi_square_p(&observed, &pdf_bins(&gpu, &wrong, wi), n as f64);
+    let p = common::chi_square_p(&observed, &pdf_bins(&gpu, &wrong, wi), n as f64);
     assert!(p < 1e-6, "a 15% wrong roughness passed the chi-square test (p = {p:.2e})");
 }
 

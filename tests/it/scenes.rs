@@ -34,5 +34,15 @@ fn every_example_scene_renders() {
         assert!(report.lines > 10, "{name}: {} lines", report.lines);
         let img = flowmc::output::read_image(&out.path().join(format!("{name}.png"))).unwrap();
         assert_eq!(img.width, 96);
+        // A picture, not a blank: a black, white or flat image fails.
+        let c = img.channels as usize;
+        let gray: Vec<f64> = img
+            .data
+            .chunks_exact(c)
+            .map(|p| p[..c.min(3)].iter().map(|&v| v as f64).sum::<f64>() / c.min(3) as f64)
+            .collect();
+        let mean = gray.iter().sum::<f64>() / gray.len() as f64;
+        let std = (gray.iter().map(|g| (g - mean) * (g - mean)).sum::<f64>() / gray.len() as f64).sqrt();
+        assert!(std > 0.03 && (0.02..0.98).contains(&mean), "{name}: mean {mean:.3}, std {std:.3}: a blank image");
     }
 }
