@@ -1,5 +1,5 @@
 // common.glsl — the one home of every struct the host shares (mirrored in
-// src/gpu/shared.rs, checked by tests/it/layout.rs), the RNG and sampling helpers.
+// src/shared.rs, checked by tests/it/layout.rs), the RNG and sampling helpers.
 //
 // Exactly one of FLOWMC_RQ / FLOWMC_BVH is defined by build.rs: the geometry
 // query backend (ray queries, or a compute-shader BVH traversal).

@@ -10,11 +10,11 @@ high-spp Mitsuba reference:
   Mitsuba's).
 
 Needs the pip packages `mitsuba` (3.9.1) and `numpy`; it installs nothing.
-ci/setup makes a virtual environment with both:
+ci/setup --test makes a virtual environment with both:
   /opt/flowmc-mitsuba/bin/python scripts/compare_mitsuba.py scenes/strips.toml
 Mitsuba's llvm_ad_rgb variant needs an LLVM newer than Debian 12's 15
 (Dr.Jit 1.5 aborts with LLVM 15: "LLVM ERROR: Cannot select ... fminimum");
-Debian's libllvm19 works, and ci/setup installs it. Without it the script
+Debian's libllvm19 works, and ci/setup --test installs it. Without it the script
 says so and falls back to scalar_rgb.
 
 Times: Mitsuba's is its scene load + render + develop inside this process
@@ -108,7 +108,7 @@ def main():
         import mitsuba as mi
     except ImportError as e:
         fail(f"{e.name} is not installed in {sys.executable}: this script needs `{NEEDS}` "
-             "(ci/setup makes /opt/flowmc-mitsuba with them)", 2)
+             "(ci/setup --test makes /opt/flowmc-mitsuba with them)", 2)
 
     mdir = os.path.join(work, "mitsuba")
     _, out = run([a.flowmc, "export-mitsuba", a.scene, "-o", mdir, "--size", a.size, "--spp", str(a.spp),

@@ -114,7 +114,7 @@ pub(crate) fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
         })
         .collect();
     let centers: Vec<[f32; 3]> = segs.iter().map(|s| [(s.ax + s.bx) / 2.0, (s.ay + s.by) / 2.0, 0.0]).collect();
-    crate::gpu::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0]).into_iter().map(|i| segs[i as usize]).collect()
+    crate::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0]).into_iter().map(|i| segs[i as usize]).collect()
 }
 
 /// About `n` triangles of a height field over the unit square (z within
@@ -191,7 +191,7 @@ fn measure_backend(
         })
         .collect();
     let centers: Vec<[f32; 3]> = queries.iter().map(|q| [q[0], q[1], 0.0]).collect();
-    let queries: Vec<[f32; 3]> = crate::gpu::bvh::morton_order(&centers, [x0, y0, 0.0], [x1, y1, 0.0])
+    let queries: Vec<[f32; 3]> = crate::bvh::morton_order(&centers, [x0, y0, 0.0], [x1, y1, 0.0])
         .into_iter()
         .map(|i| queries[i as usize])
         .collect();
@@ -214,7 +214,7 @@ fn measure_backend(
             [a[0], a[1], 0.0]
         })
         .collect();
-    let order = crate::gpu::bvh::morton_order(&starts, [0.0; 3], [1.0, 1.0, 0.0]);
+    let order = crate::bvh::morton_order(&starts, [0.0; 3], [1.0, 1.0, 0.0]);
     let rays: Vec<[f32; 8]> = order
         .iter()
         .map(|&i| {

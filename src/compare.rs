@@ -161,7 +161,7 @@ pub fn compare(
             (Some((j, l)), Method::Pt) => (j, l),
             _ => (&job, &lines),
         };
-        let mjob = crate::scene::RenderJob { method: m, spp: spp.unwrap_or(job.spp), ..base_job.clone() };
+        let mjob = crate::scene::RenderJob { method: m, spp: spp.or(job.spp), ..base_job.clone() };
         let (img, encoding, report) = render_raster(&mjob, options, Some(set))?;
         let mut image = img.with_channels(3);
         if encoding == Encoding::Radiometric {

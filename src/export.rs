@@ -60,7 +60,7 @@ pub fn export_mitsuba(job: &RenderJob, dir: &Path) -> Result<ExportReport, Error
         .map_err(|e| Error::Input(format!("{}: cannot create the directory: {e}", dir.display())))?;
     let frame = Frame::of(&lines.domain);
     let top = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p[2])) as f64;
-    let xml = scene_xml(&job.pt, frame, size, job.spp, job.seed, top);
+    let xml = scene_xml(&job.pt, frame, size, job.spp.unwrap_or(crate::scene::DEFAULT_SPP), job.seed, top);
     let scene = dir.join("scene.xml");
     let ply = dir.join("strips.ply");
     crate::output::write_atomic(&ply, |f| mesh.write_ply(f).map_err(|e| ("PLY", e.to_string())))?;
@@ -72,7 +72,7 @@ pub fn export_mitsuba(job: &RenderJob, dir: &Path) -> Result<ExportReport, Error
         scene,
         ply,
         size,
-        spp: job.spp,
+        spp: job.spp.unwrap_or(crate::scene::DEFAULT_SPP),
         lines: lines.lines.len(),
         triangles: mesh.triangles.len(),
         vertices: mesh.positions.len(),

@@ -89,7 +89,7 @@ pub struct Sampling<'a> {
 /// When the render stops.
 #[derive(Serialize)]
 pub struct Stopping {
-    pub spp: u32,
+    pub spp: Option<u32>,
     pub time_s: Option<f64>,
     pub target_error: Option<f64>,
 }
@@ -346,7 +346,7 @@ mod tests {
         // Size, stop rules, post-processing: the output key only.
         let rest: Vec<(&str, Change)> = vec![
             ("size", Box::new(|j| j.size = [256, 0])),
-            ("spp", Box::new(|j| j.spp += 1)),
+            ("spp", Box::new(|j| j.spp = Some(65))),
             ("time", Box::new(|j| j.time_s = Some(3.0))),
             ("target_error", Box::new(|j| j.target_error = Some(0.01))),
             ("contrast", Box::new(|j| j.contrast = Contrast::Histeq)),

@@ -9,6 +9,7 @@
 
 pub mod batch;
 pub mod bench;
+pub mod bvh;
 pub mod checkpoint;
 pub mod compare;
 pub mod error;
@@ -27,6 +28,7 @@ pub mod reference;
 pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod shared;
 pub mod streamlines;
 pub mod topology;
 

@@ -55,8 +55,9 @@ struct JobArgs {
     /// Image size in pixels, WIDTHxHEIGHT; a 0 keeps the domain's aspect ratio.
     #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
     size: Option<[u32; 2]>,
-    /// Samples per pixel (Monte Carlo methods); with --time or
-    /// --target-error, the most it may take.
+    /// Samples per pixel (Monte Carlo methods; default 64). With --time or
+    /// --target-error it is the most it may take; without it those rules
+    /// alone stop the render (up to the safety limit of 2^20 spp).
     #[arg(long)]
     spp: Option<u32>,
     /// Stop after this many seconds of rendering (Monte Carlo methods).

@@ -97,7 +97,9 @@ pub struct RenderJob {
     pub method: Method,
     /// Requested size; a 0 is filled from the domain's aspect ratio.
     pub size: [u32; 2],
-    pub spp: u32,
+    /// Samples per pixel where the scene, the command line or a manifest
+    /// names them; `None`: see [`RenderJob::spp_limit`].
+    pub spp: Option<u32>,
     pub seed: u32,
     pub output: PathBuf,
     pub line_width_px: f64,
@@ -128,7 +130,7 @@ impl Default for RenderJob {
             streamlines: StreamlineParams::default(),
             method: Method::Lines,
             size: [512, 0],
-            spp: 64,
+            spp: None,
             seed: 1,
             output: PathBuf::new(),
             line_width_px: 1.5,
@@ -145,6 +147,24 @@ impl Default for RenderJob {
     }
 }
 
+/// Samples per pixel where no one names a count and no other stop rule is set.
+pub const DEFAULT_SPP: u32 = 64;
+
+impl RenderJob {
+    /// The sample count the render stops at (Monte Carlo methods): the one
+    /// named (scene, command line, manifest), which caps `time` and
+    /// `target_error` too (whichever comes first); else, with `time` or
+    /// `target_error`, only the safety limit [`MAX_SPP`], so that the rule the
+    /// user named decides; else [`DEFAULT_SPP`].
+    pub fn spp_limit(&self) -> u32 {
+        match self.spp {
+            Some(n) => n,
+            None if self.time_s.is_some() || self.target_error.is_some() => MAX_SPP,
+            None => DEFAULT_SPP,
+        }
+    }
+}
+
 /// What the scene said about values whose defaults depend on the method.
 #[derive(Clone, Copy, Debug, Default)]
 struct MethodDefaults {
@@ -154,7 +174,13 @@ struct MethodDefaults {
 
 /// The largest image side accepted (the accumulator's limit).
 pub use crate::render::accumulate::MAX_SIDE_PX;
-/// The most samples per pixel accepted.
+/// The most samples per pixel accepted, and the safety limit of a render
+/// stopped by time or target error alone. 2^20: the accumulator keeps
+/// float32 sums, whose rounding grows with the count (a sum of 2^20 grays
+/// has a unit in the last place of 1/16), so more samples would not make a
+/// better image; and a mean standard error of a gray is at most
+/// 0.5/sqrt(2^20) ≈ 4.9e-4 there, below any target error a picture needs
+/// (an 8-bit gray level is 3.9e-3).
 pub const MAX_SPP: u32 = 1 << 20;
 
 /// One line: `file: line N: message` from a TOML error.
@@ -368,7 +394,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         ];
     }
     if let Some(v) = r.spp {
-        job.spp = check_count(path, "[render] spp", v, 1, MAX_SPP as i64)?;
+        job.spp = Some(check_count(path, "[render] spp", v, 1, MAX_SPP as i64)?);
     }
     if let Some(v) = r.seed {
         job.seed = check_count(path, "[render] seed", v, 0, u32::MAX as i64)?;
@@ -404,7 +430,7 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
         job.size = s;
     }
     if let Some(v) = o.spp {
-        job.spp = v;
+        job.spp = Some(v);
     }
     if let Some(v) = o.seed {
         job.seed = v;
@@ -444,8 +470,10 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
             job.size[0], job.size[1]
         ));
     }
-    if !(1..=MAX_SPP).contains(&job.spp) {
-        return Err(format!("spp = {}: must be in [1, {MAX_SPP}]", job.spp));
+    if let Some(n) = job.spp
+        && !(1..=MAX_SPP).contains(&n)
+    {
+        return Err(format!("spp = {n}: must be in [1, {MAX_SPP}]"));
     }
     if let Some(t) = job.time_s
         && !(t.is_finite() && t > 0.0 && t <= 30.0 * 86_400.0)
@@ -537,7 +565,7 @@ output = "out.png"
         .unwrap();
         assert_eq!(j.method, Method::Lines);
         assert_eq!(j.size, [256, 0]);
-        assert_eq!((j.spp, j.seed), (16, 9));
+        assert_eq!((j.spp, j.seed), (Some(16), 9));
         assert_eq!(j.streamlines.d_sep, 0.03);
         assert!(!j.streamlines.separatrices);
         assert_eq!(j.output.file_name().unwrap(), "out.png");
@@ -633,13 +661,25 @@ output = "out.png"
     }
 
     #[test]
+    fn a_named_stop_rule_is_not_capped_by_the_default_spp() {
+        let base = "[field]\nanalytic = \"four_centers\"\n[render]\nmethod = \"wos\"\n";
+        assert_eq!(scene(base).unwrap().spp_limit(), DEFAULT_SPP);
+        for rule in ["time = 5", "target_error = 0.01"] {
+            assert_eq!(scene(&format!("{base}{rule}\n")).unwrap().spp_limit(), MAX_SPP, "{rule}");
+            // A named count still caps: whichever comes first.
+            assert_eq!(scene(&format!("{base}{rule}\nspp = 8\n")).unwrap().spp_limit(), 8, "{rule} with spp");
+        }
+        assert_eq!(scene(&format!("{base}spp = 16\n")).unwrap().spp_limit(), 16);
+    }
+
+    #[test]
     fn overrides_win_and_sizes_parse() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.toml");
         std::fs::write(&p, "[field]\nanalytic = \"four_centers\"\n[render]\nspp = 4\n").unwrap();
         let o = Overrides { spp: Some(8), size: Some([64, 32]), d_sep: Some(0.05), ..Default::default() };
         let j = load_scene(&p, &o).unwrap();
-        assert_eq!((j.spp, j.size, j.streamlines.d_sep, j.streamlines.fade), (8, [64, 32], 0.05, 0.25));
+        assert_eq!((j.spp, j.size, j.streamlines.d_sep, j.streamlines.fade), (Some(8), [64, 32], 0.05, 0.25));
         assert_eq!(j.output, dir.path().join("s.lines.png"));
         assert_eq!(parse_size("640x480"), Ok([640, 480]));
         assert!(parse_size("640").is_err() && parse_size("0x0").is_err() && parse_size("99999x2").is_err());

@@ -77,7 +77,7 @@ fn run_backend(
         let mut pass = WosPass::new(&ctx, lines, size, &job.wos, d_sep, job.seed)?;
         let acc = Accumulator::new(&ctx, size[0], size[1])?;
         let build_s = t.elapsed().as_secs_f64();
-        let stop = StopRules { spp: job.spp, time_s: None, target_error: None };
+        let stop = StopRules { spp: job.spp.unwrap_or(crate::scene::DEFAULT_SPP), time_s: None, target_error: None };
         let run = crate::render::runner::run(&ctx, &mut pass, &acc, &RunOptions::new(stop))?;
         let wos = pass.figures();
         // The same scene's capped queries on their own.
@@ -95,7 +95,7 @@ fn run_backend(
         let centers: Vec<[f32; 3]> = queries.iter().map(|q| [q[0], q[1], 0.0]).collect();
         let (lo, hi) = ([d.xmin as f32, d.ymin as f32, 0.0], [d.xmax as f32, d.ymax as f32, 0.0]);
         let queries: Vec<[f32; 3]> =
-            crate::gpu::bvh::morton_order(&centers, lo, hi).into_iter().map(|k| queries[k as usize]).collect();
+            crate::bvh::morton_order(&centers, lo, hi).into_iter().map(|k| queries[k as usize]).collect();
         let (_, report) = query_segments(&ctx, scene, &queries, scene.radius, None)?;
         let query_mqps = report.timings.first().filter(|t| t.gpu_ms > 0.0).map(|t| n as f64 / (t.gpu_ms * 1e-3) / 1e6);
         let steps = wos.mean_steps * wos.walks as f64;
@@ -158,7 +158,7 @@ pub fn run(base: &ContextOptions, o: &WosBenchOptions) -> Result<WosBench, crate
     Ok(WosBench {
         options: o.clone(),
         size,
-        spp: job.spp,
+        spp: job.spp.unwrap_or(crate::scene::DEFAULT_SPP),
         lines: lines.lines.len(),
         streamlines_s,
         results,

@@ -31,11 +31,8 @@ pub fn boundary(lines: &Streamlines) -> Vec<Segment> {
     }
     let d = &lines.domain;
     let centers: Vec<[f32; 3]> = segs.iter().map(|s| [(s.ax + s.bx) / 2.0, (s.ay + s.by) / 2.0, 0.0]).collect();
-    let order = crate::gpu::bvh::morton_order(
-        &centers,
-        [d.xmin as f32, d.ymin as f32, 0.0],
-        [d.xmax as f32, d.ymax as f32, 0.0],
-    );
+    let order =
+        crate::bvh::morton_order(&centers, [d.xmin as f32, d.ymin as f32, 0.0], [d.xmax as f32, d.ymax as f32, 0.0]);
     order.into_iter().map(|k| segs[k as usize]).collect()
 }
 

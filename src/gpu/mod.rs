@@ -4,7 +4,6 @@
 
 pub mod accel;
 pub mod buffer;
-pub mod bvh;
 pub mod command;
 pub mod context;
 pub mod device;
@@ -12,7 +11,9 @@ pub mod error;
 pub mod pipeline;
 pub mod queries;
 pub mod shaders;
-pub mod shared;
+/// The host copies of the shader structs (plain data, no Vulkan; see
+/// `crate::shared`), here too, where the passes look for them.
+pub use crate::shared;
 
 pub use buffer::{Buffer, MemoryKind};
 pub use command::{Bind, Recorder, SubmitReport, Timing, groups_1d};

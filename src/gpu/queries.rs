@@ -94,11 +94,11 @@ pub struct SegmentScene {
 
 /// Checks segments for NaN/infinite values and count: an error naming the first.
 pub fn check_segments(segments: &[Segment]) -> GpuResult<()> {
-    if segments.len() >= super::bvh::MAX_LEAF_PRIMS {
+    if segments.len() >= crate::bvh::MAX_LEAF_PRIMS {
         return Err(GpuError::Limit(format!(
             "{} segments: a scene holds fewer than {}",
             segments.len(),
-            super::bvh::MAX_LEAF_PRIMS
+            crate::bvh::MAX_LEAF_PRIMS
         )));
     }
     for (i, s) in segments.iter().enumerate() {
@@ -163,7 +163,7 @@ impl SegmentScene {
         let mut cell_lists = false;
         let (arrays, accel, build_ms) = match ctx.backend() {
             Backend::Rq => {
-                let capsules: Vec<[f32; 6]> = super::bvh::segment_boxes(segments, radius)
+                let capsules: Vec<[f32; 6]> = crate::bvh::segment_boxes(segments, radius)
                     .into_iter()
                     .map(|b| [b[0], b[1], -radius, b[3], b[4], radius])
                     .collect();
@@ -175,9 +175,9 @@ impl SegmentScene {
             }
             Backend::Bvh => {
                 let t = std::time::Instant::now();
-                let bvh = super::bvh::build(&super::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
-                let (nodes, frame) = super::bvh::segment_nodes(&bvh);
-                let grid = super::bvh::entry_grid(&bvh, entry_radius.min(radius));
+                let bvh = crate::bvh::build(&crate::bvh::segment_boxes(segments, 0.0), MAX_LEAF);
+                let (nodes, frame) = crate::bvh::segment_nodes(&bvh);
+                let grid = crate::bvh::entry_grid(&bvh, entry_radius.min(radius));
                 let leaf_order: Vec<Segment> = bvh.prim_index.iter().map(|&i| with_id(i as usize)).collect();
                 let segs = device_buffer(ctx, "segments", &leaf_order)?;
                 let node_count = nodes.len() as u32;
@@ -189,7 +189,7 @@ impl SegmentScene {
                 // Short cell lists beat the entry subtrees (no traversal at all);
                 // long ones lose to them.
                 let (offsets, items) =
-                    grid.as_ref().map_or((vec![], vec![]), |g| super::bvh::cell_lists(&leaf_order, g));
+                    grid.as_ref().map_or((vec![], vec![]), |g| crate::bvh::cell_lists(&leaf_order, g));
                 cell_lists = !items.is_empty() && items.len() <= MAX_MEAN_CELL_LIST * offsets.len();
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 let slots = grid.as_ref().filter(|_| !cell_lists).map_or(&[][..], |g| &g.slots[..]);
@@ -256,7 +256,7 @@ impl TriangleScene {
             }
             Backend::Bvh => {
                 let t = std::time::Instant::now();
-                let bvh = super::bvh::build(&super::bvh::triangle_boxes(vertices), MAX_LEAF);
+                let bvh = crate::bvh::build(&crate::bvh::triangle_boxes(vertices), MAX_LEAF);
                 let ms = t.elapsed().as_secs_f64() * 1e3;
                 // Leaf order; the input index rides in the first vertex's w.
                 let mut leaf_order = Vec::with_capacity(vertices.len());

@@ -346,7 +346,7 @@ fn run_pass(
     options: &RenderOptions,
     report: &mut RenderReport,
 ) -> Result<(crate::raster::Raster, Encoding), Error> {
-    let stop = StopRules { spp: job.spp, time_s: job.time_s, target_error: job.target_error };
+    let stop = StopRules { spp: job.spp_limit(), time_s: job.time_s, target_error: job.target_error };
     let mut run_options = RunOptions {
         progress: progress_of(job, options),
         interrupt: options.interrupt.clone(),

@@ -21,7 +21,7 @@
 //!   tracer's strip hits and shadow rays;
 //! - [`bvh_nearest_segment`], [`bvh_nearest_segment_mirrored`],
 //!   [`bvh_closest_hit`], [`bvh_any_hit`]: traversals of a
-//!   [`crate::gpu::bvh::Bvh`] written the way the compute shaders traverse it
+//!   [`crate::bvh::Bvh`] written the way the compute shaders traverse it
 //!   (fixed stack of `MAX_DEPTH`, near child first, pruning by the best
 //!   distance or t so far). They give exactly the brute-force answers, which
 //!   the tests check; they are the reference for the shader's traversal

@@ -15,7 +15,7 @@
 //! back-face culling; hits count for tmin ≤ t ≤ tmax, as Vulkan's ray
 //! queries do.
 
-use crate::gpu::bvh::{Bvh, MAX_DEPTH};
+use crate::bvh::{Bvh, MAX_DEPTH};
 use crate::gpu::shared::{BvhNode, Segment};
 
 /// The parameter interval [t0, t1] ⊂ [0, 1] of `seg` that exists at walk
@@ -197,7 +197,7 @@ fn traverse_nearest(bvh: &Bvh, segs: &[Segment], p: [f64; 2], h: f32, best: &mut
     }
 }
 
-/// [`nearest_segment`] through `bvh` (built over [`crate::gpu::bvh::segment_boxes`]
+/// [`nearest_segment`] through `bvh` (built over [`crate::bvh::segment_boxes`]
 /// of `segs`, any `inflate` ≥ 0). Same answer, bit for bit.
 pub fn bvh_nearest_segment(bvh: &Bvh, segs: &[Segment], p: [f64; 2], h: f32, cap: Option<f64>) -> Option<NearestHit> {
     let mut best = Best::new(cap);
@@ -404,7 +404,7 @@ fn traverse_ray(
 }
 
 /// [`closest_hit`] through `bvh` (built over
-/// [`crate::gpu::bvh::triangle_boxes`] of `verts`). Same answer, bit for bit.
+/// [`crate::bvh::triangle_boxes`] of `verts`). Same answer, bit for bit.
 pub fn bvh_closest_hit(
     bvh: &Bvh,
     verts: &[[f32; 4]],
@@ -424,7 +424,7 @@ pub fn bvh_any_hit(bvh: &Bvh, verts: &[[f32; 4]], origin: [f64; 3], dir: [f64; 3
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gpu::bvh::{self, DEFAULT_MAX_LEAF};
+    use crate::bvh::{self, DEFAULT_MAX_LEAF};
 
     fn rnd(seed: u32, i: u32, k: u32) -> [f32; 4] {
         crate::rng::rand4(seed, i, k, 0)

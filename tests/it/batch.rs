@@ -269,3 +269,22 @@ fn a_lost_device_fails_its_job_and_the_next_job_gets_a_new_context() {
     assert!(e.starts_with("flowmc: error: ") && e.lines().count() == 1 && e.contains("device has been lost"), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn a_manifest_target_error_without_spp_goes_on_to_the_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo("scenes/default.toml");
+    let text = format!(
+        "[defaults]\nsize = [16, 16]\nscene = \"{scene}\"\nmethod = \"wos\"\n\n\
+         [[job]]\noutput = \"target.png\"\ntarget_error = 0.006\n\n\
+         [[job]]\noutput = \"capped.png\"\ntarget_error = 0.006\nspp = 8\n"
+    );
+    let m = dir.path().join("jobs.toml");
+    std::fs::write(&m, text).unwrap();
+    let o = flowmc(&["batch", m.to_str().unwrap(), "-q"], &[]);
+    assert!(o.status.success(), "{}", err(&o));
+    let s = summary(&dir.path().join("jobs.summary.json"));
+    let spp = |i: usize| s["jobs"][i]["spp"].as_u64().unwrap();
+    assert!(spp(0) > 64, "a target error alone stopped at {} spp: {}", spp(0), s["jobs"][0]);
+    assert_eq!(spp(1), 8, "an explicit spp caps the target: {}", s["jobs"][1]);
+}

@@ -399,6 +399,72 @@ fn wos_stop_rules_say_which_one_stopped_the_render() {
     }
 }
 
+/// Renders the default scene as wos at 16² with `extra` and returns its stats.
+fn wos_stats(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
+    let scene = scene_path();
+    let out = dir.join("r.png");
+    let stats = dir.join("r.json");
+    let mut args = vec!["render", scene.as_str(), "--method", "wos", "--size", "16x16", "-q"];
+    args.extend(["-o", out.to_str().unwrap(), "--stats", stats.to_str().unwrap()]);
+    args.extend_from_slice(extra);
+    let o = flowmc(&args, &[]);
+    assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+    serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap()
+}
+
+#[test]
+fn a_named_stop_rule_is_not_capped_by_the_default_spp() {
+    let dir = workdir();
+    // At 64 spp (the default) the default scene's mean standard error at 16²
+    // is far above 0.006; the target alone goes on until it is met.
+    let plain = wos_stats(dir.path(), &[]);
+    assert_eq!((plain["spp"].as_u64(), plain["stopped_by"].as_str()), (Some(64), Some("spp")), "{plain}");
+    let at_64 = plain["mean_std_error"].as_f64().unwrap();
+    assert!(at_64 > 0.006, "64 spp already reach the target: {at_64}");
+    let v = wos_stats(dir.path(), &["--target-error", "0.006"]);
+    assert_eq!(v["stopped_by"], "target_error", "{v}");
+    assert!(v["mean_std_error"].as_f64().unwrap() <= 0.006, "{v}");
+    assert!(v["spp"].as_u64().unwrap() > 64, "{v}");
+    // Time alone runs for the time (to within a pass), well past 64 spp.
+    let v = wos_stats(dir.path(), &["--time", "2"]);
+    assert_eq!(v["stopped_by"], "time", "{v}");
+    let t = v["render_s"].as_f64().unwrap();
+    assert!((1.5..6.0).contains(&t), "--time 2 rendered {t} s: {v}");
+    assert!(v["spp"].as_u64().unwrap() > 64, "{v}");
+    // An explicit spp still caps both, on the command line and in a scene.
+    for extra in [&["--spp", "8", "--target-error", "0.001"][..], &["--spp", "8", "--time", "60"]] {
+        let v = wos_stats(dir.path(), extra);
+        assert_eq!((v["spp"].as_u64(), v["stopped_by"].as_str()), (Some(8), Some("spp")), "{extra:?}: {v}");
+    }
+    let scene = dir.path().join("capped.toml");
+    let text = std::fs::read_to_string(scene_path()).unwrap().replace("[render]", "[render]\nspp = 8");
+    assert!(text.contains("spp = 8"), "the default scene has a [render] table");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.path().join("c.png");
+    let stats = dir.path().join("c.json");
+    let o = flowmc(
+        &[
+            "render",
+            scene.to_str().unwrap(),
+            "--method",
+            "wos",
+            "--size",
+            "16x16",
+            "-q",
+            "--target-error",
+            "0.001",
+            "-o",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!((v["spp"].as_u64(), v["stopped_by"].as_str()), (Some(8), Some("spp")), "scene spp: {v}");
+}
+
 #[test]
 fn ctrl_c_writes_the_image_so_far_and_exits_130() {
     let dir = workdir();

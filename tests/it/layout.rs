@@ -244,7 +244,7 @@ fn every_shared_glsl_struct_has_a_host_copy() {
 fn constants_shared_with_the_shaders_agree() {
     let c = glsl_uint_constants();
     for (name, host) in [
-        ("BVH_STACK", flowmc::gpu::bvh::MAX_DEPTH as u32),
+        ("BVH_STACK", flowmc::bvh::MAX_DEPTH as u32),
         ("NO_HIT", u32::MAX),
         ("RESOLVE_FLAG_CLAMP", flowmc::gpu::shared::RESOLVE_FLAG_CLAMP),
         ("WOS_FLAG_OPAQUE", flowmc::gpu::shared::WOS_FLAG_OPAQUE),

@@ -181,8 +181,8 @@ fn large_soup_matches_the_cpu_bvh_reference() {
     // grid then has about 2 cells per segment.
     let radius = 0.01f32;
     let scene = SegmentScene::new(gpu.ctx(), &segs, radius).unwrap();
-    let boxes = flowmc::gpu::bvh::segment_boxes(&segs, 0.0);
-    let bvh = flowmc::gpu::bvh::build(&boxes, 4);
+    let boxes = flowmc::bvh::segment_boxes(&segs, 0.0);
+    let bvh = flowmc::bvh::build(&boxes, 4);
     for cap in [None, Some(radius)] {
         let (got, _) = query_segments(gpu.ctx(), &scene, &qs, cap.unwrap_or(0.0), None).unwrap();
         let (mut found, mut same, mut tied) = (0, 0, 0);

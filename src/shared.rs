@@ -74,7 +74,7 @@ gpu_struct! {
     /// fade f at both ends (linear in between; the segment exists at walk
     /// height h where f > h), and the streamline it belongs to. Its left side
     /// is to the left of a -> b. `id` is what queries report: the
-    /// [`SegmentScene`](super::queries::SegmentScene) sets it to the input
+    /// [`SegmentScene`](crate::gpu::queries::SegmentScene) sets it to the input
     /// index (the bvh backend stores segments in leaf order), so any value
     /// given is ignored.
     pub struct Segment {
@@ -114,7 +114,7 @@ gpu_struct! {
     /// both children's 2D boxes in the parent, so one load decides both,
     /// quantized to 16 bits in the scene's frame ([`SegmentSceneHeader::frame`])
     /// and rounded outwards. `boxes`: child 0 as (lo.x | lo.y << 16, hi.x |
-    /// hi.y << 16), then child 1. `children`: see [`LEAF_BIT`](super::bvh::LEAF_BIT).
+    /// hi.y << 16), then child 1. `children`: see [`LEAF_BIT`](crate::bvh::LEAF_BIT).
     pub struct SegmentNode {
         pub boxes: [u32; 4],
         pub children: [u32; 2],
@@ -135,7 +135,7 @@ gpu_struct! {
         pub segments: [u32; 2],
         /// `SegmentNode[]` (bvh; 0 on rq).
         pub nodes: [u32; 2],
-        /// `uvec4[]`: the [`EntryGrid`](super::bvh::EntryGrid) slots (bvh).
+        /// `uvec4[]`: the [`EntryGrid`](crate::bvh::EntryGrid) slots (bvh).
         pub entries: [u32; 2],
         /// `LineGray[]`, indexed by [`Segment::line`] (may be empty).
         pub lines: [u32; 2],
@@ -290,7 +290,7 @@ gpu_struct! {
     /// children's 3D boxes in 16-bit quanta, rounded outwards; child k's box
     /// is words 3k .. 3k + 2 of (`boxes`, `rest[0..2]`) as (lo.x | lo.y << 16,
     /// hi.x | hi.y << 16, lo.z | hi.z << 16); `rest[2..4]` are the children's
-    /// codes ([`LEAF_BIT`](super::bvh::LEAF_BIT)).
+    /// codes ([`LEAF_BIT`](crate::bvh::LEAF_BIT)).
     pub struct StripNode {
         pub boxes: [u32; 4],
         pub rest: [u32; 4],
