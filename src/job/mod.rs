@@ -25,7 +25,7 @@ use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
 use crate::render::method::{MethodSettings, PassInputs};
 use crate::render::runner::{Pass, Progress, RunOptions, StopRules};
-use crate::scene::{Method, RenderJob, resolve_size};
+use crate::scene::{RenderJob, resolve_size};
 use crate::streamlines::{self, Streamlines};
 
 /// The job's streamlines: read from its lines file, or placed in its field.
@@ -264,15 +264,17 @@ fn render_on_gpu(
     let mut pass = match cached {
         Some(p) => p,
         None => {
-            let field = match job.method {
-                Method::Lic => Some(field.get().map_err(|e| match job.field {
+            let field = if job.method.needs_field() {
+                Some(field.get().map_err(|e| match job.field {
                     None => Error::Input(format!(
-                        "{}: lic needs a [field] (a lines file has no vectors)",
-                        job.source.display()
+                        "{}: {} needs a [field] (a lines file has no vectors)",
+                        job.source.display(),
+                        job.method.name()
                     )),
                     Some(_) => e,
-                })?),
-                _ => None,
+                })?)
+            } else {
+                None
             };
             let input = PassInputs {
                 lines,

@@ -47,6 +47,12 @@ impl Method {
         matches!(self, Method::Wos | Method::Pt)
     }
 
+    /// Whether the method samples the vector field itself (beside the
+    /// streamlines), so that its pass needs [`PassInputs::field`].
+    pub fn needs_field(self) -> bool {
+        self == Method::Lic
+    }
+
     /// Whether the method renders through a GPU pass ([`make_pass`]).
     pub fn on_gpu(self) -> bool {
         self != Method::Lines

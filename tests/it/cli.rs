@@ -431,6 +431,13 @@ fn a_named_stop_rule_is_not_capped_by_the_default_spp() {
     let t = v["render_s"].as_f64().unwrap();
     assert!((1.5..6.0).contains(&t), "--time 2 rendered {t} s: {v}");
     assert!(v["spp"].as_u64().unwrap() > 64, "{v}");
+    // Resumed without a spp, a target-error render goes on until the target.
+    let first = wos_stats(dir.path(), &["--spp", "16", "--checkpoint", "0"]);
+    assert_eq!(first["spp"].as_u64(), Some(16), "{first}");
+    let v = wos_stats(dir.path(), &["--resume", "--target-error", "0.006"]);
+    assert_eq!(v["resumed_from_spp"].as_u64(), Some(16), "{v}");
+    assert_eq!(v["stopped_by"], "target_error", "{v}");
+    assert!(v["spp"].as_u64().unwrap() > 64 && v["mean_std_error"].as_f64().unwrap() <= 0.006, "{v}");
     // An explicit spp still caps both, on the command line and in a scene.
     for extra in [&["--spp", "8", "--target-error", "0.001"][..], &["--spp", "8", "--time", "60"]] {
         let v = wos_stats(dir.path(), extra);
