@@ -401,10 +401,14 @@ fn wos_stop_rules_say_which_one_stopped_the_render() {
 
 /// Renders the default scene as wos at 16² with `extra` and returns its stats.
 fn wos_stats(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
-    let scene = scene_path();
+    wos_stats_of(&scene_path(), dir, extra)
+}
+
+/// [`wos_stats`] of another scene.
+fn wos_stats_of(scene: &str, dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     let out = dir.join("r.png");
     let stats = dir.join("r.json");
-    let mut args = vec!["render", scene.as_str(), "--method", "wos", "--size", "16x16", "-q"];
+    let mut args = vec!["render", scene, "--method", "wos", "--size", "16x16", "-q"];
     args.extend(["-o", out.to_str().unwrap(), "--stats", stats.to_str().unwrap()]);
     args.extend_from_slice(extra);
     let o = flowmc(&args, &[]);
@@ -447,28 +451,7 @@ fn a_named_stop_rule_is_not_capped_by_the_default_spp() {
     let text = std::fs::read_to_string(scene_path()).unwrap().replace("[render]", "[render]\nspp = 8");
     assert!(text.contains("spp = 8"), "the default scene has a [render] table");
     std::fs::write(&scene, text).unwrap();
-    let out = dir.path().join("c.png");
-    let stats = dir.path().join("c.json");
-    let o = flowmc(
-        &[
-            "render",
-            scene.to_str().unwrap(),
-            "--method",
-            "wos",
-            "--size",
-            "16x16",
-            "-q",
-            "--target-error",
-            "0.001",
-            "-o",
-            out.to_str().unwrap(),
-            "--stats",
-            stats.to_str().unwrap(),
-        ],
-        &[],
-    );
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let v = wos_stats_of(scene.to_str().unwrap(), dir.path(), &["--target-error", "0.001"]);
     assert_eq!((v["spp"].as_u64(), v["stopped_by"].as_str()), (Some(8), Some("spp")), "scene spp: {v}");
 }
 
