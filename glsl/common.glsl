@@ -43,20 +43,6 @@ struct Segment {
     uint id;           // what queries report: the input index
 };
 
-// Flattened BVH node (gpu::shared::BvhNode, pbrt's layout): interior nodes
-// (count == 0) have their first child next and their second at `first`;
-// leaves hold primitives [first, first + count) of the leaf-ordered array.
-struct BvhNode {
-    float lo_x;
-    float lo_y;
-    float lo_z;
-    uint first;
-    float hi_x;
-    float hi_y;
-    float hi_z;
-    uint count;
-};
-
 // Segment BVH node (gpu::shared::SegmentNode): both children's 2D boxes in
 // the parent, 16-bit quantized in the scene frame: boxes.xy child 0 as
 // (lo.x | lo.y << 16, hi.x | hi.y << 16), boxes.zw child 1. A child code
@@ -97,16 +83,7 @@ struct LineGray {
     float right;
 };
 
-struct TriangleSceneHeader {
-    uvec2 vertices;     // 3 vec4 per triangle; bvh: leaf order, w of the first = input index bits
-    uvec2 nodes;        // BvhNode[] (bvh)
-    uint triangle_count;
-    uint node_count;
-    uint _pad0;
-    uint _pad1;
-};
-
-// query_segments.comp / query_triangles.comp (tests and `flowmc bench queries`).
+// query_segments.comp / query_strips.comp (tests and `flowmc bench queries`).
 struct SegmentQueryParams {
     uint count;        // number of queries
     float cap;         // ball radius R; 0 = uncapped (bvh only)
@@ -263,7 +240,8 @@ struct BsdfTestParams {
     uvec2 _pad2;
 };
 
-struct TriangleQueryParams {
+// query_strips.comp: a batch of rays.
+struct RayQueryParams {
     uint count;
     uint shadow;       // 1: any-hit (visibility) instead of closest hit
     uint _pad0;

@@ -9,20 +9,14 @@
 // "nothing closer than R" (dist == R, seg == NO_HIT) is a valid answer: the
 // WoS ball of radius R is then free of boundary.
 //
-// Triangles: closest hit (t, primitive, barycentrics) and any-hit for
-// shadow rays; the bvh backend uses the watertight test of Woop, Benthin &
-// Wald (JCGT 2013).
-//
 // Strips (path tracing): closest hit (t, the face's outward normal) and
 // any-hit. rq traces the strip triangles; bvh tests each segment's six
 // triangles as one prism (two vertical walls: 2D segment crossings with a
 // height check; the top: two 2D point-in-triangle tests at z = height): the
 // same surfaces, from a sixth of the primitives and an eighth of the bytes.
 //
-// Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_TRIANGLE_BINDING /
-// QUERY_STRIP_BINDING on:
-//   +0 the scene header (SegmentSceneHeader / TriangleSceneHeader /
-//      StripSceneHeader): device
+// Bindings (set 0), from QUERY_SEGMENT_BINDING / QUERY_STRIP_BINDING on:
+//   +0 the scene header (SegmentSceneHeader / StripSceneHeader): device
 //      addresses of the scene's arrays. Loads through buffer references are
 //      plain gathers on lavapipe, where storage-buffer loads at divergent
 //      offsets are per-lane loops with bounds checks (src/gpu/queries.rs).
@@ -39,25 +33,6 @@
 
 const uint NO_HIT = 0xffffffffu;
 const uint BVH_STACK = 64u;
-
-#ifdef FLOWMC_BVH
-// Flattened 3D BVH (triangles, strips); bvh_traverse.glsl walks it.
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer BvhNodeArray { BvhNode v[]; };
-
-// Slab test; returns the entry distance or +inf.
-float box_entry(BvhNodeArray nodes, uint i, vec3 org, vec3 inv_dir, float tmin, float tmax) {
-    vec3 lo = vec3(nodes.v[i].lo_x, nodes.v[i].lo_y, nodes.v[i].lo_z);
-    vec3 hi = vec3(nodes.v[i].hi_x, nodes.v[i].hi_y, nodes.v[i].hi_z);
-    vec3 t0 = (lo - org) * inv_dir;
-    vec3 t1 = (hi - org) * inv_dir;
-    vec3 tn = min(t0, t1), tf = max(t0, t1);
-    float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
-    float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
-    // 1 + 2 gamma(3) keeps the slab test conservative (pbrt-v4).
-    return enter <= leave * 1.0000004 ? enter : 3.0e38;
-}
-
-#endif
 
 // ---------------------------------------------------------------- segments
 #ifdef QUERY_SEGMENT_BINDING
@@ -334,81 +309,6 @@ SegmentHit nearest_segment_mirrored(vec2 p, float h, float cap, vec4 domain) {
 }
 #endif
 
-// ---------------------------------------------------------------- triangles
-#ifdef QUERY_TRIANGLE_BINDING
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly restrict buffer VertexArray { vec4 v[]; };
-layout(std430, binding = QUERY_TRIANGLE_BINDING) readonly restrict buffer QueryTriangleScene { TriangleSceneHeader q_tri; };
-#ifdef FLOWMC_RQ
-layout(binding = QUERY_TRIANGLE_BINDING + 1) uniform accelerationStructureEXT q_triangle_tlas;
-#endif
-
-struct TriangleHit {
-    float t;       // tmax where nothing was hit
-    uint prim;     // input triangle index; NO_HIT: nothing
-    vec2 bary;     // weights of v1 and v2
-};
-
-#ifdef FLOWMC_RQ
-TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
-    TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
-    rayQueryEXT rq;
-    uint flags = gl_RayFlagsOpaqueEXT | (any_hit ? gl_RayFlagsTerminateOnFirstHitEXT : 0u);
-    rayQueryInitializeEXT(rq, q_triangle_tlas, flags, 0xffu, org, tmin, dir, tmax);
-    while (rayQueryProceedEXT(rq)) {
-    }
-    if (rayQueryGetIntersectionTypeEXT(rq, true) == gl_RayQueryCommittedIntersectionTriangleEXT) {
-        hit.t = rayQueryGetIntersectionTEXT(rq, true);
-        hit.prim = uint(rayQueryGetIntersectionPrimitiveIndexEXT(rq, true));
-        hit.bary = rayQueryGetIntersectionBarycentricsEXT(rq, true);
-    }
-    return hit;
-}
-#else
-// Watertight ray/triangle intersection (Woop, Benthin & Wald 2013), with the
-// ray's shear precomputed in (k, s); triangle j of the leaf-ordered array.
-bool triangle_test(VertexArray verts, uint j, vec3 org, ivec3 k, vec3 s, float tmin, inout TriangleHit hit) {
-    vec4 v0 = verts.v[3u * j];
-    vec3 A = v0.xyz - org;
-    vec3 B = verts.v[3u * j + 1u].xyz - org;
-    vec3 C = verts.v[3u * j + 2u].xyz - org;
-    float Ax = A[k.x] - s.x * A[k.z], Ay = A[k.y] - s.y * A[k.z];
-    float Bx = B[k.x] - s.x * B[k.z], By = B[k.y] - s.y * B[k.z];
-    float Cx = C[k.x] - s.x * C[k.z], Cy = C[k.y] - s.y * C[k.z];
-    float U = Cx * By - Cy * Bx;
-    float V = Ax * Cy - Ay * Cx;
-    float W = Bx * Ay - By * Ax;
-    if ((U < 0.0 || V < 0.0 || W < 0.0) && (U > 0.0 || V > 0.0 || W > 0.0)) return false;
-    float det = U + V + W;
-    if (det == 0.0) return false;
-    float T = U * (s.z * A[k.z]) + V * (s.z * B[k.z]) + W * (s.z * C[k.z]);
-    float t = T / det;
-    if (!(t > tmin && t < hit.t)) return false;
-    hit.t = t;
-    hit.prim = floatBitsToUint(v0.w);
-    hit.bary = vec2(V, W) / det;
-    return true;
-}
-
-TriangleHit trace_triangles(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
-    TriangleHit hit = TriangleHit(tmax, NO_HIT, vec2(0.0));
-    if (q_tri.node_count == 0u) return hit;
-    VertexArray verts = VertexArray(q_tri.vertices);
-    BvhNodeArray nodes = BvhNodeArray(q_tri.nodes);
-    vec3 ad = abs(dir);
-    int kz = ad.x > ad.y ? (ad.x > ad.z ? 0 : 2) : (ad.y > ad.z ? 1 : 2);
-    int kx = (kz + 1) % 3, ky = (kx + 1) % 3;
-    if (dir[kz] < 0.0) { int tmp = kx; kx = ky; ky = tmp; }
-    ivec3 k = ivec3(kx, ky, kz);
-    vec3 s = vec3(dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
-    vec3 inv_dir = 1.0 / dir;
-#define BVH_LEAF_TEST(J) triangle_test(verts, J, org, k, s, tmin, hit)
-#include "bvh_traverse.glsl"
-#undef BVH_LEAF_TEST
-    return hit;
-}
-#endif
-#endif
-
 // ---------------------------------------------------------------- strips
 #ifdef QUERY_STRIP_BINDING
 layout(std430, binding = QUERY_STRIP_BINDING) readonly restrict buffer QueryStripScene { StripSceneHeader q_strip; };
@@ -504,12 +404,14 @@ float quantized_entry(vec3 lo, vec3 hi, vec3 org, vec3 inv_dir, float tmin, floa
     vec3 tn = min(t0, t1), tf = max(t0, t1);
     float enter = max(max(tn.x, tn.y), max(tn.z, tmin));
     float leave = min(min(tf.x, tf.y), min(tf.z, tmax));
+    // 1 + 2 gamma(3) keeps the slab test conservative (pbrt-v4).
     return enter <= leave * 1.0000004 ? enter : 3.0e38;
 }
 
-// Nearest child first, as bvh_traverse.glsl, over StripNodes: one load of
-// eight words decides both children (BvhNode's layout takes two loads of
-// eight, one a child).
+// Nearest child first over StripNodes: one load of eight words decides both
+// children (pbrt's flattened layout would take two loads of eight, one a
+// child). Stack entries keep their entry distance and are skipped once a
+// closer hit is known.
 StripHit trace_strips(vec3 org, vec3 dir, float tmin, float tmax, bool any_hit) {
     StripHit hit = StripHit(tmax, false, vec3(0.0, 0.0, 1.0));
     if (q_strip.node_count == 0u) return hit;

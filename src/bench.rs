@@ -1,6 +1,7 @@
 //! `flowmc bench queries`: throughput of the geometry queries per backend —
 //! nearest-closed-segment queries (capped at the capsule radius R, and
-//! uncapped on bvh), closest-hit and shadow rays against triangles — from GPU
+//! uncapped on bvh), closest-hit and shadow rays against the path tracer's
+//! strips (queries.glsl's `trace_strips`, what pt.comp traces) — from GPU
 //! timestamps, plus build times. Figures are printed, never asserted.
 //!
 //! The inputs are Morton-ordered (lavapipe's BVH builder does not sort,
@@ -8,18 +9,23 @@
 //! random fades and R = 2/sqrt(N), or with `--scene` the streamlines of a
 //! scene (fades as placed) and R = 2 d_sep; queried at uniform points of the
 //! domain (in Morton order, as walks of neighbouring pixels are) with random
-//! walk heights. Triangles: a height-field mesh of N triangles (the path
-//! tracer's view of strips on a ground plane) hit by camera rays straight
-//! down and shadow rays from just above it to a light.
+//! walk heights. Strips: the strip scene pt renders of the same scene's
+//! streamlines (its `[pt]` settings), or without `--scene` about N segments
+//! of wavy parallel lines at random heights; hit by camera rays straight
+//! down (the orthographic top view) and by shadow rays from where those
+//! land (a strip or the ground) to points of pt's area light.
 
 use serde::Serialize;
 
-use crate::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};
+use crate::geometry::strips::{Frame, StripMesh};
+use crate::gpu::queries::{SegmentScene, query_segments};
 use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
 
 pub mod wos;
+use crate::render::pathtrace::{LIGHT_SCALE, LIGHT_Z, PtSettings, StripScene, query_strips, strip_mesh};
 use crate::rng::rand4;
+use crate::streamlines::{LineKind, MAX_HEIGHT, Streamline, Streamlines};
 
 #[derive(Clone, Debug, Serialize)]
 pub struct QueryBenchOptions {
@@ -27,7 +33,8 @@ pub struct QueryBenchOptions {
     pub segments: usize,
     /// Query the streamlines of this scene instead of a soup.
     pub scene: Option<std::path::PathBuf>,
-    pub triangles: usize,
+    /// Strip segments of the synthetic strip scene (without `scene`).
+    pub strips: usize,
     pub queries: usize,
     /// Runs of each measurement; figures are the fastest run's.
     pub repeat: usize,
@@ -38,8 +45,9 @@ pub struct BackendFigures {
     pub backend: Backend,
     pub device: String,
     pub segment_build_ms: Option<f64>,
-    /// Build time of the triangle structure: GPU ms (rq) or CPU ms (bvh).
-    pub triangle_build_ms: Option<f64>,
+    /// Build time of the strip structure: GPU ms (rq, triangles) or CPU ms
+    /// (bvh, prisms).
+    pub strip_build_ms: Option<f64>,
     pub capsule_radius: f32,
     pub segment_capped_mqps: Option<f64>,
     pub segment_uncapped_mqps: Option<f64>,
@@ -47,6 +55,8 @@ pub struct BackendFigures {
     pub shadow_mrays: Option<f64>,
     /// Fraction of capped queries that found a segment (sanity of R).
     pub capped_hit_fraction: f64,
+    /// Fraction of camera rays that hit a strip.
+    pub camera_hit_fraction: f64,
 }
 
 /// The segments queried and how.
@@ -63,39 +73,101 @@ pub struct SegmentWorkload {
     segs: Vec<Segment>,
 }
 
-impl SegmentWorkload {
-    /// The soup, or the scene's streamlines.
-    pub fn new(o: &QueryBenchOptions) -> Result<SegmentWorkload, crate::Error> {
-        let Some(path) = &o.scene else {
-            return Ok(SegmentWorkload {
-                source: "soup".into(),
-                segments: o.segments,
-                radius: 2.0 / (o.segments as f32).sqrt().max(1.0),
-                domain: [0.0, 0.0, 1.0, 1.0],
-                segs: segment_soup(o.segments, 1),
-            });
-        };
-        let job = crate::scene::load_scene(path, &Default::default()).map_err(crate::Error::Input)?;
-        let lines = crate::job::streamlines_for(&job)?;
-        let segs = crate::geometry::segments::boundary(&lines);
-        if segs.is_empty() {
-            return Err(crate::Error::Input(format!("{}: the scene has no streamline segments", path.display())));
-        }
-        let d = lines.domain;
-        Ok(SegmentWorkload {
-            source: path.display().to_string(),
-            segments: segs.len(),
-            radius: (2.0 * job.streamlines.d_sep * d.width()) as f32,
-            domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
-            segs,
+/// The strips traced and how.
+#[derive(Debug, Serialize)]
+pub struct StripWorkload {
+    /// "wavy lines" or the scene path.
+    pub source: String,
+    /// Strip segments (the bvh backend's prisms).
+    pub segments: usize,
+    /// Strip triangles (the rq backend's primitives).
+    pub triangles: usize,
+    #[serde(skip)]
+    mesh: StripMesh,
+    /// The light's half extents in the rescaled frame (pt's).
+    #[serde(skip)]
+    light: [f32; 2],
+}
+
+/// About `n` strip segments: parallel wavy lines across the unit square at
+/// random heights, unfaded, strips as wide as pt's default makes them.
+fn wavy_strips(n: usize) -> StripWorkload {
+    let k = ((n as f64 / 4.0).sqrt().round() as usize).max(1);
+    let m = (n / k).max(1) + 1;
+    let d_sep = 1.0 / k as f64;
+    let lines = (0..k)
+        .map(|j| {
+            let r = rand4(6, j as u32, 0, 0);
+            let y0 = (j as f64 + 0.5) * d_sep;
+            let points: Vec<_> = (0..m)
+                .map(|i| {
+                    let x = i as f64 / (m - 1).max(1) as f64;
+                    let y = y0 + 0.3 * d_sep * (std::f64::consts::TAU * (3.0 * x + r[0] as f64)).sin();
+                    glam::DVec2::new(x, y)
+                })
+                .collect();
+            Streamline {
+                fade: vec![1.0; points.len()],
+                points,
+                g_left: 0.5,
+                g_right: 0.5,
+                height: r[1] as f64 * MAX_HEIGHT,
+                kind: LineKind::Streamline,
+            }
         })
+        .collect();
+    let lines = Streamlines { domain: crate::field::Domain::new(0.0, 0.0, 1.0, 1.0), lines };
+    strips_of(&lines, &PtSettings::default(), d_sep, "wavy lines".into())
+}
+
+fn strips_of(lines: &Streamlines, pt: &PtSettings, d_sep: f64, source: String) -> StripWorkload {
+    let mesh = strip_mesh(lines, pt, d_sep);
+    let h = Frame::of(&lines.domain).half_extent;
+    StripWorkload {
+        source,
+        segments: mesh.segments.len(),
+        triangles: mesh.triangles.len(),
+        light: [(LIGHT_SCALE * h.x) as f32, (LIGHT_SCALE * h.y) as f32],
+        mesh,
     }
+}
+
+/// The segment soup and the wavy strips, or the scene's streamlines as both.
+pub fn workloads(o: &QueryBenchOptions) -> Result<(SegmentWorkload, StripWorkload), crate::Error> {
+    let Some(path) = &o.scene else {
+        let segs = SegmentWorkload {
+            source: "soup".into(),
+            segments: o.segments,
+            radius: 2.0 / (o.segments as f32).sqrt().max(1.0),
+            domain: [0.0, 0.0, 1.0, 1.0],
+            segs: segment_soup(o.segments, 1),
+        };
+        return Ok((segs, wavy_strips(o.strips)));
+    };
+    let job = crate::scene::load_scene(path, &Default::default()).map_err(crate::Error::Input)?;
+    let lines = crate::job::streamlines_for(&job)?;
+    let segs = crate::geometry::segments::boundary(&lines);
+    if segs.is_empty() {
+        return Err(crate::Error::Input(format!("{}: the scene has no streamline segments", path.display())));
+    }
+    let d = lines.domain;
+    let d_sep = job.streamlines.d_sep * d.width();
+    let strips = strips_of(&lines, &job.pt, d_sep, path.display().to_string());
+    let segs = SegmentWorkload {
+        source: path.display().to_string(),
+        segments: segs.len(),
+        radius: (2.0 * d_sep) as f32,
+        domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
+        segs,
+    };
+    Ok((segs, strips))
 }
 
 #[derive(Debug, Serialize)]
 pub struct QueryBench {
     pub options: QueryBenchOptions,
     pub workload: SegmentWorkload,
+    pub strips: StripWorkload,
     pub results: Vec<BackendFigures>,
     /// rq / bvh throughput for each figure both have.
     pub rq_over_bvh: Option<serde_json::Value>,
@@ -115,25 +187,6 @@ pub(crate) fn segment_soup(n: usize, seed: u32) -> Vec<Segment> {
         .collect();
     let centers: Vec<[f32; 3]> = segs.iter().map(|s| [(s.ax + s.bx) / 2.0, (s.ay + s.by) / 2.0, 0.0]).collect();
     crate::bvh::morton_order(&centers, [0.0; 3], [1.0, 1.0, 0.0]).into_iter().map(|i| segs[i as usize]).collect()
-}
-
-/// About `n` triangles of a height field over the unit square (z within
-/// ±0.05, like the strip scene's relief), row by row, so already coherent.
-pub(crate) fn terrain(n: usize) -> Vec<[f32; 4]> {
-    let k = ((n as f64 / 2.0).sqrt().ceil() as usize).max(1);
-    let z = |i: usize, j: usize| {
-        let (x, y) = (i as f32 / k as f32, j as f32 / k as f32);
-        let r = rand4(5, (j * (k + 1) + i) as u32, 0, 2);
-        0.03 * (13.0 * x).sin() * (11.0 * y).cos() + 0.02 * (r[0] - 0.5)
-    };
-    let p = |i: usize, j: usize| [i as f32 / k as f32, j as f32 / k as f32, z(i, j), 1.0];
-    let mut v = Vec::with_capacity(6 * k * k);
-    for j in 0..k {
-        for i in 0..k {
-            v.extend([p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
-        }
-    }
-    v
 }
 
 /// Millions of items per second of a run's first timed span.
@@ -166,10 +219,11 @@ fn run_backend(
     backend: BackendRequest,
     o: &QueryBenchOptions,
     w: &SegmentWorkload,
+    strips: &StripWorkload,
 ) -> Result<BackendFigures, crate::Error> {
     let ctx = Context::new(&ContextOptions { backend, ..base.clone() })?;
     let log = ctx.validation().clone();
-    let figures = measure_backend(ctx, o, w);
+    let figures = measure_backend(ctx, o, w, strips);
     crate::job::check_validation(&log)?;
     Ok(figures?)
 }
@@ -178,6 +232,7 @@ fn measure_backend(
     ctx: std::sync::Arc<Context>,
     o: &QueryBenchOptions,
     w: &SegmentWorkload,
+    strips: &StripWorkload,
 ) -> GpuResult<BackendFigures> {
     let radius = w.radius;
     let scene = SegmentScene::new(&ctx, &w.segs, radius)?;
@@ -203,60 +258,63 @@ fn measure_backend(
     } else {
         None
     };
-    let verts = terrain(o.triangles);
-    let tris = TriangleScene::new(&ctx, &verts)?;
-    // Camera rays straight down from above (the orthographic top view) and
-    // shadow rays from the surface towards an area light above, both in
+    let strip_scene = StripScene::new(&ctx, &strips.mesh)?;
+    // Camera rays straight down from the light's height over the frame, and
+    // shadow rays from where they land towards points of the light, both in
     // Morton order of their start, as neighbouring pixels are.
+    let [lx, ly] = strips.light;
+    let (hx, hy) = (lx / LIGHT_SCALE as f32, ly / LIGHT_SCALE as f32);
+    let top = LIGHT_Z as f32;
     let starts: Vec<[f32; 3]> = (0..o.queries as u32)
         .map(|i| {
             let a = rand4(4, i, 0, 0);
-            [a[0], a[1], 0.0]
+            [hx * (2.0 * a[0] - 1.0), hy * (2.0 * a[1] - 1.0), 0.0]
         })
         .collect();
-    let order = crate::bvh::morton_order(&starts, [0.0; 3], [1.0, 1.0, 0.0]);
+    let order = crate::bvh::morton_order(&starts, [-hx, -hy, 0.0], [hx, hy, 0.0]);
     let rays: Vec<[f32; 8]> = order
         .iter()
         .map(|&i| {
             let a = starts[i as usize];
-            [a[0], a[1], 1.0, 0.0, 0.0, 0.0, -1.0, 10.0]
+            [a[0], a[1], top, 0.0, 0.0, 0.0, -1.0, top]
         })
         .collect();
-    let (hits, closest) = best_of(o.repeat, n, || query_triangles(&ctx, &tris, &rays, false))?;
-    // Shadow rays start where the camera rays hit (just above the surface).
+    let (hits, closest) = best_of(o.repeat, n, || query_strips(&ctx, &strip_scene, &rays, false))?;
+    let camera_hit_fraction = hits.iter().filter(|h| h.normal.is_some()).count() as f64 / hits.len().max(1) as f64;
     let shadow_rays: Vec<[f32; 8]> = rays
         .iter()
         .zip(&hits)
         .enumerate()
         .map(|(n, (r, h))| {
-            let z = 1.0 - if h.prim.is_some() { h.t } else { 1.0 } + 1e-3;
+            let z = top - h.t + 1e-4;
             let b = rand4(4, n as u32, 1, 0);
-            let light = [-0.15 + 1.3 * b[0], -0.15 + 1.3 * b[1], 1.0];
+            let light = [lx * (2.0 * b[0] - 1.0), ly * (2.0 * b[1] - 1.0), top];
             let d = [light[0] - r[0], light[1] - r[1], light[2] - z];
             let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            [r[0], r[1], z, 1e-4, d[0] / l, d[1] / l, d[2] / l, l]
+            [r[0], r[1], z, 0.0, d[0] / l, d[1] / l, d[2] / l, l]
         })
         .collect();
-    let (_, shadow) = best_of(o.repeat, n, || query_triangles(&ctx, &tris, &shadow_rays, true))?;
+    let (_, shadow) = best_of(o.repeat, n, || query_strips(&ctx, &strip_scene, &shadow_rays, true))?;
     Ok(BackendFigures {
         backend: ctx.backend(),
         device: ctx.info().name.clone(),
         segment_build_ms: scene.build_ms,
-        triangle_build_ms: tris.build_ms,
+        strip_build_ms: strip_scene.build_ms,
         capsule_radius: radius,
         segment_capped_mqps: capped,
         segment_uncapped_mqps: uncapped,
         closest_hit_mrays: closest,
         shadow_mrays: shadow,
         capped_hit_fraction: hit_fraction,
+        camera_hit_fraction,
     })
 }
 
 /// Runs the query bench on bvh and, where the device has ray queries, rq.
 pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> Result<QueryBench, crate::Error> {
-    let workload = SegmentWorkload::new(o)?;
-    let mut results = vec![run_backend(base, BackendRequest::Bvh, o, &workload)?];
-    match run_backend(base, BackendRequest::Rq, o, &workload) {
+    let (workload, strips) = workloads(o)?;
+    let mut results = vec![run_backend(base, BackendRequest::Bvh, o, &workload, &strips)?];
+    match run_backend(base, BackendRequest::Rq, o, &workload, &strips) {
         Ok(r) => results.push(r),
         Err(crate::Error::Gpu(e)) if e.is_user_error() => log::warn!("rq backend skipped: {e}"),
         Err(e) => return Err(e),
@@ -269,33 +327,36 @@ pub fn queries(base: &ContextOptions, o: &QueryBenchOptions) -> Result<QueryBenc
             "shadow": ratio(results[1].shadow_mrays, results[0].shadow_mrays),
         })
     });
-    Ok(QueryBench { options: o.clone(), workload, results, rq_over_bvh })
+    Ok(QueryBench { options: o.clone(), workload, strips, results, rq_over_bvh })
 }
 
 impl QueryBench {
     pub fn to_text(&self) -> String {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |x| format!("{x:.2}"));
         let mut s = format!(
-            "geometry queries: {} segments ({}, R = {}), {} triangles, {} queries each, best of {} runs (GPU timestamps)\n",
+            "geometry queries: {} segments ({}, R = {}); strips: {} segments, {} triangles ({}); {} queries each, best of {} runs (GPU timestamps)\n",
             self.workload.segments,
             self.workload.source,
             self.workload.radius,
-            self.options.triangles,
+            self.strips.segments,
+            self.strips.triangles,
+            self.strips.source,
             self.options.queries,
             self.options.repeat
         );
-        s += "backend  seg build ms  tri build ms  seg capped Mq/s  seg uncapped Mq/s  closest Mrays/s  shadow Mrays/s  capped hits\n";
+        s += "backend  seg build ms  strip build ms  seg capped Mq/s  seg uncapped Mq/s  closest Mrays/s  shadow Mrays/s  capped hits  camera hits\n";
         for r in &self.results {
             s += &format!(
-                "{:<8} {:>12} {:>13} {:>16} {:>18} {:>16} {:>15} {:>11.3}\n",
+                "{:<8} {:>12} {:>15} {:>16} {:>18} {:>16} {:>15} {:>12.3} {:>12.3}\n",
                 r.backend.to_string(),
                 f(r.segment_build_ms),
-                f(r.triangle_build_ms),
+                f(r.strip_build_ms),
                 f(r.segment_capped_mqps),
                 f(r.segment_uncapped_mqps),
                 f(r.closest_hit_mrays),
                 f(r.shadow_mrays),
-                r.capped_hit_fraction
+                r.capped_hit_fraction,
+                r.camera_hit_fraction
             );
         }
         if let Some(r) = &self.rq_over_bvh {

@@ -293,9 +293,9 @@ enum BenchWhat {
         /// Query the streamlines of this scene (R = 2 d_sep) instead of a random soup.
         #[arg(long, value_name = "SCENE.toml")]
         scene: Option<PathBuf>,
-        /// Number of triangles.
-        #[arg(long, default_value_t = 300_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
-        triangles: u32,
+        /// Strip segments of the synthetic strip scene (without --scene: wavy parallel lines).
+        #[arg(long, default_value_t = 50_000, value_parser = clap::value_parser!(u32).range(1..=20_000_000))]
+        strips: u32,
         /// Queries (and rays) per measurement.
         #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u32).range(1..=50_000_000))]
         queries: u32,
@@ -528,11 +528,11 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { what: BenchWhat::Queries { segments, scene, triangles, queries, repeat, json } } => {
+        Command::Bench { what: BenchWhat::Queries { segments, scene, strips, queries, repeat, json } } => {
             let o = flowmc::bench::QueryBenchOptions {
                 segments: segments as usize,
                 scene,
-                triangles: triangles as usize,
+                strips: strips as usize,
                 queries: queries as usize,
                 repeat: repeat as usize,
             };

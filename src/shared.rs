@@ -91,25 +91,6 @@ gpu_struct! {
 }
 
 gpu_struct! {
-    /// A flattened BVH node (pbrt's layout): an interior node's first child
-    /// follows it, `first` is its second child; a leaf (`count` > 0) holds
-    /// primitives `first .. first + count` of the scene's leaf-ordered
-    /// primitive array (bvh::Bvh::prim_index maps them to input indices).
-    /// 2D boxes have z = 0.
-    pub struct BvhNode {
-        pub lo_x: f32,
-        pub lo_y: f32,
-        pub lo_z: f32,
-        pub first: u32,
-        pub hi_x: f32,
-        pub hi_y: f32,
-        pub hi_z: f32,
-        pub count: u32,
-    }
-    size = 32;
-}
-
-gpu_struct! {
     /// A node of the segment BVH as the shader reads it (bvh::segment_nodes):
     /// both children's 2D boxes in the parent, so one load decides both,
     /// quantized to 16 bits in the scene's frame ([`SegmentSceneHeader::frame`])
@@ -170,22 +151,6 @@ gpu_struct! {
         pub right: f32,
     }
     size = 8;
-}
-
-gpu_struct! {
-    /// As [`SegmentSceneHeader`], for triangles: 3 vec4 vertices per
-    /// triangle, input order (rq) or leaf order (bvh; then the input index
-    /// is the bits of the first vertex's w).
-    pub struct TriangleSceneHeader {
-        pub vertices: [u32; 2],
-        /// `BvhNode[]` (bvh; 0 on rq).
-        pub nodes: [u32; 2],
-        pub triangle_count: u32,
-        pub node_count: u32,
-        pub _pad0: u32,
-        pub _pad1: u32,
-    }
-    size = 32;
 }
 
 gpu_struct! {
@@ -397,8 +362,8 @@ pub const LIC_FLAG_HANN: u32 = 1;
 pub const LIC_FLAG_SPEED: u32 = 2;
 
 gpu_struct! {
-    /// query_triangles.comp: a batch of rays.
-    pub struct TriangleQueryParams {
+    /// query_strips.comp: a batch of rays.
+    pub struct RayQueryParams {
         pub count: u32,
         pub shadow: u32,
         pub _pad0: u32,
@@ -412,7 +377,6 @@ pub const ALL: &[StructLayout] = &[
     ResolveParams::LAYOUT,
     RngTestParams::LAYOUT,
     Segment::LAYOUT,
-    BvhNode::LAYOUT,
     SegmentNode::LAYOUT,
     SegmentSceneHeader::LAYOUT,
     LineGray::LAYOUT,
@@ -425,7 +389,6 @@ pub const ALL: &[StructLayout] = &[
     PtParams::LAYOUT,
     PtCounters::LAYOUT,
     BsdfTestParams::LAYOUT,
-    TriangleSceneHeader::LAYOUT,
     SegmentQueryParams::LAYOUT,
-    TriangleQueryParams::LAYOUT,
+    RayQueryParams::LAYOUT,
 ];

@@ -5,7 +5,8 @@
 //! result through `gpu::queries`.
 
 use super::Bvh;
-use crate::shared::{BvhNode, Segment};
+use super::BvhNode;
+use crate::shared::Segment;
 
 /// Child codes of a [`SegmentNode`](crate::shared::SegmentNode): bit 31
 /// clear, the index of a node; set, a leaf of `count` (bits 28..30)

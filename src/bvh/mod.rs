@@ -49,11 +49,29 @@
 //! with NaN or infinite coordinates builds without panicking (NaN
 //! coordinates are ignored by the box unions).
 
-use crate::shared::{BvhNode, Segment};
+use crate::shared::Segment;
 
 mod layout;
 
 pub use layout::*;
+
+/// A flattened BVH node (pbrt's layout): an interior node's first child
+/// follows it, `first` is its second child; a leaf (`count` > 0) holds
+/// primitives `first .. first + count` of the scene's leaf-ordered
+/// primitive array ([`Bvh::prim_index`] maps them to input indices). 2D
+/// boxes have z = 0. The build's own form: the shaders read the quantized
+/// nodes that [`segment_nodes`] and `render::pathtrace::strip_nodes` make.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BvhNode {
+    pub lo_x: f32,
+    pub lo_y: f32,
+    pub lo_z: f32,
+    pub first: u32,
+    pub hi_x: f32,
+    pub hi_y: f32,
+    pub hi_z: f32,
+    pub count: u32,
+}
 
 /// The leaf size the passes use.
 pub const DEFAULT_MAX_LEAF: usize = 4;
@@ -128,21 +146,6 @@ pub fn segment_boxes(segs: &[Segment], inflate: f32) -> Vec<[f32; 6]> {
     let r = inflate.max(0.0);
     segs.iter()
         .map(|s| [s.ax.min(s.bx) - r, s.ay.min(s.by) - r, 0.0, s.ax.max(s.bx) + r, s.ay.max(s.by) + r, 0.0])
-        .collect()
-}
-
-/// Boxes of triangles: triangle i is `verts[3i .. 3i + 3]` (xyz; w is
-/// ignored). A trailing incomplete triangle is ignored.
-pub fn triangle_boxes(verts: &[[f32; 4]]) -> Vec<[f32; 6]> {
-    verts
-        .chunks_exact(3)
-        .map(|t| {
-            let mut b = Aabb::EMPTY;
-            for v in t {
-                b.grow_point([v[0], v[1], v[2]]);
-            }
-            [b.lo[0], b.lo[1], b.lo[2], b.hi[0], b.hi[1], b.hi[2]]
-        })
         .collect()
 }
 
@@ -703,8 +706,6 @@ mod tests {
         let s = Segment { ax: 1.0, ay: 4.0, bx: -1.0, by: 2.0, ..Default::default() };
         assert_eq!(segment_boxes(&[s], 0.5), vec![[-1.5, 1.5, 0.0, 1.5, 4.5, 0.0]]);
         assert_eq!(segment_boxes(&[s], f32::NAN), vec![[-1.0, 2.0, 0.0, 1.0, 4.0, 0.0]]);
-        let v = [[0.0, 1.0, 2.0, 9.0], [3.0, -1.0, 0.0, 9.0], [1.0, 5.0, -2.0, 9.0], [7.0, 7.0, 7.0, 0.0]];
-        assert_eq!(triangle_boxes(&v), vec![[0.0, -1.0, -2.0, 3.0, 5.0, 2.0]]);
     }
 
     /// Build times in release: `cargo test --release --lib build_time -- --ignored --nocapture`.

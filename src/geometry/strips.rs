@@ -152,7 +152,8 @@ impl StripMesh {
         0.5 * self.normal(t).length()
     }
 
-    /// Three vertices a triangle, for `gpu::queries::TriangleScene`.
+    /// Three vertices a triangle, for the rq strip scene
+    /// (`render::pathtrace::StripScene`) and the brute-force references.
     pub fn triangle_soup(&self) -> Vec<[f32; 4]> {
         let mut v = Vec::with_capacity(3 * self.triangles.len());
         for t in &self.triangles {

@@ -1,7 +1,8 @@
 //! Geometry-query scenes on the GPU, one shape for both backends: the
 //! primitives plus, for `rq`, an acceleration structure, or for `bvh`, a
-//! CPU-built flattened BVH (bvh.rs). Shaders include glsl/queries.glsl and
-//! take the two bindings of [`SegmentScene::binds`] / [`TriangleScene::binds`].
+//! CPU-built BVH (crate::bvh). Shaders include glsl/queries.glsl and
+//! take the two bindings of [`SegmentScene::binds`] (the path tracer's strip
+//! scene, render::pathtrace::scene, has the same shape).
 //!
 //! Shaders reach the arrays through device addresses kept in a small header
 //! buffer, not through storage-buffer bindings. On lavapipe (Mesa 25.0) a
@@ -14,8 +15,9 @@
 //! index indirection) and quantizes segment-node boxes to 16 bits (six words
 //! a node instead of twelve): 2.50–2.66 Mq/s on the same measure.
 //!
-//! Also the batch query kernels (query_segments.comp, query_triangles.comp)
-//! that the tests check against src/reference/ and `flowmc bench queries` times.
+//! Also the batch query kernel runner (query_segments.comp here,
+//! query_strips.comp in render::pathtrace::scene) that the tests check against
+//! src/reference/ and `flowmc bench queries` times.
 
 use std::sync::Arc;
 
@@ -28,9 +30,7 @@ use super::context::Context;
 use super::device::Backend;
 use super::error::{GpuError, GpuResult};
 use super::pipeline::{BindingKind, ComputePipeline};
-use super::shared::{
-    LineGray, Segment, SegmentQueryParams, SegmentSceneHeader, TriangleQueryParams, TriangleSceneHeader,
-};
+use super::shared::{LineGray, Segment, SegmentQueryParams, SegmentSceneHeader};
 
 /// Leaf size of the compute BVH.
 const MAX_LEAF: usize = 4;
@@ -227,61 +227,6 @@ impl SegmentScene {
     }
 }
 
-/// A triangle mesh for ray queries.
-pub struct TriangleScene {
-    backing: Backing,
-    pub count: usize,
-    pub build_ms: Option<f64>,
-}
-
-impl TriangleScene {
-    /// `vertices`: 3 per triangle, xyz used; hits report a triangle by its
-    /// index here.
-    pub fn new(ctx: &Arc<Context>, vertices: &[[f32; 4]]) -> GpuResult<TriangleScene> {
-        if vertices.len() % 3 != 0 {
-            return Err(GpuError::Limit(format!("{} vertices is not a whole number of triangles", vertices.len())));
-        }
-        if let Some(i) = vertices.iter().position(|v| v[..3].iter().any(|x| !x.is_finite())) {
-            return Err(GpuError::Limit(format!("vertex {i} has a non-finite coordinate")));
-        }
-        let count = vertices.len() / 3;
-        let mut header = TriangleSceneHeader { triangle_count: count as u32, ..Default::default() };
-        let (arrays, accel, build_ms) = match ctx.backend() {
-            Backend::Rq => {
-                let accel = Accel::build(ctx, "triangles", Geometry::Triangles(vertices))?;
-                let ms = accel.build_ms;
-                let verts = device_buffer(ctx, "triangles.vertices", vertices)?;
-                header.vertices = verts.shader_address()?;
-                (vec![verts], Some(accel), ms)
-            }
-            Backend::Bvh => {
-                let t = std::time::Instant::now();
-                let bvh = crate::bvh::build(&crate::bvh::triangle_boxes(vertices), MAX_LEAF);
-                let ms = t.elapsed().as_secs_f64() * 1e3;
-                // Leaf order; the input index rides in the first vertex's w.
-                let mut leaf_order = Vec::with_capacity(vertices.len());
-                for &i in &bvh.prim_index {
-                    let v = &vertices[3 * i as usize..3 * i as usize + 3];
-                    leaf_order.extend_from_slice(&[[v[0][0], v[0][1], v[0][2], f32::from_bits(i)], v[1], v[2]]);
-                }
-                let verts = device_buffer(ctx, "triangles.vertices", &leaf_order)?;
-                let node_count = bvh.nodes.len() as u32;
-                let nodes = device_buffer(ctx, "triangles.bvh_nodes", &bvh.nodes)?;
-                header.vertices = verts.shader_address()?;
-                header.nodes = nodes.shader_address()?;
-                header.node_count = node_count;
-                (vec![verts, nodes], None, Some(ms))
-            }
-        };
-        let header = device_buffer(ctx, "triangles.header", &[header])?;
-        Ok(TriangleScene { backing: Backing { header, _arrays: arrays, accel }, count, build_ms })
-    }
-
-    pub fn binds(&self) -> [Bind<'_>; 2] {
-        self.backing.binds()
-    }
-}
-
 /// One answer of query_segments.comp.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SegmentAnswer {
@@ -293,17 +238,9 @@ pub struct SegmentAnswer {
     pub line: Option<u32>,
 }
 
-/// One answer of query_triangles.comp.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TriangleAnswer {
-    pub t: f32,
-    pub prim: Option<u32>,
-    pub bary: [f32; 2],
-}
-
 /// Runs one batch kernel over `inputs`: the scene's two bindings, then the
 /// input and a vec4 per item of output; returns the raw outputs.
-fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
+pub(crate) fn run_batch<I: bytemuck::Pod, P: bytemuck::Pod>(
     ctx: &Arc<Context>,
     scene: [Bind<'_>; 2],
     shader: &str,
@@ -379,26 +316,4 @@ pub fn query_segments(
         })
         .collect();
     Ok((answers, report))
-}
-
-/// Runs rays `(origin, tmin, direction, tmax)`: closest hits, or any-hit
-/// visibility with `shadow` (then only `prim.is_some()` is meaningful).
-pub fn query_triangles(
-    ctx: &Arc<Context>,
-    scene: &TriangleScene,
-    rays: &[[f32; 8]],
-    shadow: bool,
-) -> GpuResult<(Vec<TriangleAnswer>, SubmitReport)> {
-    let params = TriangleQueryParams { count: rays.len() as u32, shadow: u32::from(shadow), _pad0: 0, _pad1: 0 };
-    let timer = if shadow { "shadow rays" } else { "closest-hit rays" };
-    let (raw, report) = run_batch(ctx, scene.binds(), "query_triangles", timer, rays, rays.len(), &params)?;
-    Ok((
-        raw.iter()
-            .map(|r| {
-                let p = r[1].to_bits();
-                TriangleAnswer { t: r[0], prim: (p != u32::MAX).then_some(p), bary: [r[2], r[3]] }
-            })
-            .collect(),
-        report,
-    ))
 }

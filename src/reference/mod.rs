@@ -19,8 +19,7 @@
 //! - [`closest_hit`] and [`any_hit`]: ray/triangle queries (watertight test
 //!   of Woop, Benthin & Wald, JCGT 2013) — the references for the path
 //!   tracer's strip hits and shadow rays;
-//! - [`bvh_nearest_segment`], [`bvh_nearest_segment_mirrored`],
-//!   [`bvh_closest_hit`], [`bvh_any_hit`]: traversals of a
+//! - [`bvh_nearest_segment`], [`bvh_nearest_segment_mirrored`]: traversals of a
 //!   [`crate::bvh::Bvh`] written the way the compute shaders traverse it
 //!   (fixed stack of `MAX_DEPTH`, near child first, pruning by the best
 //!   distance or t so far). They give exactly the brute-force answers, which
@@ -32,7 +31,6 @@ pub mod queries;
 pub mod wos;
 
 pub use queries::{
-    NearestHit, TriHit, any_hit, bvh_any_hit, bvh_closest_hit, bvh_nearest_segment, bvh_nearest_segment_mirrored,
-    closed_part, closest_hit, intersect_triangle, mirror_images, nearest_segment, nearest_segment_mirrored,
-    segment_distance,
+    NearestHit, TriHit, any_hit, bvh_nearest_segment, bvh_nearest_segment_mirrored, closed_part, closest_hit,
+    intersect_triangle, mirror_images, nearest_segment, nearest_segment_mirrored, segment_distance,
 };

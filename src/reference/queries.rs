@@ -15,8 +15,8 @@
 //! back-face culling; hits count for tmin ≤ t ≤ tmax, as Vulkan's ray
 //! queries do.
 
-use crate::bvh::{Bvh, MAX_DEPTH};
-use crate::gpu::shared::{BvhNode, Segment};
+use crate::bvh::{Bvh, BvhNode, MAX_DEPTH};
+use crate::gpu::shared::Segment;
 
 /// The parameter interval [t0, t1] ⊂ [0, 1] of `seg` that exists at walk
 /// height `h` (the closure of {t : f(t) > h}), or `None` where nothing does.
@@ -303,122 +303,6 @@ pub fn closest_hit(verts: &[[f32; 4]], origin: [f64; 3], dir: [f64; 3], tmin: f6
 /// Whether any triangle is hit with tmin ≤ t ≤ tmax (shadow rays).
 pub fn any_hit(verts: &[[f32; 4]], origin: [f64; 3], dir: [f64; 3], tmin: f64, tmax: f64) -> bool {
     (0..(verts.len() / 3) as u32).any(|i| hit_in_range(verts, i, origin, dir, tmin, tmax).is_some())
-}
-
-/// Relative widening of the slab interval: the box test must never reject a
-/// box whose triangle the (differently rounded) triangle test hits.
-const SLAB_PAD: f64 = 1e-9;
-
-/// The entry t of the ray into a node's box, clipped to [tmin, tmax], or
-/// `None` if it misses there (slab test, conservatively widened).
-fn ray_box(n: &BvhNode, org: [f64; 3], dir: [f64; 3], tmin: f64, tmax: f64) -> Option<f64> {
-    let lo = [n.lo_x, n.lo_y, n.lo_z];
-    let hi = [n.hi_x, n.hi_y, n.hi_z];
-    let (mut t0, mut t1) = (tmin, tmax);
-    for k in 0..3 {
-        let (l, h) = (lo[k] as f64, hi[k] as f64);
-        if l.is_nan() || h.is_nan() || l > h {
-            return None;
-        }
-        if dir[k] == 0.0 {
-            if org[k] < l || org[k] > h {
-                return None;
-            }
-            continue;
-        }
-        let inv = 1.0 / dir[k];
-        let (a, b) = ((l - org[k]) * inv, (h - org[k]) * inv);
-        let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        let pad = SLAB_PAD * (l.abs() + h.abs() + org[k].abs()) * inv.abs();
-        t0 = t0.max(a - pad);
-        t1 = t1.min(b + pad);
-    }
-    (t0 <= t1).then_some(t0)
-}
-
-/// The compute shader's ray traversal: a fixed stack of (node, entry t), the
-/// nearer child first; with `any`, stops at the first hit. `tested` counts
-/// triangle tests.
-#[allow(clippy::too_many_arguments)]
-fn traverse_ray(
-    bvh: &Bvh,
-    verts: &[[f32; 4]],
-    org: [f64; 3],
-    dir: [f64; 3],
-    tmin: f64,
-    tmax: f64,
-    any: bool,
-    tested: &mut usize,
-) -> Option<TriHit> {
-    let mut best: Option<TriHit> = None;
-    // Nodes whose entry t is beyond the best hit cannot hold a closer one
-    // (equal t is kept for the lowest-index tie rule).
-    let bound = |best: &Option<TriHit>| best.as_ref().map_or(tmax, |b| b.t);
-    if bvh.nodes.is_empty() || ray_box(&bvh.nodes[0], org, dir, tmin, tmax).is_none() {
-        return None;
-    }
-    let mut stack = [(0u32, 0.0f64); MAX_DEPTH];
-    let mut sp = 0;
-    let mut node = 0usize;
-    loop {
-        let n = &bvh.nodes[node];
-        let mut next = None;
-        if n.count > 0 {
-            for &i in &bvh.prim_index[n.first as usize..(n.first + n.count) as usize] {
-                *tested += 1;
-                if let Some(h) = hit_in_range(verts, i, org, dir, tmin, tmax).filter(|h| closer(h, best.as_ref())) {
-                    best = Some(h);
-                    if any {
-                        return best;
-                    }
-                }
-            }
-        } else {
-            let tb = bound(&best);
-            let (a, b) = (node + 1, n.first as usize);
-            let ta = ray_box(&bvh.nodes[a], org, dir, tmin, tb);
-            let tbb = ray_box(&bvh.nodes[b], org, dir, tmin, tb);
-            let (near, far) = match (ta, tbb) {
-                (Some(x), Some(y)) if y < x => (Some((b, y)), Some((a, x))),
-                (Some(x), y) => (Some((a, x)), y.map(|y| (b, y))),
-                (None, y) => (y.map(|y| (b, y)), None),
-            };
-            if let Some((f, t)) = far {
-                stack[sp] = (f as u32, t);
-                sp += 1;
-            }
-            next = near.map(|(n, _)| n);
-        }
-        while next.is_none() {
-            if sp == 0 {
-                return best;
-            }
-            sp -= 1;
-            let (n, t) = stack[sp];
-            if may_hold(t, bound(&best)) {
-                next = Some(n as usize);
-            }
-        }
-        node = next.unwrap_or_default();
-    }
-}
-
-/// [`closest_hit`] through `bvh` (built over
-/// [`crate::bvh::triangle_boxes`] of `verts`). Same answer, bit for bit.
-pub fn bvh_closest_hit(
-    bvh: &Bvh,
-    verts: &[[f32; 4]],
-    origin: [f64; 3],
-    dir: [f64; 3],
-    tmin: f64,
-    tmax: f64,
-) -> Option<TriHit> {
-    traverse_ray(bvh, verts, origin, dir, tmin, tmax, false, &mut 0)
-}
-
-/// [`any_hit`] through `bvh`.
-pub fn bvh_any_hit(bvh: &Bvh, verts: &[[f32; 4]], origin: [f64; 3], dir: [f64; 3], tmin: f64, tmax: f64) -> bool {
-    traverse_ray(bvh, verts, origin, dir, tmin, tmax, true, &mut 0).is_some()
 }
 
 #[cfg(test)]
@@ -730,78 +614,10 @@ mod tests {
                 }
             }
         }
-        let bvh = bvh::build(&bvh::triangle_boxes(&verts), 1);
         for q in targets {
             let dir = [q[0] - org[0], q[1] - org[1], q[2] - org[2]];
             let h = closest_hit(&verts, org, dir, 0.0, f64::INFINITY);
             assert!(h.is_some_and(|h| (h.t - 1.0).abs() < 1e-9), "ray to {q:?}: {h:?}");
-            assert_eq!(bvh_closest_hit(&bvh, &verts, org, dir, 0.0, f64::INFINITY), h);
         }
-    }
-
-    /// Random triangles: small ones in the unit cube, some large, some
-    /// degenerate, some sharing vertices, some axis-aligned.
-    fn triangle_soup(n: u32, seed: u32) -> Vec<[f32; 4]> {
-        let mut verts: Vec<[f32; 4]> = Vec::new();
-        for i in 0..n {
-            let (r, s, q) = (rnd(seed, i, 0), rnd(seed, i, 1), rnd(seed, i, 2));
-            let a = [r[0], r[1], r[2]];
-            let e = if i % 50 == 0 { 1.0 } else { 0.05 };
-            let d = |x: f32| e * (x - 0.5);
-            let mut b = [a[0] + d(s[0]), a[1] + d(s[1]), a[2] + d(s[2])];
-            let mut c = [a[0] + d(q[0]), a[1] + d(q[1]), a[2] + d(q[2])];
-            match i % 10 {
-                0 => c = [2.0 * b[0] - a[0], 2.0 * b[1] - a[1], 2.0 * b[2] - a[2]],
-                1 => (b[2], c[2]) = (a[2], a[2]),
-                2 if i > 10 => {
-                    let j = 3 * ((i as usize * 7) % (verts.len() / 3));
-                    let (v, w) = (verts[j], verts[j + 1]);
-                    verts.extend([v, w, v4(c)]);
-                    continue;
-                }
-                _ => {}
-            }
-            verts.extend([v4(a), v4(b), v4(c)]);
-        }
-        verts
-    }
-
-    #[test]
-    fn bvh_ray_queries_match_brute_force() {
-        for (n, seed, max_leaf) in [(1000, 51, 4), (5000, 52, 1)] {
-            let verts = triangle_soup(n, seed);
-            let bvh = bvh::build(&bvh::triangle_boxes(&verts), max_leaf);
-            let (mut hits, mut tested) = (0, 0);
-            for i in 0..1500 {
-                let (r, s) = (rnd(seed, i, 10).map(|x| x as f64), rnd(seed, i, 11).map(|x| x as f64));
-                let org = [2.0 * r[0] - 0.5, 2.0 * r[1] - 0.5, 2.0 * r[2] - 0.5];
-                let mut dir = [s[0] - 0.5, s[1] - 0.5, s[2] - 0.5];
-                match i % 5 {
-                    // Aimed at a vertex, along an axis, in a coordinate plane.
-                    0 => {
-                        let v = verts[(i as usize * 11) % verts.len()];
-                        dir = [v[0] as f64 - org[0], v[1] as f64 - org[1], v[2] as f64 - org[2]];
-                    }
-                    1 => dir = [0.0, 0.0, if s[3] < 0.5 { -1.0 } else { 1.0 }],
-                    2 => dir[1] = 0.0,
-                    _ => {}
-                }
-                let (tmin, tmax) = if i % 3 == 0 { (0.0, f64::INFINITY) } else { (0.1 * s[3], 0.5 + r[3]) };
-                let brute = closest_hit(&verts, org, dir, tmin, tmax);
-                let h = traverse_ray(&bvh, &verts, org, dir, tmin, tmax, false, &mut tested);
-                assert_eq!(h, brute, "ray {i}");
-                assert_eq!(bvh_closest_hit(&bvh, &verts, org, dir, tmin, tmax), brute);
-                let any = any_hit(&verts, org, dir, tmin, tmax);
-                assert_eq!(any, brute.is_some());
-                assert_eq!(bvh_any_hit(&bvh, &verts, org, dir, tmin, tmax), any, "shadow ray {i}");
-                hits += any as u32;
-            }
-            assert!(hits > 300, "enough rays hit: {hits}");
-            let mean = tested as f64 / 1500.0;
-            assert!(mean < 0.1 * n as f64, "n {n}: {mean} triangle tests per ray");
-        }
-        let empty = bvh::build(&[], 4);
-        assert_eq!(bvh_closest_hit(&empty, &[], [0.0; 3], [0.0, 0.0, 1.0], 0.0, 1.0), None);
-        assert!(!bvh_any_hit(&empty, &[], [0.0; 3], [0.0, 0.0, 1.0], 0.0, 1.0));
     }
 }

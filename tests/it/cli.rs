@@ -259,8 +259,7 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
 
 #[test]
 fn bench_queries_prints_figures_for_each_backend() {
-    let o =
-        flowmc(&["bench", "queries", "--segments", "500", "--triangles", "500", "--queries", "2000", "--json"], &[]);
+    let o = flowmc(&["bench", "queries", "--segments", "500", "--strips", "500", "--queries", "2000", "--json"], &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let results = v["results"].as_array().unwrap();
@@ -279,7 +278,7 @@ fn bench_queries_prints_figures_for_each_backend() {
 fn bench_queries_over_a_scenes_streamlines() {
     let scene = scene_path();
     let o = flowmc(
-        &["bench", "queries", "--scene", &scene, "--triangles", "100", "--queries", "2000", "--repeat", "1", "--json"],
+        &["bench", "queries", "--scene", &scene, "--strips", "100", "--queries", "2000", "--repeat", "1", "--json"],
         &[],
     );
     assert!(o.status.success(), "{}", stderr(&o));

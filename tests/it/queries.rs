@@ -1,17 +1,23 @@
 //! GPU geometry queries (glsl/queries.glsl) on both backends against the CPU
 //! references of src/reference/queries.rs: nearest closed segment at a walk
 //! height (capped and uncapped, plain and with mirrored image borders),
-//! closest-hit and any-hit triangle rays; the height semantics; degenerate
+//! closest-hit and any-hit rays through the path tracer's strips (against
+//! brute force over their triangles); the height semantics; degenerate
 //! input. All with the validation layer on (tests/it/common).
 
 use crate::common;
 
 use common::Gpu;
-use flowmc::gpu::queries::{SegmentScene, TriangleScene, query_segments, query_triangles};
+use flowmc::field::Domain;
+use flowmc::geometry::strips::StripMesh;
+use flowmc::gpu::queries::{SegmentScene, query_segments};
 use flowmc::gpu::shared::Segment;
 use flowmc::gpu::{Backend, BackendRequest};
 use flowmc::reference::queries as reference;
+use flowmc::render::pathtrace::{PtSettings, StripScene, query_strips, strip_mesh};
 use flowmc::rng::rand4;
+use flowmc::streamlines::{LineKind, Streamline, Streamlines};
+use glam::DVec2;
 
 fn soup(n: usize, seed: u32) -> Vec<Segment> {
     (0..n as u32)
@@ -293,82 +299,103 @@ fn degenerate_segment_input_is_handled() {
     }
 }
 
-fn triangles(n: usize, seed: u32) -> Vec<[f32; 4]> {
-    let mut v = Vec::with_capacity(3 * n);
-    for i in 0..n as u32 {
-        let c = rand4(seed, i, 0, 0);
-        for k in 0..3 {
-            let d = rand4(seed, i, 1 + k, 0);
-            v.push([c[0] + 0.05 * (d[0] - 0.5), c[1] + 0.05 * (d[1] - 0.5), c[2] + 0.05 * (d[2] - 0.5), 1.0]);
-        }
+/// Wavy lines across [-1,1]² at heights 0.02–0.1 (as pt maps them), with
+/// faded ends (the strips narrow to zero width there) and a second family
+/// crossing the first: the path tracer's strips.
+fn strip_lines() -> Streamlines {
+    let mut lines = Vec::new();
+    for k in 0..16 {
+        let crossing = k % 2 == 1;
+        let c = -0.9 + 1.8 * (k / 2) as f64 / 7.0;
+        let points: Vec<DVec2> = (0..=60)
+            .map(|i| {
+                let s = -0.95 + 1.9 * i as f64 / 60.0;
+                let w = c + 0.08 * (4.0 * s + k as f64).sin();
+                if crossing { DVec2::new(w, s) } else { DVec2::new(s, w) }
+            })
+            .collect();
+        let n = points.len();
+        let fade = (0..n).map(|i| flowmc::streamlines::fading::fade(i.min(n - 1 - i) as f64 / 10.0)).collect();
+        let height = 0.02 + 0.08 * rand4(8, k, 0, 0)[0] as f64;
+        lines.push(Streamline { points, fade, g_left: 0.0, g_right: 1.0, height, kind: LineKind::Streamline });
     }
-    v
+    Streamlines { domain: Domain { xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0 }, lines }
 }
 
-fn rays(n: usize, seed: u32) -> Vec<[f32; 8]> {
+/// Rays `(origin, tmin, direction, tmax)` as pt traces them: straight down
+/// from above (the camera), from the ground or a strip's height up towards
+/// a light above, and nearly level through the slab (the walls).
+fn strip_rays(n: usize, seed: u32) -> Vec<[f32; 8]> {
     (0..n as u32)
         .map(|i| {
             let a = rand4(seed, i, 0, 9);
             let b = rand4(seed, i, 1, 9);
-            let o = [a[0], a[1], -0.5];
-            let target = [b[0], b[1], b[2]];
+            let (o, target) = match i % 3 {
+                0 => ([2.0 * a[0] - 1.0, 2.0 * a[1] - 1.0, 1.0], [2.0 * a[0] - 1.0, 2.0 * a[1] - 1.0, -1.0]),
+                1 => ([2.0 * a[0] - 1.0, 2.0 * a[1] - 1.0, 0.1 * a[2]], [2.6 * b[0] - 1.3, 2.6 * b[1] - 1.3, 1.0]),
+                _ => {
+                    ([2.0 * a[0] - 1.0, 2.0 * a[1] - 1.0, 0.1 * a[2]], [2.0 * b[0] - 1.0, 2.0 * b[1] - 1.0, 0.1 * b[2]])
+                }
+            };
             let d = [target[0] - o[0], target[1] - o[1], target[2] - o[2]];
             let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            [o[0], o[1], o[2], 0.0, d[0] / l, d[1] / l, d[2] / l, 10.0]
+            [o[0], o[1], o[2], 1e-5, d[0] / l, d[1] / l, d[2] / l, 10.0]
         })
         .collect()
 }
 
 #[test]
-fn triangle_rays_match_brute_force_on_both_backends() {
-    let verts = triangles(3_000, 2);
-    let rs = rays(5_000, 4);
+fn strip_rays_match_brute_force_triangles_on_both_backends() {
+    let lines = strip_lines();
+    let mesh = strip_mesh(&lines, &PtSettings::default(), 0.12);
+    let soup = mesh.triangle_soup();
+    let normals = mesh.unit_normals();
+    let rs = strip_rays(6_000, 4);
     for req in [BackendRequest::Bvh, BackendRequest::Rq] {
         let gpu = Gpu::new(req);
-        let scene = TriangleScene::new(gpu.ctx(), &verts).unwrap();
-        let (hits, _) = query_triangles(gpu.ctx(), &scene, &rs, false).unwrap();
-        let (shadow, _) = query_triangles(gpu.ctx(), &scene, &rs, true).unwrap();
-        let mut disagree = 0;
-        let mut hits_seen = 0;
+        let scene = StripScene::new(gpu.ctx(), &mesh).unwrap();
+        let (hits, _) = query_strips(gpu.ctx(), &scene, &rs, false).unwrap();
+        let (shadow, _) = query_strips(gpu.ctx(), &scene, &rs, true).unwrap();
+        let (mut disagree, mut hits_seen, mut walls) = (0, 0, 0);
         for (k, r) in rs.iter().enumerate() {
             let o = [r[0] as f64, r[1] as f64, r[2] as f64];
             let d = [r[4] as f64, r[5] as f64, r[6] as f64];
-            let want = reference::closest_hit(&verts, o, d, r[3] as f64, r[7] as f64);
-            let any = reference::any_hit(&verts, o, d, r[3] as f64, r[7] as f64);
+            let want = reference::closest_hit(&soup, o, d, r[3] as f64, r[7] as f64);
+            let any = reference::any_hit(&soup, o, d, r[3] as f64, r[7] as f64);
             let g = hits[k];
-            match (want, g.prim) {
-                (Some(w), Some(p)) => {
+            match (want, g.normal) {
+                (Some(w), Some(n)) => {
                     hits_seen += 1;
-                    if p != w.prim || (g.t as f64 - w.t).abs() > 1e-4 * w.t.max(1.0) {
+                    let m = normals[w.prim as usize];
+                    walls += usize::from(m[2].abs() < 0.5);
+                    let cos = n[0] * m[0] + n[1] * m[1] + n[2] * m[2];
+                    if (g.t as f64 - w.t).abs() > 1e-4 * w.t.max(1.0) || cos < 0.999 {
                         disagree += 1;
-                    } else {
-                        assert!(
-                            (g.bary[0] as f64 - w.u).abs() < 1e-3 && (g.bary[1] as f64 - w.v).abs() < 1e-3,
-                            "ray {k} barycentrics"
-                        );
                     }
                 }
-                (None, None) => {}
+                (None, None) => assert_eq!(g.t, r[7], "ray {k}: a miss reports tmax"),
                 _ => disagree += 1,
             }
-            if shadow[k].prim.is_some() != any {
+            if shadow[k].normal.is_some() != any {
                 disagree += 1;
             }
         }
-        assert!(hits_seen > 1000, "the test rays hit something: {hits_seen}");
-        // >= 99.99% agree (edge ties allowed): at most 1 of 10 000 answers.
+        assert!(hits_seen > 2000 && walls > 200, "the test rays hit tops and walls: {hits_seen}, {walls} walls");
+        // >= 99.98% agree (edge ties allowed).
         assert!(disagree * 10_000 <= 2 * rs.len(), "{req:?}: {disagree} of {} rays disagree", rs.len());
     }
 }
 
 #[test]
-fn empty_and_bad_meshes() {
+fn empty_and_bad_strip_meshes() {
     for req in [BackendRequest::Bvh, BackendRequest::Rq] {
         let gpu = Gpu::new(req);
-        let empty = TriangleScene::new(gpu.ctx(), &[]).unwrap();
-        let (h, _) = query_triangles(gpu.ctx(), &empty, &rays(10, 1), false).unwrap();
-        assert!(h.iter().all(|h| h.prim.is_none()));
-        assert!(TriangleScene::new(gpu.ctx(), &[[0.0; 4]; 2]).is_err());
-        assert!(TriangleScene::new(gpu.ctx(), &[[f32::NAN, 0.0, 0.0, 1.0], [0.0; 4], [1.0; 4]]).is_err());
+        let empty = StripScene::new(gpu.ctx(), &StripMesh::default()).unwrap();
+        let (h, _) = query_strips(gpu.ctx(), &empty, &strip_rays(12, 1), false).unwrap();
+        assert!(h.iter().all(|h| h.normal.is_none() && h.t == 10.0));
+        let mut bad = strip_mesh(&strip_lines(), &PtSettings::default(), 0.12);
+        bad.positions[5][1] = f32::NAN;
+        let e = StripScene::new(gpu.ctx(), &bad).err().expect("refused").to_string();
+        assert!(e.contains("strip vertex 5"), "{e}");
     }
 }

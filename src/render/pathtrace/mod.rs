@@ -5,16 +5,19 @@
 //! and the light analytic. The scene is exactly the one `export.rs` writes
 //! for Mitsuba 3, which is this method's reference (scripts/compare_mitsuba.py,
 //! tests/it/pt.rs). Its parts: the `[pt]` settings (settings.rs), the host
-//! half of the materials (material.rs), the GPU pass (pass.rs).
+//! half of the materials (material.rs), the strips on the GPU (scene.rs), the GPU pass
+//! (pass.rs).
 
 mod material;
 mod pass;
+mod scene;
 mod settings;
 
 pub use material::{MaterialWords, albedo};
 #[cfg(test)]
 use material::{fresnel_dielectric, plastic_tables};
-pub use pass::{PtFigures, PtPass, strip_mesh, strip_nodes};
+pub use pass::{PtFigures, PtPass, strip_mesh};
+pub use scene::{StripAnswer, StripScene, query_strips, strip_nodes};
 pub use settings::{LIGHT_SCALE, LIGHT_Z, LightSampling, LineMaterial, PtSettings, Sampler};
 
 #[cfg(test)]

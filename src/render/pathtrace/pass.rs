@@ -8,13 +8,12 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use super::material::MaterialWords;
+use super::scene::StripScene;
 use super::settings::{LIGHT_SCALE, LIGHT_Z, LightSampling, PtSettings, Sampler};
 use crate::geometry::strips::{Frame, StripMesh};
-use crate::gpu::queries::{TriangleScene, device_buffer};
-use crate::gpu::shared::{
-    PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PtCounters, PtParams, StripNode, StripSceneHeader,
-};
-use crate::gpu::{Backend, Bind, Buffer, Context, GpuResult, Recorder};
+use crate::gpu::queries::device_buffer;
+use crate::gpu::shared::{PT_FLAG_AREA_SAMPLING, PT_FLAG_INDEPENDENT, PtCounters, PtParams};
+use crate::gpu::{Buffer, Context, GpuResult, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
 use crate::render::kernel::PersistentKernel;
@@ -49,101 +48,6 @@ pub struct PtFigures {
     pub max_depth: u32,
     pub light_sampling: &'static str,
     pub sampler: &'static str,
-}
-
-/// The strips' BVH as pt.comp's bvh traversal reads it (gpu::shared::
-/// StripNode): one node per interior node (or one for a tree that is a
-/// single leaf, its second child empty), both children's boxes in 16-bit
-/// quanta of the root box, rounded outwards by two quanta (bvh::quantize).
-/// Returns the nodes and the frame's origin and quantum.
-pub fn strip_nodes(bvh: &crate::bvh::Bvh) -> (Vec<StripNode>, [f32; 4], [f32; 4]) {
-    use crate::bvh::{LEAF_BIT, child_codes, quantize, segment_frame};
-    let Some(root) = bvh.nodes.first() else {
-        return (Vec::new(), [0.0; 4], [1.0, 1.0, 1.0, 0.0]);
-    };
-    // segment_frame works per axis: x and y, then z twice.
-    let fxy = segment_frame([root.lo_x, root.lo_y], [root.hi_x, root.hi_y]);
-    let fz = segment_frame([root.lo_z, root.lo_z], [root.hi_z, root.hi_z]);
-    let boxed = |c: usize| -> [u32; 3] {
-        let n = &bvh.nodes[c];
-        let xy = quantize([n.lo_x, n.lo_y, n.hi_x, n.hi_y], fxy);
-        let z = quantize([n.lo_z, n.lo_z, n.hi_z, n.hi_z], fz);
-        [xy[0], xy[1], (z[0] & 0xffff) | (z[1] & 0xffff) << 16]
-    };
-    let codes = child_codes(bvh);
-    let node = |b0: [u32; 3], c0: u32, b1: [u32; 3], c1: u32| StripNode {
-        boxes: [b0[0], b0[1], b0[2], b1[0]],
-        rest: [b1[1], b1[2], c0, c1],
-    };
-    let frame = ([fxy[0], fxy[1], fz[0], 0.0], [fxy[2], fxy[3], fz[2], 0.0]);
-    if root.count > 0 {
-        return (vec![node(boxed(0), codes[0], [0xffff, 0, 0xffff], LEAF_BIT)], frame.0, frame.1);
-    }
-    let nodes = bvh
-        .nodes
-        .iter()
-        .enumerate()
-        .filter(|(_, n)| n.count == 0)
-        .map(|(i, n)| node(boxed(i + 1), codes[i + 1], boxed(n.first as usize), codes[n.first as usize]))
-        .collect();
-    (nodes, frame.0, frame.1)
-}
-
-/// The strips on the GPU as pt.comp's strip queries read them.
-struct StripScene {
-    header: Buffer,
-    _arrays: Vec<Buffer>,
-    /// rq: the triangles' acceleration structure.
-    triangles: Option<TriangleScene>,
-}
-
-impl StripScene {
-    fn new(ctx: &Arc<Context>, mesh: &StripMesh) -> GpuResult<StripScene> {
-        let mut header = StripSceneHeader::default();
-        let (arrays, triangles) = match ctx.backend() {
-            Backend::Rq => {
-                let scene = TriangleScene::new(ctx, &mesh.triangle_soup())?;
-                let normals = device_buffer(ctx, "pt.normals", &mesh.unit_normals())?;
-                header.prims = normals.shader_address()?;
-                header.count = mesh.triangles.len() as u32;
-                (vec![normals], Some(scene))
-            }
-            Backend::Bvh => {
-                let prisms = mesh.prisms();
-                let boxes: Vec<[f32; 6]> = prisms
-                    .iter()
-                    .map(|p| {
-                        let xs = [p.a[0], p.a[2], p.b[0], p.b[2]];
-                        let ys = [p.a[1], p.a[3], p.b[1], p.b[3]];
-                        let lo = |v: [f32; 4]| v.iter().copied().fold(f32::INFINITY, f32::min);
-                        let hi = |v: [f32; 4]| v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                        [lo(xs), lo(ys), 0.0, hi(xs), hi(ys), p.height]
-                    })
-                    .collect();
-                let bvh = crate::bvh::build(&boxes, crate::bvh::DEFAULT_MAX_LEAF);
-                let leaf_order: Vec<_> = bvh.prim_index.iter().map(|&i| prisms[i as usize]).collect();
-                let prims = device_buffer(ctx, "pt.prisms", &leaf_order)?;
-                let (nodes, origin, quantum) = strip_nodes(&bvh);
-                header.node_count = nodes.len() as u32;
-                let nodes = device_buffer(ctx, "pt.bvh_nodes", &nodes)?;
-                header.prims = prims.shader_address()?;
-                header.nodes = nodes.shader_address()?;
-                header.count = prisms.len() as u32;
-                header.origin = origin;
-                header.quantum = quantum;
-                (vec![prims, nodes], None)
-            }
-        };
-        let header = device_buffer(ctx, "pt.strips", &[header])?;
-        Ok(StripScene { header, _arrays: arrays, triangles })
-    }
-
-    fn binds(&self) -> [Bind<'_>; 2] {
-        match &self.triangles {
-            Some(t) => [Bind::Buffer(&self.header), t.binds()[1]],
-            None => [Bind::Buffer(&self.header), Bind::Buffer(&self.header)],
-        }
-    }
 }
 
 pub struct PtPass {
