@@ -110,6 +110,7 @@ struct WosParams {
     vec4 domain;       // xmin, ymin, xmax, ymax; image row 0 at ymax
 };
 const uint WOS_FLAG_OPAQUE = 1u;   // [wos] transmissive = false
+const uint WOS_FLAG_INDEPENDENT = 2u;   // [wos] sampler = "independent"
 
 // wos.comp's counters, added over a batch: walks, steps (64-bit as lo, hi),
 // walks stopped by the step limit, and lane slots (steps the subgroups

@@ -21,6 +21,7 @@
 #extension GL_KHR_shader_subgroup_ballot : require
 #define QUERY_SEGMENT_BINDING 0
 #include "queries.glsl"
+#include "sobol.glsl"
 
 layout(local_size_x = 64) in;
 
@@ -57,6 +58,7 @@ void main() {
     vec2 extent = dom.zw - dom.xy;
     float radius = q_seg.radius;
     bool opaque = (params.flags & WOS_FLAG_OPAQUE) != 0u;
+    bool sobol = (params.flags & WOS_FLAG_INDEPENDENT) == 0u;
 
     // Each lane takes pixels from a batch-wide counter as it finishes the
     // last one's samples, so lanes of a subgroup only wait for each other
@@ -71,6 +73,8 @@ void main() {
     float h = 0.0, cap = radius;
     uint walk_steps = 0u;
     vec4 rnd = vec4(0.0);
+    vec2 pair = vec2(0.0);
+    float first_angle = 0.0;
     bool start = true;
     while (true) {
         // A lane whose pixel is done writes it and takes the next.
@@ -91,8 +95,21 @@ void main() {
             start = true;
         }
         if (start) {
-            // Block 0: jitter in the pixel and the walk height.
-            vec4 r0 = rand4(params.seed, pixel, s, 0u);
+            // Independent numbers: block 0 holds the jitter in the pixel and
+            // the walk height, blocks 1.. four step angles each. Sobol'
+            // points (sobol.glsl): pair 0 is the jitter, pair 1 the height
+            // and the first step's angle, pair k >= 2 the angles of steps
+            // 2k - 2 and 2k - 1 (steps counted from 1). The first 2^m walks
+            // of a pixel are then stratified in the pixel and, what matters
+            // most where lines fade, in h.
+            vec4 r0;
+            if (sobol) {
+                vec2 hp = sobol_pair(params.seed, pixel, s, 1u);
+                r0 = vec4(sobol_pair(params.seed, pixel, s, 0u), hp.x, 0.0);
+                first_angle = hp.y;
+            } else {
+                r0 = rand4(params.seed, pixel, s, 0u);
+            }
             p = vec2(dom.x + (float(px.x) + r0.x) * extent.x / float(params.width),
                      dom.w - (float(px.y) + r0.y) * extent.y / float(params.height));
             h = opaque ? -1.0 : r0.z * params.h_max;
@@ -114,10 +131,21 @@ void main() {
             ++limited;
             done = true;
         } else {
-            // Blocks 1..: four step angles each.
-            uint k = (walk_steps - 1u) & 3u;
-            if (k == 0u) rnd = rand4(params.seed, pixel, s, 1u + ((walk_steps - 1u) >> 2));
-            float a = TAU * rnd[k];
+            uint i = walk_steps - 1u;
+            float u;
+            if (sobol) {
+                if (i == 0u) {
+                    u = first_angle;
+                } else {
+                    if ((i & 1u) == 1u) pair = sobol_pair(params.seed, pixel, s, 2u + (i >> 1));
+                    u = pair[(i - 1u) & 1u];
+                }
+            } else {
+                uint k = i & 3u;
+                if (k == 0u) rnd = rand4(params.seed, pixel, s, 1u + (i >> 2));
+                u = rnd[k];
+            }
+            float a = TAU * u;
             // A few rounding errors inside the free ball: a point rounded
             // onto the far side of a curve would take the wrong side's gray.
             float r = hit.dist - params.shrink;

@@ -320,6 +320,7 @@ mod tests {
             ("wos.radius", &wos, Box::new(|j| j.wos.radius = Some(0.1))),
             ("wos.max_steps", &wos, Box::new(|j| j.wos.max_steps += 1)),
             ("wos.transmissive", &wos, Box::new(|j| j.wos.transmissive ^= true)),
+            ("wos.sampler", &wos, Box::new(|j| j.wos.sampler = Sampler::Independent)),
             ("pt.half_width", &pt, Box::new(|j| j.pt.half_width *= 0.5)),
             ("pt.height", &pt, Box::new(|j| j.pt.height[1] *= 0.5)),
             ("pt.material", &pt, Box::new(|j| j.pt.material = LineMaterial::Diffuse)),

@@ -259,6 +259,32 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// What the sampler buys a Monte Carlo method (wos, pt) at equal spp:
+    /// the error across replicas with Sobol' points and with independent
+    /// numbers, and the render times.
+    Sampler {
+        /// The scene (default: scenes/default.toml).
+        #[arg(long, value_name = "SCENE.toml")]
+        scene: Option<PathBuf>,
+        /// wos or pt.
+        #[arg(long, value_enum, default_value = "wos")]
+        method: flowmc::render::Method,
+        /// Image size (default: the scene's).
+        #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+        size: Option<[u32; 2]>,
+        /// Samples per pixel (default: the scene's).
+        #[arg(long)]
+        spp: Option<u32>,
+        /// Renders per sampler.
+        #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(2..=1000))]
+        replicas: u32,
+        /// The backend (default: as `flowmc render` chooses).
+        #[arg(long = "only", value_enum)]
+        only: Option<flowmc::gpu::Backend>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Walk-on-Spheres throughput per backend: walks/s, steps per walk,
     /// step-limit fraction, lane utilization, where the time goes.
     Wos {
@@ -506,6 +532,26 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 r.triangles,
                 r.ply.display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { what: BenchWhat::Sampler { scene, method, size, spp, replicas, only, json } } => {
+            let o = flowmc::bench::sampler::SamplerBenchOptions {
+                scene: scene.unwrap_or_else(|| PathBuf::from("scenes/default.toml")),
+                method,
+                size,
+                spp,
+                replicas,
+                backend: only,
+            };
+            let report = flowmc::bench::sampler::run(&options, &o)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
+                );
+            } else {
+                print!("{}", report.to_text());
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { what: BenchWhat::Wos { scene, size, spp, opaque, epsilon, only, json } } => {

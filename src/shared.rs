@@ -180,7 +180,7 @@ gpu_struct! {
         pub epsilon: f32,
         /// Walk heights are U[0, h_max).
         pub h_max: f32,
-        /// [`WOS_FLAG_OPAQUE`].
+        /// [`WOS_FLAG_OPAQUE`], [`WOS_FLAG_INDEPENDENT`].
         pub flags: u32,
         /// A step lands this much inside its ball (domain units).
         pub shrink: f32,
@@ -191,6 +191,8 @@ gpu_struct! {
 
 /// `WosParams::flags`: every curve point closed (`[wos] transmissive = false`).
 pub const WOS_FLAG_OPAQUE: u32 = 1;
+/// `WosParams::flags`: independent numbers instead of Owen-scrambled Sobol' points.
+pub const WOS_FLAG_INDEPENDENT: u32 = 2;
 
 gpu_struct! {
     /// wos.comp's counters over a batch (64-bit ones as lo, hi words).

@@ -12,6 +12,7 @@ pub mod method;
 pub mod pathtrace;
 pub mod post;
 pub mod runner;
+pub mod sampler;
 pub mod wos;
 
 pub use method::{Method, MethodStats, make_pass};

@@ -16,13 +16,14 @@ use std::sync::Arc;
 use serde::Serialize;
 
 use crate::gpu::queries::SegmentScene;
-use crate::gpu::shared::{WOS_FLAG_OPAQUE, WosCounters, WosParams};
+use crate::gpu::shared::{WOS_FLAG_INDEPENDENT, WOS_FLAG_OPAQUE, WosCounters, WosParams};
 use crate::gpu::{Context, GpuResult, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
 use crate::render::kernel::PersistentKernel;
 use crate::render::method::MethodStats;
 use crate::render::runner::{Batch, Pass, RunReport};
+use crate::render::sampler::Sampler;
 use crate::streamlines::Streamlines;
 
 /// The `[wos]` settings, in the scene's units: the scene section itself,
@@ -40,11 +41,20 @@ pub struct WosSettings {
     /// Fades open the curves (eq. 6); false: every curve point is closed
     /// (classic double-sided diffusion curves).
     pub transmissive: bool,
+    /// Where the walks' random numbers come from: pixel position, height
+    /// and step directions.
+    pub sampler: Sampler,
 }
 
 impl Default for WosSettings {
     fn default() -> Self {
-        WosSettings { epsilon: DEFAULT_EPSILON, radius: None, max_steps: DEFAULT_MAX_STEPS, transmissive: true }
+        WosSettings {
+            epsilon: DEFAULT_EPSILON,
+            radius: None,
+            max_steps: DEFAULT_MAX_STEPS,
+            transmissive: true,
+            sampler: Sampler::default(),
+        }
     }
 }
 
@@ -102,6 +112,7 @@ pub struct WosFigures {
     pub radius_cap: f64,
     pub max_steps: u32,
     pub transmissive: bool,
+    pub sampler: &'static str,
     pub segments: usize,
     pub lines: usize,
     /// The largest fade: walk heights are U[0, max_fade).
@@ -154,7 +165,8 @@ impl WosPass {
             max_steps: settings.max_steps,
             epsilon: epsilon as f32,
             h_max: scene.max_fade,
-            flags: if settings.transmissive { 0 } else { WOS_FLAG_OPAQUE },
+            flags: if settings.transmissive { 0 } else { WOS_FLAG_OPAQUE }
+                | if settings.sampler == Sampler::Independent { WOS_FLAG_INDEPENDENT } else { 0 },
             shrink: shrink as f32,
             domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
             ..Default::default()
@@ -164,6 +176,7 @@ impl WosPass {
             radius_cap: radius as f64,
             max_steps: settings.max_steps,
             transmissive: settings.transmissive,
+            sampler: settings.sampler.name(),
             segments: segments.len(),
             lines: lines.lines.len(),
             max_fade: scene.max_fade,

@@ -275,6 +275,23 @@ fn bench_queries_prints_figures_for_each_backend() {
 }
 
 #[test]
+fn bench_sampler_reports_both_samplers_and_refuses_what_it_cannot_measure() {
+    let scene = scene_path();
+    let args = ["bench", "sampler", "--scene", &scene, "--size", "24x24", "--spp", "8", "--replicas", "3", "--json"];
+    let o = flowmc(&args, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = v["results"].as_array().unwrap();
+    assert_eq!((r[0]["sampler"].as_str(), r[1]["sampler"].as_str()), (Some("sobol"), Some("independent")));
+    for x in r {
+        assert!(x["mse"].as_f64().unwrap() > 0.0 && x["in_pixel_mse"].as_f64().unwrap() > 0.0, "{x}");
+    }
+    assert!(v["variance_ratio"].as_f64().unwrap() > 0.0);
+    assert_error(&flowmc(&["bench", "sampler", "--method", "lic"], &[]), 2, "not a Monte Carlo method");
+    assert_error(&flowmc(&["bench", "sampler", "--replicas", "1"], &[]), 2, "--replicas");
+}
+
+#[test]
 fn bench_queries_over_a_scenes_streamlines() {
     let scene = scene_path();
     let o = flowmc(

@@ -248,6 +248,7 @@ fn constants_shared_with_the_shaders_agree() {
         ("NO_HIT", u32::MAX),
         ("RESOLVE_FLAG_CLAMP", flowmc::gpu::shared::RESOLVE_FLAG_CLAMP),
         ("WOS_FLAG_OPAQUE", flowmc::gpu::shared::WOS_FLAG_OPAQUE),
+        ("WOS_FLAG_INDEPENDENT", flowmc::gpu::shared::WOS_FLAG_INDEPENDENT),
         ("LIC_FLAG_HANN", flowmc::gpu::shared::LIC_FLAG_HANN),
         ("LIC_FLAG_SPEED", flowmc::gpu::shared::LIC_FLAG_SPEED),
         ("PT_MATERIAL_PLASTIC", flowmc::gpu::shared::PT_MATERIAL_PLASTIC),

@@ -12,6 +12,7 @@ use flowmc::gpu::BackendRequest;
 use flowmc::reference::wos::{ReferenceImage, Variant};
 use flowmc::render::accumulate::{Accumulator, pixel_mean_and_error};
 use flowmc::render::runner::{RunOptions, StopRules, run};
+use flowmc::render::sampler::Sampler;
 use flowmc::render::wos::{WosPass, WosSettings};
 use flowmc::streamlines::{LineKind, Streamline, StreamlineParams, Streamlines};
 use glam::DVec2;
@@ -258,51 +259,101 @@ fn a_line_fading_out_inside_the_image_lets_colour_through_smoothly() {
 }
 
 #[test]
-fn error_falls_like_one_over_sqrt_spp() {
+fn error_falls_like_one_over_sqrt_spp_and_sobol_points_fall_at_least_as_fast() {
     let lines = spiral_lines();
     let size = [24, 24];
-    let settings = WosSettings { epsilon: 1e-3, ..WosSettings::default() };
+    let independent = WosSettings { epsilon: 1e-3, sampler: Sampler::Independent, ..WosSettings::default() };
+    let sobol = WosSettings { sampler: Sampler::Sobol, ..independent };
     let gpu = Gpu::new(BackendRequest::Bvh);
-    let truth = gpu_render(&gpu, &lines, size, &settings, 0.24, 4096, 100, |_| {});
+    // The truth from independent walks, whose in-pixel error estimate is
+    // honest (Sobol' points' is not: it treats stratified samples as
+    // independent).
+    let truth = gpu_render(&gpu, &lines, size, &independent, 0.24, 4096, 100, |_| {});
     let ref_var: f64 = truth.std_error.iter().map(|s| s * s).sum::<f64>() / truth.mean.len() as f64;
-    let mut points = Vec::new();
-    for (k, spp) in [16u32, 64, 256].into_iter().enumerate() {
-        let img = gpu_render(&gpu, &lines, size, &settings, 0.24, spp, 200 + k as u32, |_| {});
-        let mse: f64 =
-            img.mean.iter().zip(&truth.mean).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / img.mean.len() as f64;
-        // The reference's own noise adds to the measured error: take it out.
-        points.push(((spp as f64).ln(), (0.5 * (mse - ref_var).max(1e-30).ln())));
+    let slope_of = |settings: &WosSettings| {
+        let mut points = Vec::new();
+        for (k, spp) in [16u32, 64, 256].into_iter().enumerate() {
+            let img = gpu_render(&gpu, &lines, size, settings, 0.24, spp, 200 + k as u32, |_| {});
+            let mse: f64 =
+                img.mean.iter().zip(&truth.mean).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / img.mean.len() as f64;
+            // The reference's own noise adds to the measured error: take it out.
+            points.push(((spp as f64).ln(), (0.5 * (mse - ref_var).max(1e-30).ln())));
+        }
+        let n = points.len() as f64;
+        let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+        let slope = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+            / points.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum::<f64>();
+        (slope, points)
+    };
+    let (slope, points) = slope_of(&independent);
+    eprintln!("independent: RMSE slope against spp {slope:.3} ({points:?})");
+    assert!((slope + 0.5).abs() <= 0.1, "independent: RMSE slope against spp {slope:.3} (points {points:?})");
+    let (sobol_slope, sobol_points) = slope_of(&sobol);
+    eprintln!("sobol: RMSE slope against spp {sobol_slope:.3} ({sobol_points:?})");
+    assert!(sobol_slope <= -0.45, "sobol: RMSE slope against spp {sobol_slope:.3} (points {sobol_points:?})");
+    for (i, s) in points.iter().zip(&sobol_points) {
+        assert!(
+            s.1 < i.1,
+            "sobol's RMSE at {:.0} spp is not below independent's: {points:?} {sobol_points:?}",
+            i.0.exp()
+        );
     }
-    let n = points.len() as f64;
-    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
-    let slope = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
-        / points.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum::<f64>();
-    eprintln!("RMSE slope against spp: {slope:.3}");
-    assert!((slope + 0.5).abs() <= 0.1, "RMSE slope against spp: {slope:.3} (points {points:?})");
+}
+
+#[test]
+fn sobol_and_independent_walks_agree_within_noise_and_sobol_replicas_scatter_less() {
+    let lines = spiral_lines();
+    let size = [20, 20];
+    let independent = WosSettings { epsilon: 1e-3, sampler: Sampler::Independent, ..WosSettings::default() };
+    let sobol = WosSettings { sampler: Sampler::Sobol, ..independent };
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let a = gpu_render(&gpu, &lines, size, &independent, 0.24, 1024, 31, |_| {});
+    let b = gpu_render(&gpu, &lines, size, &sobol, 0.24, 1024, 32, |_| {});
+    let (fails, worst) = z_test_failures(&a.mean, &a.std_error, &b.mean, &b.std_error);
+    eprintln!("sobol vs independent at 1024 spp: {fails} pixels beyond the threshold, worst z {worst:.2}");
+    assert_eq!(fails, 0, "sobol and independent walks differ beyond noise (worst z {worst:.2})");
+    // The error of one render, from the scatter of replicas (seeds).
+    let scatter = |settings: &WosSettings| {
+        let imgs: Vec<Image> =
+            (0..8).map(|r| gpu_render(&gpu, &lines, size, settings, 0.24, 64, 400 + r, |_| {})).collect();
+        let n = imgs[0].mean.len();
+        (0..n)
+            .map(|k| {
+                let m = imgs.iter().map(|i| i.mean[k]).sum::<f64>() / 8.0;
+                imgs.iter().map(|i| (i.mean[k] - m).powi(2)).sum::<f64>() / 7.0
+            })
+            .sum::<f64>()
+            / n as f64
+    };
+    let (vi, vs) = (scatter(&independent), scatter(&sobol));
+    eprintln!("variance of a 64-spp render: independent {vi:.3e}, sobol {vs:.3e} ({:.2}x)", vi / vs);
+    assert!(vs * 1.25 < vi, "sobol's replicas scatter {vs:.3e}, independent's {vi:.3e}");
 }
 
 #[test]
 fn batch_splits_and_reruns_give_the_same_bits() {
     let lines = spiral_lines();
-    let settings = WosSettings::default();
-    let gpu = Gpu::new(BackendRequest::Bvh);
-    let one = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
-    let again = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
-    // One sample per batch, and batches of a few rows.
-    let split = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |o| {
-        o.max_batch_spp = 1;
-        o.batch_target_s = 1e-6;
-    });
-    let other_seed = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 10, |_| {});
-    let bits = |i: &Image| {
-        (
-            i.sums.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>(),
-            i.sums2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-        )
-    };
-    assert_eq!(bits(&one), bits(&again), "same seed, same device");
-    assert_eq!(bits(&one), bits(&split), "another batch split");
-    assert_ne!(bits(&one), bits(&other_seed), "another seed");
+    for sampler in [Sampler::Sobol, Sampler::Independent] {
+        let settings = WosSettings { sampler, ..WosSettings::default() };
+        let gpu = Gpu::new(BackendRequest::Bvh);
+        let one = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
+        let again = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |_| {});
+        // One sample per batch, and batches of a few rows.
+        let split = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 9, |o| {
+            o.max_batch_spp = 1;
+            o.batch_target_s = 1e-6;
+        });
+        let other_seed = gpu_render(&gpu, &lines, [24, 20], &settings, 0.24, 12, 10, |_| {});
+        let bits = |i: &Image| {
+            (
+                i.sums.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                i.sums2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            )
+        };
+        assert_eq!(bits(&one), bits(&again), "{sampler:?}: same seed, same device");
+        assert_eq!(bits(&one), bits(&split), "{sampler:?}: another batch split");
+        assert_ne!(bits(&one), bits(&other_seed), "{sampler:?}: another seed");
+    }
 }
 
 #[test]

@@ -130,7 +130,7 @@ impl PtPass {
             material: settings.material.name(),
             max_depth: settings.max_depth,
             light_sampling: if settings.light_sampling == LightSampling::Area { "area" } else { "solid angle" },
-            sampler: if settings.sampler == Sampler::Independent { "independent" } else { "sobol" },
+            sampler: settings.sampler.name(),
             ..Default::default()
         };
         Ok(PtPass { kernel, scene, _table: table, params, paths: 0, rays: 0, vertices: 0, figures })

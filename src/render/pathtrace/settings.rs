@@ -39,16 +39,7 @@ pub enum LightSampling {
     Area,
 }
 
-/// `[pt] sampler`: where the paths' random numbers come from.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Sampler {
-    /// Owen-scrambled Sobol' points.
-    #[default]
-    Sobol,
-    /// Independent numbers, as Mitsuba's `independent` sampler.
-    Independent,
-}
+pub use crate::render::sampler::Sampler;
 
 /// The `[pt]` settings: the scene section itself (docs/scene.md), with its
 /// defaults and one range check ([`PtSettings::check`]).
