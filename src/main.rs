@@ -401,10 +401,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             };
             let report = flowmc::job::render(&job, &render_options)?;
             if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
-                );
+                println!("{}", to_json(&report)?);
             } else {
                 let spp = match (report.spp, report.stopped_by) {
                     (Some(n), Some(by)) => format!(", {n} spp (stopped by {})", by.name()),
@@ -432,10 +429,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             let render_options = flowmc::job::RenderOptions { gpu: options, quiet: true, ..Default::default() };
             let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
             if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
-                );
+                println!("{}", to_json(&report)?);
             } else {
                 let labels: Vec<&str> = report.panels.iter().map(|p| p.label.as_str()).collect();
                 println!("{}: {}x{}, {}", report.output, report.size[0], report.size[1], labels.join(", "));
@@ -544,15 +538,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 backend: only,
             };
             let report = flowmc::bench::sampler::run(&options, &o)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
-                );
-            } else {
-                print!("{}", report.to_text());
-            }
-            Ok(ExitCode::SUCCESS)
+            print_report(&report, json, |r| r.to_text())
         }
         Command::Bench { what: BenchWhat::Wos { scene, size, spp, opaque, epsilon, only, json } } => {
             let o = flowmc::bench::wos::WosBenchOptions {
@@ -564,15 +550,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 only,
             };
             let report = flowmc::bench::wos::run(&options, &o)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
-                );
-            } else {
-                print!("{}", report.to_text());
-            }
-            Ok(ExitCode::SUCCESS)
+            print_report(&report, json, |r| r.to_text())
         }
         Command::Bench { what: BenchWhat::Queries { segments, scene, strips, queries, repeat, json } } => {
             let o = flowmc::bench::QueryBenchOptions {
@@ -583,20 +561,12 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 repeat: repeat as usize,
             };
             let report = flowmc::bench::queries(&options, &o)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?
-                );
-            } else {
-                print!("{}", report.to_text());
-            }
-            Ok(ExitCode::SUCCESS)
+            print_report(&report, json, |r| r.to_text())
         }
         Command::Info { json } => {
             let (report, instance) = flowmc::info::gather(&options)?;
             if json {
-                let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
+                let text = to_json(&report)?;
                 println!("{text}");
             } else {
                 print!("{}", report.to_text());
@@ -662,4 +632,19 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code() as u8)
         }
     }
+}
+
+/// A report as pretty JSON (a failure is internal: exit 1).
+fn to_json<T: serde::Serialize>(report: &T) -> Result<String, Error> {
+    serde_json::to_string_pretty(report).map_err(|e| Error::Internal(format!("JSON: {e}")))
+}
+
+/// A bench's report on stdout: JSON, or its table.
+fn print_report<T: serde::Serialize>(report: &T, json: bool, text: impl Fn(&T) -> String) -> Result<ExitCode, Error> {
+    if json {
+        println!("{}", to_json(report)?);
+    } else {
+        print!("{}", text(report));
+    }
+    Ok(ExitCode::SUCCESS)
 }
