@@ -22,6 +22,7 @@ use crate::Error;
 use crate::field::{FieldSpec, Subtract};
 use crate::render::Method;
 use crate::render::color::ColorBy;
+use crate::render::grid::GridSettings;
 use crate::render::lic::LicSettings;
 use crate::render::pathtrace::PtSettings;
 use crate::render::post::Contrast;
@@ -75,6 +76,7 @@ pub enum Settings<'a> {
     Pt(&'a PtSettings),
     Lic(&'a LicSettings),
     Lines { line_width_px: f64 },
+    Grid(&'a GridSettings),
 }
 
 /// What the accumulation is made from, besides the streamlines (the image
@@ -136,6 +138,7 @@ impl<'a> JobParts<'a> {
             wos,
             lic,
             pt,
+            grid,
             contrast,
             color,
         } = job;
@@ -144,6 +147,7 @@ impl<'a> JobParts<'a> {
             Method::Pt => Settings::Pt(pt),
             Method::Lic => Settings::Lic(lic),
             Method::Lines => Settings::Lines { line_width_px: *line_width_px },
+            Method::Grid => Settings::Grid(grid),
         };
         JobParts {
             geometry: Geometry {
@@ -313,6 +317,7 @@ mod tests {
         let wos = RenderJob { method: Method::Wos, ..job.clone() };
         let pt = RenderJob { method: Method::Pt, ..job.clone() };
         let lic = RenderJob { method: Method::Lic, ..job.clone() };
+        let grid = RenderJob { method: Method::Grid, ..job.clone() };
         let sampling: Vec<(&str, &RenderJob, Change)> = vec![
             ("method", &job, Box::new(|j| j.method = Method::Wos)),
             ("line_width", &job, Box::new(|j| j.line_width_px = 2.0)),
@@ -338,6 +343,10 @@ mod tests {
             ("lic.length", &lic, Box::new(|j| j.lic.length += 1)),
             ("lic.kernel", &lic, Box::new(|j| j.lic.kernel = Kernel::Hann)),
             ("lic.speed", &lic, Box::new(|j| j.lic.speed ^= true)),
+            ("grid.levels", &grid, Box::new(|j| j.grid.levels += 1)),
+            ("grid.supersample", &grid, Box::new(|j| j.grid.supersample += 1)),
+            ("grid.tolerance", &grid, Box::new(|j| j.grid.tolerance *= 0.5)),
+            ("grid.transmissive", &grid, Box::new(|j| j.grid.transmissive ^= true)),
         ];
         for (name, job, change) in &sampling {
             assert_eq!(moved(job, change), (false, true, true), "{name}");

@@ -20,6 +20,7 @@ use crate::render::wos::WosSettings;
 use crate::streamlines::StreamlineParams;
 
 pub use crate::render::Method;
+use crate::render::grid::GridSettings;
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -36,6 +37,8 @@ struct SceneFile {
     lic: LicSettings,
     #[serde(default)]
     pt: PtSettings,
+    #[serde(default)]
+    grid: GridSettings,
 }
 
 #[derive(Deserialize, Default)]
@@ -112,6 +115,7 @@ pub struct RenderJob {
     pub wos: WosSettings,
     pub lic: LicSettings,
     pub pt: PtSettings,
+    pub grid: GridSettings,
     /// Contrast enhancement of the output.
     pub contrast: Contrast,
     /// A second attribute in colour.
@@ -141,6 +145,7 @@ impl Default for RenderJob {
             wos: WosSettings::default(),
             lic: LicSettings::default(),
             pt: PtSettings::default(),
+            grid: GridSettings::default(),
             contrast: Contrast::None,
             color: ColorBy::None,
         }
@@ -379,6 +384,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         wos: scene.wos,
         lic: scene.lic,
         pt: scene.pt,
+        grid: scene.grid,
         contrast: r.contrast.unwrap_or(d.contrast),
         color: r.color.unwrap_or(d.color),
         ..d
@@ -488,6 +494,7 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     job.wos.check()?;
     job.lic.check()?;
     job.pt.check()?;
+    job.grid.check()?;
     if !(job.line_width_px.is_finite() && job.line_width_px > 0.0 && job.line_width_px <= 64.0) {
         return Err(format!("line_width = {}: must be in (0, 64] pixels", job.line_width_px));
     }

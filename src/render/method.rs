@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::field::VectorField;
 use crate::gpu::Context;
+use crate::render::grid::GridFigures;
 use crate::render::lic::{LicFigures, LicInput, LicPass, LicSettings};
 use crate::render::pathtrace::{PtFigures, PtPass, PtSettings};
 use crate::render::runner::Pass;
@@ -27,6 +28,8 @@ pub enum Method {
     Lic,
     /// Evenly-spaced anti-aliased lines (baseline).
     Lines,
+    /// The diffusion curves of `wos` solved deterministically on a grid.
+    Grid,
 }
 
 impl Method {
@@ -36,7 +39,7 @@ impl Method {
     /// (docs/architecture.md, "Defaults").
     pub fn default_d_sep(self) -> f64 {
         match self {
-            Method::Wos => 0.025,
+            Method::Wos | Method::Grid => 0.025,
             Method::Pt => 0.01,
             _ => 0.02,
         }
@@ -55,7 +58,7 @@ impl Method {
 
     /// Whether the method renders through a GPU pass ([`make_pass`]).
     pub fn on_gpu(self) -> bool {
-        self != Method::Lines
+        !matches!(self, Method::Lines | Method::Grid)
     }
 
     pub fn name(self) -> &'static str {
@@ -64,6 +67,7 @@ impl Method {
             Method::Pt => "pt",
             Method::Lic => "lic",
             Method::Lines => "lines",
+            Method::Grid => "grid",
         }
     }
 }
@@ -96,6 +100,7 @@ pub enum MethodStats {
     Wos(WosFigures),
     Pt(PtFigures),
     Lic(LicFigures),
+    Grid(GridFigures),
 }
 
 /// Makes `method`'s GPU pass: its geometry uploaded, its acceleration
@@ -112,8 +117,8 @@ pub fn make_pass(ctx: &Arc<Context>, method: Method, input: &PassInputs<'_>) -> 
                 .ok_or_else(|| crate::Error::Input("lic needs a [field] (a lines file has no vectors)".into()))?;
             Box::new(LicPass::new(ctx, &LicInput::new(field, input.size, input.seed), s.lic)?)
         }
-        Method::Lines => {
-            return Err(crate::Error::Internal("lines draws on the CPU: it has no GPU pass".into()));
+        Method::Lines | Method::Grid => {
+            return Err(crate::Error::Internal(format!("{} runs on the CPU: it has no GPU pass", method.name())));
         }
     })
 }

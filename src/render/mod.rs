@@ -5,6 +5,7 @@
 
 pub mod accumulate;
 pub mod color;
+pub mod grid;
 pub mod kernel;
 pub mod lic;
 pub mod lines;

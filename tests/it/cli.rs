@@ -132,6 +132,50 @@ fn scene_path() -> String {
 }
 
 #[test]
+fn grid_method_renders_the_diffusion_curves_deterministically_with_its_figures() {
+    let dir = workdir();
+    let (out, stats) = (dir.path().join("g.png"), dir.path().join("g.json"));
+    let args = |o: &str| {
+        vec![
+            "render".to_owned(),
+            scene_path(),
+            "--method".into(),
+            "grid".into(),
+            "--size".into(),
+            "48x48".into(),
+            "-o".into(),
+            o.to_owned(),
+            "--stats".into(),
+            stats.to_str().unwrap().to_owned(),
+        ]
+    };
+    let run = |o: &str| {
+        let a = args(o);
+        flowmc(&a.iter().map(String::as_str).collect::<Vec<_>>(), &[])
+    };
+    let o = run(out.to_str().unwrap());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let g = &v["grid"];
+    assert_eq!((g["levels"].as_u64(), g["supersample"].as_u64()), (Some(16), Some(2)), "{v}");
+    assert_eq!(g["grid"], serde_json::json!([96, 96]));
+    assert!(g["max_relative_residual"].as_f64().unwrap() <= 1e-5, "{g}");
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!((img.width, img.height), (48, 48));
+    // Grays of the lines' sides, not one constant.
+    let (lo, hi) = img.data.iter().fold((1.0f32, 0.0f32), |(a, b), v| (a.min(*v), b.max(*v)));
+    assert!(lo < 0.2 && hi > 0.8, "range {lo}..{hi}");
+    let again = dir.path().join("g2.png");
+    assert!(run(again.to_str().unwrap()).status.success());
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap(), "same scene, same bits");
+    // A bad [grid] key names itself.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[field]\nanalytic = \"four_centers\"\n[render]\nmethod = \"grid\"\n[grid]\nlevels = 0\n")
+        .unwrap();
+    assert_error(&flowmc(&["render", bad.to_str().unwrap()], &[]), 2, "[grid] levels = 0");
+}
+
+#[test]
 fn render_default_scene_writes_a_png() {
     let dir = workdir();
     let out = dir.path().join("d.png");

@@ -11,6 +11,7 @@ mod cli;
 mod corpus;
 mod golden;
 mod gpu;
+mod grid;
 mod layout;
 mod lic;
 mod loaders;

@@ -516,7 +516,10 @@ fn compare_with_fd_reference(settings: &WosSettings, tag: &str) -> (usize, usize
 
 #[test]
 fn matches_the_independent_finite_difference_reference_away_from_the_curves() {
-    let (count, fails, worst, mean_z, rms_z) = compare_with_fd_reference(&WosSettings::default(), "transmissive");
+    // Independent numbers: their in-pixel errors are honest, so the z
+    // scatter must be 1 (Sobol' points' overestimate it).
+    let independent = WosSettings { sampler: Sampler::Independent, ..WosSettings::default() };
+    let (count, fails, worst, mean_z, rms_z) = compare_with_fd_reference(&independent, "transmissive");
     assert!(count > 64 * 64 / 2, "{count} pixels compared");
     assert_eq!(fails, 0, "{fails} pixels differ from the finite-difference reference (worst z {worst:.2})");
     // No systematic shift, and the scatter is the Monte Carlo noise.
