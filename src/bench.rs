@@ -22,6 +22,7 @@ use crate::gpu::queries::{SegmentScene, query_segments};
 use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
 
+pub mod diffusion;
 pub mod sampler;
 pub mod wos;
 use crate::render::pathtrace::{LIGHT_SCALE, LIGHT_Z, PtSettings, StripScene, query_strips, strip_mesh};

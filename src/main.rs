@@ -259,6 +259,32 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// Time to a clean diffusion-curve image: plain and Sobol' WoS
+    /// (extrapolated to an RMSE of 1/255) and the grid solver, against one
+    /// converged WoS reference.
+    Diffusion {
+        /// The scene (default: scenes/default.toml).
+        #[arg(long, value_name = "SCENE.toml")]
+        scene: Option<PathBuf>,
+        /// Image size (default: the scene's).
+        #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+        size: Option<[u32; 2]>,
+        /// Samples per pixel of the WoS rows.
+        #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..=1_048_576))]
+        spp: u32,
+        /// Samples per pixel of the reference.
+        #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(16..=1_048_576))]
+        reference_spp: u32,
+        /// Keep the reference in this EXR (mean, standard error): read where it exists, else written.
+        #[arg(long, value_name = "FILE.exr")]
+        reference_file: Option<PathBuf>,
+        /// Grid rows as SUPERSAMPLE:LEVELS, comma-separated (default: 1 and 2 with the scene's levels).
+        #[arg(long, value_delimiter = ',', value_parser = parse_grid_row)]
+        grid: Vec<(u32, u32)>,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// What the sampler buys a Monte Carlo method (wos, pt) at equal spp:
     /// the error across replicas with Sobol' points and with independent
     /// numbers, and the render times.
@@ -528,6 +554,20 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench {
+            what: BenchWhat::Diffusion { scene, size, spp, reference_spp, reference_file, grid, json },
+        } => {
+            let o = flowmc::bench::diffusion::DiffusionBenchOptions {
+                scene: scene.unwrap_or_else(|| PathBuf::from("scenes/default.toml")),
+                size,
+                spp,
+                reference_spp,
+                reference_file,
+                grid,
+            };
+            let report = flowmc::bench::diffusion::run(&options, &o)?;
+            print_report(&report, json, |r| r.to_text())
+        }
         Command::Bench { what: BenchWhat::Sampler { scene, method, size, spp, replicas, only, json } } => {
             let o = flowmc::bench::sampler::SamplerBenchOptions {
                 scene: scene.unwrap_or_else(|| PathBuf::from("scenes/default.toml")),
@@ -647,4 +687,11 @@ fn print_report<T: serde::Serialize>(report: &T, json: bool, text: impl Fn(&T) -
         print!("{}", text(report));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `SUPERSAMPLE:LEVELS` of `bench diffusion --grid`.
+fn parse_grid_row(s: &str) -> Result<(u32, u32), String> {
+    let (a, b) = s.split_once(':').ok_or_else(|| format!("{s}: expected SUPERSAMPLE:LEVELS, e.g. 2:16"))?;
+    let n = |t: &str| t.trim().parse::<u32>().map_err(|e| format!("{s}: {e}"));
+    Ok((n(a)?, n(b)?))
 }

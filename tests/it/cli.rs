@@ -336,6 +336,23 @@ fn bench_sampler_reports_both_samplers_and_refuses_what_it_cannot_measure() {
 }
 
 #[test]
+fn bench_diffusion_reports_wos_and_the_grid_against_one_reference() {
+    let scene = scene_path();
+    let args =
+        ["bench", "diffusion", "--scene", &scene, "--size", "32x32", "--spp", "8", "--reference-spp", "64", "--json"];
+    let o = flowmc(&args, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
+    assert_eq!(names.len(), 4, "{names:?}");
+    assert!(names[0].starts_with("wos (independent)") && names[3].starts_with("grid, supersample 2"), "{names:?}");
+    // The grid is no farther from the reference than 8-spp WoS.
+    let rmse = |k: usize| rows[k]["rmse"].as_f64().unwrap();
+    assert!(rmse(3) < rmse(0), "{rows:?}");
+}
+
+#[test]
 fn bench_queries_over_a_scenes_streamlines() {
     let scene = scene_path();
     let o = flowmc(
