@@ -23,6 +23,21 @@ use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
 
 pub mod diffusion;
+
+/// Runs `pass` to `spp` samples a pixel at `size`: each pixel's mean and
+/// standard error (the benches that measure errors against a reference).
+pub(crate) fn render_means(
+    ctx: &std::sync::Arc<Context>,
+    pass: &mut dyn crate::render::runner::Pass,
+    size: [u32; 2],
+    spp: u32,
+) -> Result<(Vec<f64>, Vec<f64>), crate::Error> {
+    use crate::render::runner::{RunOptions, StopRules};
+    let acc = crate::render::accumulate::Accumulator::new(ctx, size[0], size[1])?;
+    crate::render::runner::run(ctx, pass, &acc, &RunOptions::new(StopRules { spp, time_s: None, target_error: None }))?;
+    let (sums, sums2) = (acc.save()?, acc.save_squares()?);
+    Ok(sums.iter().zip(&sums2).map(|(a, b)| crate::render::accumulate::pixel_mean_and_error(*a, *b)).unzip())
+}
 pub mod sampler;
 pub mod wos;
 use crate::render::pathtrace::{LIGHT_SCALE, LIGHT_Z, PtSettings, StripScene, query_strips, strip_mesh};

@@ -12,9 +12,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::gpu::{BackendRequest, Context, ContextOptions};
-use crate::render::accumulate::{Accumulator, pixel_mean_and_error};
 use crate::render::grid::GridSettings;
-use crate::render::runner::{RunOptions, StopRules};
 use crate::render::sampler::Sampler;
 use crate::render::wos::{WosPass, WosSettings};
 use crate::streamlines::Streamlines;
@@ -110,16 +108,8 @@ fn wos_image(
 ) -> Result<(Vec<f64>, Vec<f64>, f64, f64), crate::Error> {
     let t = Instant::now();
     let mut pass = WosPass::new(ctx, lines, size, settings, d_sep, seed)?;
-    let acc = Accumulator::new(ctx, size[0], size[1])?;
-    crate::render::runner::run(
-        ctx,
-        &mut pass,
-        &acc,
-        &RunOptions::new(StopRules { spp, time_s: None, target_error: None }),
-    )?;
+    let (mean, se) = super::render_means(ctx, &mut pass, size, spp)?;
     let s = t.elapsed().as_secs_f64();
-    let (sums, sums2) = (acc.save()?, acc.save_squares()?);
-    let (mean, se): (Vec<f64>, Vec<f64>) = sums.iter().zip(&sums2).map(|(a, b)| pixel_mean_and_error(*a, *b)).unzip();
     let noise = (se.iter().map(|e| e * e).sum::<f64>() / se.len() as f64).sqrt();
     Ok((mean, se, noise, s))
 }

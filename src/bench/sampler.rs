@@ -15,9 +15,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions};
-use crate::render::accumulate::{Accumulator, pixel_mean_and_error};
 use crate::render::method::{Method, MethodSettings, PassInputs, make_pass};
-use crate::render::runner::{RunOptions, StopRules};
 use crate::render::sampler::Sampler;
 
 #[derive(Clone, Debug, Serialize)]
@@ -99,14 +97,10 @@ pub fn run(base: &ContextOptions, o: &SamplerBenchOptions) -> Result<SamplerBenc
                 };
                 let t = Instant::now();
                 let mut pass = make_pass(&ctx, o.method, &input)?;
-                let acc = Accumulator::new(&ctx, size[0], size[1])?;
-                let stop = StopRules { spp, time_s: None, target_error: None };
-                crate::render::runner::run(&ctx, pass.as_mut(), &acc, &RunOptions::new(stop))?;
+                let (means, errors) = super::render_means(&ctx, pass.as_mut(), size, spp)?;
                 *best_s = f64::min(*best_s, t.elapsed().as_secs_f64());
-                let (sums, sums2) = (acc.save()?, acc.save_squares()?);
                 let mut se2 = 0.0;
-                for (k, (s, s2)) in sums.iter().zip(&sums2).enumerate() {
-                    let (m, e) = pixel_mean_and_error(*s, *s2);
+                for (k, (&m, &e)) in means.iter().zip(&errors).enumerate() {
                     se2 += e * e;
                     let d = m - mean[k];
                     mean[k] += d / (r + 1) as f64;
