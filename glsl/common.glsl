@@ -249,6 +249,113 @@ struct RayQueryParams {
     uint _pad1;
 };
 
+// grid.comp and grid_reduce.comp (method grid, src/render/grid/): one op
+// of the grid solver a dispatch. Everything an op of a CG iteration reads
+// is here (push constants are uniform: on lavapipe a load through a
+// uniform address is still a gather per lane); arrays are device
+// addresses of float[]; positions in node units (node (i, j) at (i, j),
+// j down). The vectors v0..v3 by op:
+//   SWEEP: x, b, coarse x        RESTRICT: x, b, coarse b
+//   COARSEN: coarse diag, cx, cy COARSEST: x, b
+//   APPLY: p, ap                 RESIDUAL: u, rhs, r
+//   UPDATE_UR: u, p, r, ap       DOT: a, b (a.b)       UPDATE_P: p, z
+//   ASSEMBLE: rhs                ACCUMULATE, CELLS: u, sum
+//   PIXELS: sum, pixels
+struct GridParams {
+    uint op;           // GRID_OP_*
+    uint flags;        // the op's GRID_* flags
+    uint nx;           // the level's nodes (PIXELS: pixels; CELLS: near nodes; FINISH: partials)
+    uint ny;
+    uint nxc;          // the next coarser level's nodes
+    uint nyc;
+    float lo;          // the height slice [lo, hi) of the level being solved
+    float hi;
+    float scale;       // the coarse correction's factor
+    uint _pad0;
+    uint _pad1;
+    uint _pad2;
+    uvec2 diag;        // the level's operator: A x = diag x - couplings,
+    uvec2 cx;          // cx to the east neighbour, cy to the south one
+    uvec2 cy;
+    uvec2 v0;
+    uvec2 v1;
+    uvec2 v2;
+    uvec2 v3;
+    uvec2 scalars;     // GridScalars
+    uvec2 state;       // GridState
+};
+const uint GRID_OP_ASSEMBLE = 0u;    // the fine operator and right-hand side of slice [lo, hi)
+const uint GRID_OP_COARSEN = 1u;     // the coarser level's operator (Galerkin, 2 x 2 aggregates)
+const uint GRID_OP_SWEEP = 2u;       // a red-black Gauss-Seidel half sweep
+const uint GRID_OP_RESTRICT = 3u;    // the coarser level's b: the residual summed over each aggregate
+const uint GRID_OP_COARSEST = 4u;    // the coarsest level solved by sweeps, one workgroup
+const uint GRID_OP_DOT = 5u;         // partial sums of a.b
+const uint GRID_OP_FINISH = 6u;      // the partial sums added, a CG scalar updated
+const uint GRID_OP_RESIDUAL = 7u;    // r = rhs - A u, partial sums of r.r
+const uint GRID_OP_APPLY = 8u;       // ap = A p, partial sums of p.ap
+const uint GRID_OP_UPDATE_UR = 9u;   // u += alpha p, r -= alpha ap, partial sums of r.r
+const uint GRID_OP_UPDATE_P = 10u;   // p = z + beta p
+const uint GRID_OP_ACCUMULATE = 11u; // sum += u
+const uint GRID_OP_CELLS = 12u;      // sum += the anti-aliasing of the nodes beside a curve
+const uint GRID_OP_PIXELS = 13u;     // the box filter of each pixel's nodes
+const uint GRID_SWEEP_BLACK = 1u;    // the nodes with i + j odd (else even)
+const uint GRID_SWEEP_ZERO = 2u;     // neighbours count as 0 (the first sweep of a V-cycle)
+const uint GRID_SWEEP_FRESH = 4u;    // this colour's old values are garbage
+const uint GRID_SWEEP_PROLONG = 8u;  // the other colour still lacks the coarse correction
+const uint GRID_ALWAYS = 16u;        // run even when the level is done (its first ops)
+const uint GRID_FINISH_BB = 0u;      // bb; starts the level's CG
+const uint GRID_FINISH_REL = 1u;     // rr, rel, done, one iteration more
+const uint GRID_FINISH_REL0 = 2u;    // rr, rel, done (the initial residual)
+const uint GRID_FINISH_RZ = 3u;      // rz
+const uint GRID_FINISH_ALPHA = 4u;   // pap, alpha (done where pap <= 0)
+const uint GRID_FINISH_BETA = 5u;    // beta = rz' / rz, rz = rz'
+const uint GRID_FINISH_MASK = 15u;   // the FINISH flavour among the flags
+const uint GRID_UPDATE_P_INIT = 1u;  // GRID_OP_UPDATE_P: p = z
+
+// What the once-a-level ops of the grid solver read (and FINISH's limits).
+struct GridState {
+    uint nx;           // fine nodes
+    uint ny;
+    uint width;        // pixels
+    uint height;
+    uint supersample;  // nodes a pixel side
+    uint partials;     // workgroups of the reduction ops
+    uint max_iterations;
+    uint transmissive; // 0: every crossing closed, shares 1
+    float wx;          // 5-point weights (rows scaled by hx hy)
+    float wy;
+    float aspect;      // hy / hx: node units to a metric
+    float tolerance;   // CG stops at |r| <= tolerance |rhs|
+    float min_theta;
+    float pixel_norm;  // 1 / (levels supersample^2)
+    uint _pad0;
+    uint _pad1;
+    uvec2 partial;     // float[partials]
+    uvec2 edge_start;  // uint[2 nodes + 1]: crossings of edge e (2n: east of n, 2n + 1: south of n)
+    uvec2 crossings;   // vec4[]: (fraction from the edge's first node, fade, gray on its side, gray beyond)
+    uvec2 segments;    // vec4[2 segments]: (p, q), (fade p, fade q, left gray, right gray)
+    uvec2 near_nodes;  // uint[near nodes]
+    uvec2 near_start;  // uint[near nodes + 1]: candidate segments of near node m
+    uvec2 near_segments; // uint[]
+    uvec2 _pad2;
+};
+
+// CG's scalars of the level being solved.
+struct GridScalars {
+    float bb;
+    float rz;
+    float pap;
+    float alpha;
+    float beta;
+    float rr;
+    float rel;
+    uint done;         // 1: converged, stalled or out of iterations
+    uint iterations;
+    uint _pad0;
+    uint _pad1;
+    uint _pad2;
+};
+
 // A 64-bit add as two words (each add wraps the low word at most once).
 #define ADD64(LO, HI, V) { uint v_ = (V); uint old_ = atomicAdd(LO, v_); if (old_ + v_ < old_) atomicAdd(HI, 1u); }
 

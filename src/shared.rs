@@ -374,6 +374,147 @@ gpu_struct! {
     size = 16;
 }
 
+gpu_struct! {
+    /// grid.comp and grid_reduce.comp: one op of the grid solver
+    /// (src/render/grid/); the roles of `v0..v3` by op are in glsl/common.glsl.
+    pub struct GridParams {
+        /// `GRID_OP_*`.
+        pub op: u32,
+        pub flags: u32,
+        pub nx: u32,
+        pub ny: u32,
+        pub nxc: u32,
+        pub nyc: u32,
+        /// The height slice [lo, hi) of the level being solved.
+        pub lo: f32,
+        pub hi: f32,
+        pub scale: f32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
+        pub diag: [u32; 2],
+        pub cx: [u32; 2],
+        pub cy: [u32; 2],
+        pub v0: [u32; 2],
+        pub v1: [u32; 2],
+        pub v2: [u32; 2],
+        pub v3: [u32; 2],
+        pub scalars: [u32; 2],
+        pub state: [u32; 2],
+    }
+    size = 120;
+}
+
+gpu_struct! {
+    /// What the once-a-level ops of the grid solver read (see glsl/common.glsl).
+    pub struct GridState {
+        pub nx: u32,
+        pub ny: u32,
+        pub width: u32,
+        pub height: u32,
+        pub supersample: u32,
+        pub partials: u32,
+        pub max_iterations: u32,
+        pub transmissive: u32,
+        pub wx: f32,
+        pub wy: f32,
+        pub aspect: f32,
+        pub tolerance: f32,
+        pub min_theta: f32,
+        pub pixel_norm: f32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub partial: [u32; 2],
+        pub edge_start: [u32; 2],
+        pub crossings: [u32; 2],
+        pub segments: [u32; 2],
+        pub near_nodes: [u32; 2],
+        pub near_start: [u32; 2],
+        pub near_segments: [u32; 2],
+        pub _pad2: [u32; 2],
+    }
+    size = 128;
+}
+
+gpu_struct! {
+    /// CG's scalars of the level grid.comp is solving.
+    pub struct GridScalars {
+        pub bb: f32,
+        pub rz: f32,
+        pub pap: f32,
+        pub alpha: f32,
+        pub beta: f32,
+        pub rr: f32,
+        pub rel: f32,
+        /// 1: converged, stalled or out of iterations.
+        pub done: u32,
+        pub iterations: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
+    }
+    size = 48;
+}
+
+pub const GRID_OP_ASSEMBLE: u32 = 0;
+pub const GRID_OP_COARSEN: u32 = 1;
+pub const GRID_OP_SWEEP: u32 = 2;
+pub const GRID_OP_RESTRICT: u32 = 3;
+pub const GRID_OP_COARSEST: u32 = 4;
+pub const GRID_OP_DOT: u32 = 5;
+pub const GRID_OP_FINISH: u32 = 6;
+pub const GRID_OP_RESIDUAL: u32 = 7;
+pub const GRID_OP_APPLY: u32 = 8;
+pub const GRID_OP_UPDATE_UR: u32 = 9;
+pub const GRID_OP_UPDATE_P: u32 = 10;
+pub const GRID_OP_ACCUMULATE: u32 = 11;
+pub const GRID_OP_CELLS: u32 = 12;
+pub const GRID_OP_PIXELS: u32 = 13;
+pub const GRID_SWEEP_BLACK: u32 = 1;
+pub const GRID_SWEEP_ZERO: u32 = 2;
+pub const GRID_SWEEP_FRESH: u32 = 4;
+pub const GRID_SWEEP_PROLONG: u32 = 8;
+pub const GRID_ALWAYS: u32 = 16;
+pub const GRID_FINISH_BB: u32 = 0;
+pub const GRID_FINISH_REL: u32 = 1;
+pub const GRID_FINISH_REL0: u32 = 2;
+pub const GRID_FINISH_RZ: u32 = 3;
+pub const GRID_FINISH_ALPHA: u32 = 4;
+pub const GRID_FINISH_BETA: u32 = 5;
+pub const GRID_FINISH_MASK: u32 = 15;
+pub const GRID_UPDATE_P_INIT: u32 = 1;
+
+/// The grid constants by their GLSL names, for tests/it/layout.rs.
+pub const GRID_CONSTANTS: &[(&str, u32)] = &[
+    ("GRID_OP_ASSEMBLE", GRID_OP_ASSEMBLE),
+    ("GRID_OP_COARSEN", GRID_OP_COARSEN),
+    ("GRID_OP_SWEEP", GRID_OP_SWEEP),
+    ("GRID_OP_RESTRICT", GRID_OP_RESTRICT),
+    ("GRID_OP_COARSEST", GRID_OP_COARSEST),
+    ("GRID_OP_DOT", GRID_OP_DOT),
+    ("GRID_OP_FINISH", GRID_OP_FINISH),
+    ("GRID_OP_RESIDUAL", GRID_OP_RESIDUAL),
+    ("GRID_OP_APPLY", GRID_OP_APPLY),
+    ("GRID_OP_UPDATE_UR", GRID_OP_UPDATE_UR),
+    ("GRID_OP_UPDATE_P", GRID_OP_UPDATE_P),
+    ("GRID_OP_ACCUMULATE", GRID_OP_ACCUMULATE),
+    ("GRID_OP_CELLS", GRID_OP_CELLS),
+    ("GRID_OP_PIXELS", GRID_OP_PIXELS),
+    ("GRID_SWEEP_BLACK", GRID_SWEEP_BLACK),
+    ("GRID_SWEEP_ZERO", GRID_SWEEP_ZERO),
+    ("GRID_SWEEP_FRESH", GRID_SWEEP_FRESH),
+    ("GRID_SWEEP_PROLONG", GRID_SWEEP_PROLONG),
+    ("GRID_ALWAYS", GRID_ALWAYS),
+    ("GRID_FINISH_BB", GRID_FINISH_BB),
+    ("GRID_FINISH_REL", GRID_FINISH_REL),
+    ("GRID_FINISH_REL0", GRID_FINISH_REL0),
+    ("GRID_FINISH_RZ", GRID_FINISH_RZ),
+    ("GRID_FINISH_ALPHA", GRID_FINISH_ALPHA),
+    ("GRID_FINISH_BETA", GRID_FINISH_BETA),
+    ("GRID_FINISH_MASK", GRID_FINISH_MASK),
+    ("GRID_UPDATE_P_INIT", GRID_UPDATE_P_INIT),
+];
+
 /// Every shared struct, for tests/it/layout.rs.
 pub const ALL: &[StructLayout] = &[
     ResolveParams::LAYOUT,
@@ -393,4 +534,7 @@ pub const ALL: &[StructLayout] = &[
     BsdfTestParams::LAYOUT,
     SegmentQueryParams::LAYOUT,
     RayQueryParams::LAYOUT,
+    GridParams::LAYOUT,
+    GridState::LAYOUT,
+    GridScalars::LAYOUT,
 ];

@@ -139,6 +139,25 @@ impl Recorder<'_> {
         if groups.contains(&0) {
             return Ok(());
         }
+        if binds.is_empty() {
+            self.barrier();
+            // SAFETY: the pipeline's layout has no set; the push constants
+            // match its range (checked above).
+            unsafe {
+                self.ctx.device.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
+                if !push.is_empty() {
+                    self.ctx.device.cmd_push_constants(
+                        self.cmd,
+                        pipeline.layout,
+                        vk::ShaderStageFlags::COMPUTE,
+                        0,
+                        push,
+                    );
+                }
+                self.ctx.device.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
+            }
+            return Ok(());
+        }
         let set = self.descriptor_set(pipeline)?;
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()

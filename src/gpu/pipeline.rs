@@ -103,8 +103,11 @@ impl ComputePipeline {
             ctx.set_name(p.set_layout, &name);
             let ranges =
                 [vk::PushConstantRange::default().stage_flags(vk::ShaderStageFlags::COMPUTE).offset(0).size(push_size)];
+            // A pipeline without bindings (arrays through device addresses)
+            // has no set: nothing to allocate or bind per dispatch.
             let set_layouts = [p.set_layout];
-            let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
+            let sets = if bindings.is_empty() { &set_layouts[..0] } else { &set_layouts[..] };
+            let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(sets);
             if push_size > 0 {
                 li = li.push_constant_ranges(&ranges);
             }

@@ -184,16 +184,20 @@ pub fn render_raster(
     let size = resolve_size(job.size, &lines.domain);
     report.size = size;
     report.lines = lines.lines.len();
-    let (mut raster, encoding) = if job.method.on_gpu() {
+    let (mut raster, encoding) = if job.method == crate::render::Method::Grid {
+        on_gpu(options, &mut report, |ctx, report| {
+            let t1 = Instant::now();
+            let (img, figures) =
+                crate::render::grid::solve(ctx, lines, size, &job.grid).map_err(|e| in_source(job, e))?;
+            report.render_s = t1.elapsed().as_secs_f64();
+            report.gpu_s = Some(figures.solve_s);
+            report.method_stats = Some(crate::render::MethodStats::Grid(figures));
+            Ok((crate::raster::Raster { width: size[0], height: size[1], channels: 1, data: img }, Encoding::Display))
+        })?
+    } else if job.method.on_gpu() {
         on_gpu(options, &mut report, |ctx, report| {
             render_on_gpu(ctx, job, options, keys.as_ref(), lines, &job_field, size, report)
         })?
-    } else if job.method == crate::render::Method::Grid {
-        let t1 = Instant::now();
-        let (img, figures) = crate::render::grid::solve(lines, size, &job.grid).map_err(|e| in_source(job, e))?;
-        report.render_s = t1.elapsed().as_secs_f64();
-        report.method_stats = Some(crate::render::MethodStats::Grid(figures));
-        (crate::raster::Raster { width: size[0], height: size[1], channels: 1, data: img }, Encoding::Display)
     } else {
         let t1 = Instant::now();
         let r = crate::render::lines::render_lines(lines, size[0], size[1], job.line_width_px);

@@ -56,9 +56,10 @@ impl Method {
         self == Method::Lic
     }
 
-    /// Whether the method renders through a GPU pass ([`make_pass`]).
+    /// Whether the method renders on a GPU context: through a pass
+    /// ([`make_pass`]), or (grid) through its own solver.
     pub fn on_gpu(self) -> bool {
-        !matches!(self, Method::Lines | Method::Grid)
+        self != Method::Lines
     }
 
     pub fn name(self) -> &'static str {
@@ -117,8 +118,11 @@ pub fn make_pass(ctx: &Arc<Context>, method: Method, input: &PassInputs<'_>) -> 
                 .ok_or_else(|| crate::Error::Input("lic needs a [field] (a lines file has no vectors)".into()))?;
             Box::new(LicPass::new(ctx, &LicInput::new(field, input.size, input.seed), s.lic)?)
         }
-        Method::Lines | Method::Grid => {
-            return Err(crate::Error::Internal(format!("{} runs on the CPU: it has no GPU pass", method.name())));
+        Method::Lines => {
+            return Err(crate::Error::Internal("lines runs on the CPU: it has no GPU pass".into()));
+        }
+        Method::Grid => {
+            return Err(crate::Error::Internal("grid solves through render::grid::solve, not a pass".into()));
         }
     })
 }

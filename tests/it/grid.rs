@@ -1,9 +1,15 @@
-//! The grid solver (method `grid`, src/render/grid.rs) against the
+//! The grid solver (method `grid`, src/render/grid/) against the
 //! independent finite-difference reference in tests/data/look and against
 //! high-spp Walk-on-Spheres of the same lines; convergence under
-//! refinement of the grid and of the levels over h.
+//! refinement of the grid and of the levels over h (all on the CPU
+//! solver); the compute-shader solver against the CPU one, on both
+//! backends' devices, with validation.
 
-use flowmc::render::grid::{GridSettings, solve};
+use flowmc::gpu::BackendRequest;
+use flowmc::render::grid::cpu::solve;
+use flowmc::render::grid::{GridSettings, GridSolver};
+
+use crate::common::Gpu;
 use flowmc::streamlines::Streamlines;
 
 fn look_lines() -> Streamlines {
@@ -184,4 +190,76 @@ fn error_table_against_high_spp_wos() {
             less_noise(b)
         );
     }
+}
+
+/// A small placed scene (streamlines of a scene file, at a test size).
+fn scene_lines(name: &str) -> Streamlines {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name);
+    let job = flowmc::scene::load_scene(&path, &Default::default()).unwrap();
+    flowmc::job::streamlines_for(&job).unwrap()
+}
+
+/// Largest and RMS difference.
+fn differences(a: &[f32], b: &[f32]) -> (f64, f64) {
+    assert_eq!(a.len(), b.len());
+    let mut worst = 0.0f64;
+    let mut sq = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        let d = (*x as f64 - *y as f64).abs();
+        worst = worst.max(d);
+        sq += d * d;
+    }
+    (worst, (sq / a.len() as f64).sqrt())
+}
+
+#[test]
+fn the_compute_shaders_solve_what_the_cpu_solves() {
+    let gpu = Gpu::new(BackendRequest::Auto);
+    let on_gpu = GridSettings { solver: GridSolver::Gpu, ..GridSettings::default() };
+    let cases: Vec<(&str, Streamlines, [u32; 2], GridSettings)> = vec![
+        ("look lines, 64², supersample 2", look_lines(), [64, 64], on_gpu),
+        (
+            "look lines, 48x40, supersample 3, 8 levels",
+            look_lines(),
+            [48, 40],
+            GridSettings { supersample: 3, levels: 8, ..on_gpu },
+        ),
+        ("look lines, opaque", look_lines(), [64, 64], GridSettings { transmissive: false, ..on_gpu }),
+        ("spiral foci, 96x64", scene_lines("spiral_foci.toml"), [96, 64], on_gpu),
+        ("vortex street, 96x48", scene_lines("vortex_street.toml"), [96, 48], on_gpu),
+        // Tiny: the fine grid is the coarsest level.
+        ("look lines, 6x5, supersample 1", look_lines(), [6, 5], GridSettings { supersample: 1, ..on_gpu }),
+    ];
+    for (name, lines, size, s) in &cases {
+        let (cpu, fc) = solve(lines, *size, s).unwrap();
+        let (img, fg) = flowmc::render::grid::solve(gpu.ctx(), lines, *size, s).unwrap();
+        assert_eq!(fg.solver, GridSolver::Gpu);
+        let (worst, rms) = differences(&img, &cpu);
+        eprintln!(
+            "{name}: max {worst:.2e}, rms {rms:.2e}; iterations gpu {} cpu {}, levels {}",
+            fg.iterations, fc.iterations, fg.multigrid_levels
+        );
+        assert!(fg.max_relative_residual <= s.tolerance * 1.5, "{name}: {fg:?}");
+        // Both stop at a relative residual of 1e-5, in f32: they agree to
+        // well under a gray level.
+        assert!(worst < 2e-3 && rms < 2e-4, "{name}: GPU and CPU differ: max {worst:.2e}, rms {rms:.2e}");
+        // Same input, same device: the same bits.
+        let again = flowmc::render::grid::solve(gpu.ctx(), lines, *size, s).unwrap().0;
+        assert!(img.iter().zip(&again).all(|(a, b)| a.to_bits() == b.to_bits()), "{name}: not deterministic");
+    }
+    // The comparison notices a wrong solve: half the levels is not the image.
+    let (cpu, _) = solve(&look_lines(), [64, 64], &on_gpu).unwrap();
+    let wrong = GridSettings { levels: 2, ..on_gpu };
+    let (img, _) = flowmc::render::grid::solve(gpu.ctx(), &look_lines(), [64, 64], &wrong).unwrap();
+    let (worst, rms) = differences(&img, &cpu);
+    eprintln!("2 levels against 16: max {worst:.2e}, rms {rms:.2e}");
+    assert!(worst >= 2e-3, "two levels went unnoticed");
+}
+
+#[test]
+fn auto_picks_the_cpu_on_cpu_devices() {
+    let gpu = Gpu::new(BackendRequest::Auto);
+    let (_, f) = flowmc::render::grid::solve(gpu.ctx(), &look_lines(), [16, 16], &GridSettings::default()).unwrap();
+    let want = if gpu.ctx().info().is_cpu() { GridSolver::Cpu } else { GridSolver::Gpu };
+    assert_eq!(f.solver, want);
 }

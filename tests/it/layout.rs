@@ -260,7 +260,10 @@ fn constants_shared_with_the_shaders_agree() {
         ("STRIP_TOP_0", flowmc::gpu::shared::STRIP_TOP_0),
         ("STRIP_TOP_1", flowmc::gpu::shared::STRIP_TOP_1),
         ("STRIP_WALL_B", flowmc::gpu::shared::STRIP_WALL_B),
-    ] {
+    ]
+    .into_iter()
+    .chain(flowmc::gpu::shared::GRID_CONSTANTS.iter().copied())
+    {
         assert_eq!(c.get(name), Some(&host), "GLSL constant {name}");
     }
 }

@@ -1,126 +1,17 @@
-//! Method `grid`: the transmissive diffusion curves of `wos` (paper section
-//! 3.2, eq. 4–7) solved deterministically on a grid, the paper's own
-//! future work. The integral over the walk height h (eq. 4) is a midpoint
-//! sum over `levels` heights in [0, largest fade); at each height the
-//! closed curve parts are double-sided Dirichlet boundaries of a Laplace
-//! problem on a grid of `supersample`² nodes a pixel (sub-pixel centres),
-//! with Neumann image borders; pixels are the box filter of their nodes.
-//!
-//! Discretization: the symmetric cut-cell scheme of Gibou, Fedkiw, Cheng &
-//! Kang (JCP 176, 2002). A grid edge that crosses a closed curve piece at a
-//! fraction θ of its length from a node couples that node to the gray of
-//! *its own side* of the curve at the crossing with weight 1/θ (the
-//! double-sided condition), and not to the node beyond; an edge without a
-//! crossing is the plain 5-point coupling; an edge that would leave the
-//! image is absent (zero flux: Neumann). The matrix is symmetric positive
-//! definite wherever some curve is closed.
-//!
-//! Solver: conjugate gradients preconditioned by one V-cycle of aggregation
-//! multigrid (2 × 2 aggregates, Galerkin coarse operators, which stay
-//! 5-point and so take the cut cells' weights down the hierarchy without a
-//! second look at the geometry; red-black Gauss–Seidel, forward before and
-//! backward after the coarse correction, so the preconditioner is
-//! symmetric). Each height starts from the last one's solution: between
-//! neighbouring heights only the curve ends move.
-//!
-//! Written here rather than taken from a crate: the solver must take cut
-//! cells and, later, run as compute shaders with the same structure; the
-//! sparse-solver crates (e.g. `sprs`, `russell_sparse`) solve general
-//! matrices without the grid structure that makes this one fast.
+//! The grid solver on the CPU: what `[grid] solver = "auto"` runs on CPU
+//! devices (lavapipe), where it is faster than the compute shaders (see
+//! `super`), and the reference the GPU solver is tested against
+//! (tests/it/grid.rs). The same cut cells, slices and anti-aliasing as
+//! the GPU's, found independently: the cuts per height from the pieces
+//! closed at the slice's bottom (the GPU finds every crossing once and
+//! picks per height), in f64 geometry; the same CG with an
+//! aggregation-multigrid V-cycle, written as plain loops.
 
-use serde::{Deserialize, Serialize};
-
+use super::{
+    COARSE_SCALE, COARSEST_NODES, COARSEST_SWEEPS, Grid, GridFigures, GridSettings, MAX_ITERATIONS, MIN_THETA, Piece,
+    Problem, far_area, for_each_crossing, slice,
+};
 use crate::streamlines::Streamlines;
-
-/// The `[grid]` settings: the scene section itself.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GridSettings {
-    /// Heights of the midpoint sum over h (eq. 4).
-    pub levels: u32,
-    /// Grid nodes a pixel side (box-filtered into the pixel).
-    pub supersample: u32,
-    /// Stop a height's solve when the residual is this fraction of the
-    /// right-hand side's (2-norms).
-    pub tolerance: f64,
-    /// As `[wos] transmissive`: false closes every curve point (one level).
-    pub transmissive: bool,
-}
-
-impl Default for GridSettings {
-    fn default() -> Self {
-        GridSettings { levels: 16, supersample: 2, tolerance: 1e-5, transmissive: true }
-    }
-}
-
-impl GridSettings {
-    /// Checks ranges; names the key at fault.
-    pub fn check(&self) -> Result<(), String> {
-        if !(1..=1024).contains(&self.levels) {
-            return Err(format!("[grid] levels = {}: must be in [1, 1024]", self.levels));
-        }
-        if !(1..=8).contains(&self.supersample) {
-            return Err(format!("[grid] supersample = {}: must be in [1, 8]", self.supersample));
-        }
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return Err(format!("[grid] tolerance = {}: must be in (0, 1)", self.tolerance));
-        }
-        Ok(())
-    }
-}
-
-/// The figures of a grid solve (the stats' per-method object).
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct GridFigures {
-    pub levels: u32,
-    pub supersample: u32,
-    /// Grid nodes (x, y).
-    pub grid: [u32; 2],
-    /// CG iterations summed over the levels, and the most one level took.
-    pub iterations: u32,
-    pub max_level_iterations: u32,
-    /// The largest relative residual a level ended with.
-    pub max_relative_residual: f64,
-    /// Finding the curve crossings of the grid edges, all levels.
-    pub cut_s: f64,
-    /// Building the hierarchies and solving, all levels.
-    pub solve_s: f64,
-    pub transmissive: bool,
-    /// The largest fade: heights are the midpoints of K slices of [0, it).
-    pub max_fade: f64,
-}
-
-/// Smallest edge fraction a crossing counts with (Gibou et al.: the
-/// weight 1/θ stays bounded).
-const MIN_THETA: f64 = 1e-3;
-/// Aggregation stops below this many nodes; the coarsest level is smoothed.
-const COARSEST_NODES: usize = 64;
-/// Sweeps on the coarsest level.
-const COARSEST_SWEEPS: usize = 32;
-/// The coarse correction is scaled by this (piecewise-constant aggregation
-/// makes the coarse operator too stiff for smooth errors; an over-correction
-/// is the usual remedy). Measured on the default scene.
-const COARSE_SCALE: f32 = 1.6;
-/// A level's CG stops here at the latest.
-const MAX_ITERATIONS: u32 = 2000;
-
-/// Node positions: node (i, j) at (x0 + i hx, y0 − j hy), row 0 at the top
-/// like the image.
-#[derive(Clone, Copy, Debug)]
-struct Grid {
-    nx: usize,
-    ny: usize,
-    hx: f64,
-    hy: f64,
-    x0: f64,
-    y0: f64,
-}
-
-impl Grid {
-    fn pos(&self, i: usize, j: usize) -> (f64, f64) {
-        (self.x0 + i as f64 * self.hx, self.y0 - j as f64 * self.hy)
-    }
-}
 
 /// Direction indices of the per-node crossing tables.
 const EAST: usize = 0;
@@ -155,130 +46,26 @@ impl Cuts {
     }
 }
 
-/// A curve piece closed at the bottom of the current height slice: p → q,
-/// its fades at p and q, its grays.
-#[derive(Clone, Copy)]
-struct Piece {
-    p: (f64, f64),
-    q: (f64, f64),
-    fp: f64,
-    fq: f64,
-    left: f64,
-    right: f64,
-}
-
-/// The closed part of segment a → b (fades fa, fb, linear between) at
-/// height h: where f > h, as a parameter range; `None` where empty.
-fn closed_range(fa: f64, fb: f64, h: f64) -> Option<(f64, f64)> {
-    match (fa > h, fb > h) {
-        (true, true) => Some((0.0, 1.0)),
-        (false, false) => None,
-        (true, false) => Some((0.0, (fa - h) / (fa - fb))),
-        (false, true) => Some(((h - fa) / (fb - fa), 1.0)),
-    }
-}
-
 /// Every edge crossing of `pieces`, nearest per node and direction; a
 /// crossing whose fade is f is closed for the share clamp((f − lo) / (hi −
 /// lo)) of the height slice [lo, hi) (`slice`; `None`: always closed).
 fn find_cuts(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>) -> Cuts {
-    let share = |pc: &Piece, t: f64| {
-        slice.map_or(1.0, |(lo, hi)| ((pc.fp + t * (pc.fq - pc.fp) - lo) / (hi - lo)).clamp(0.0, 1.0))
-    };
     let mut cuts = Cuts::new(g.nx * g.ny);
-    let side_gray = |pc: &Piece, x: f64, y: f64| {
-        let (dx, dy) = (pc.q.0 - pc.p.0, pc.q.1 - pc.p.1);
-        if dx * (y - pc.p.1) - dy * (x - pc.p.0) >= 0.0 { pc.left } else { pc.right }
-    };
     for pc in pieces {
-        let (p, q) = (pc.p, pc.q);
-        // Edges along rows (between (i, j) and (i + 1, j)) at y = y_j.
-        if p.1 != q.1 {
-            let (ylo, yhi) = (p.1.min(q.1), p.1.max(q.1));
-            let j0 = ((g.y0 - yhi) / g.hy).ceil().max(0.0) as usize;
-            let j1 = ((g.y0 - ylo) / g.hy).floor().min(g.ny as f64 - 1.0);
-            if j1 >= 0.0 {
-                for j in j0..=j1 as usize {
-                    let y = g.y0 - j as f64 * g.hy;
-                    let t = (y - p.1) / (q.1 - p.1);
-                    let x = p.0 + t * (q.0 - p.0);
-                    let fi = (x - g.x0) / g.hx;
-                    if fi < 0.0 || fi >= (g.nx - 1) as f64 {
-                        continue;
-                    }
-                    let i = fi.floor() as usize;
-                    let f = fi - i as f64;
-                    let (a, b) = (j * g.nx + i, j * g.nx + i + 1);
-                    let (xa, ya) = g.pos(i, j);
-                    let (xb, yb) = g.pos(i + 1, j);
-                    let c = share(pc, t);
-                    cuts.offer(EAST, a, f, side_gray(pc, xa, ya), c);
-                    cuts.offer(WEST, b, 1.0 - f, side_gray(pc, xb, yb), c);
-                }
+        let share = |t: f64| slice.map_or(1.0, |(lo, hi)| ((pc.fade(t) - lo) / (hi - lo)).clamp(0.0, 1.0));
+        for_each_crossing(g, pc, |c| {
+            let n = c.edge / 2;
+            let closed = share(c.t);
+            if c.edge % 2 == 0 {
+                cuts.offer(EAST, n, c.f, c.gray_first, closed);
+                cuts.offer(WEST, n + 1, 1.0 - c.f, c.gray_second, closed);
+            } else {
+                cuts.offer(SOUTH, n, c.f, c.gray_first, closed);
+                cuts.offer(NORTH, n + g.nx, 1.0 - c.f, c.gray_second, closed);
             }
-        }
-        // Edges along columns (between (i, j) and (i, j + 1)) at x = x_i.
-        if p.0 != q.0 {
-            let (xlo, xhi) = (p.0.min(q.0), p.0.max(q.0));
-            let i0 = ((xlo - g.x0) / g.hx).ceil().max(0.0) as usize;
-            let i1 = ((xhi - g.x0) / g.hx).floor().min(g.nx as f64 - 1.0);
-            if i1 >= 0.0 {
-                for i in i0..=i1 as usize {
-                    let x = g.x0 + i as f64 * g.hx;
-                    let t = (x - p.0) / (q.0 - p.0);
-                    let y = p.1 + t * (q.1 - p.1);
-                    let fj = (g.y0 - y) / g.hy;
-                    if fj < 0.0 || fj >= (g.ny - 1) as f64 {
-                        continue;
-                    }
-                    let j = fj.floor() as usize;
-                    let f = fj - j as f64;
-                    let (a, b) = (j * g.nx + i, (j + 1) * g.nx + i);
-                    let (xa, ya) = g.pos(i, j);
-                    let (xb, yb) = g.pos(i, j + 1);
-                    let c = share(pc, t);
-                    cuts.offer(SOUTH, a, f, side_gray(pc, xa, ya), c);
-                    cuts.offer(NORTH, b, 1.0 - f, side_gray(pc, xb, yb), c);
-                }
-            }
-        }
+        });
     }
     cuts
-}
-
-/// The area of the square [−hx/2, hx/2] × [−hy/2, hy/2] (centred on the
-/// origin) beyond the line through `p` with direction `d`: on the side
-/// that does not hold the centre. At most half the square.
-fn far_area(p: (f64, f64), d: (f64, f64), hx: f64, hy: f64) -> f64 {
-    // Signed distance along the normal n = (−d.y, d.x): the centre's side
-    // is where n·(x − p) has the sign of n·(0 − p).
-    let n = (-d.1, d.0);
-    let c = -(n.0 * p.0 + n.1 * p.1);
-    let centre_side = c.signum();
-    if centre_side == 0.0 {
-        return 0.5 * hx * hy;
-    }
-    // Clip the square's polygon to the far half-plane (Sutherland–Hodgman).
-    let f = |x: (f64, f64)| -centre_side * (n.0 * x.0 + n.1 * x.1 + c);
-    let sq = [(-0.5 * hx, -0.5 * hy), (0.5 * hx, -0.5 * hy), (0.5 * hx, 0.5 * hy), (-0.5 * hx, 0.5 * hy)];
-    let mut poly: Vec<(f64, f64)> = Vec::with_capacity(6);
-    for k in 0..4 {
-        let (a, b) = (sq[k], sq[(k + 1) % 4]);
-        let (fa, fb) = (f(a), f(b));
-        if fa >= 0.0 {
-            poly.push(a);
-        }
-        if (fa >= 0.0) != (fb >= 0.0) {
-            let t = fa / (fa - fb);
-            poly.push((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1)));
-        }
-    }
-    let mut area = 0.0;
-    for k in 0..poly.len() {
-        let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
-        area += a.0 * b.1 - a.1 * b.0;
-    }
-    (0.5 * area.abs()).min(0.5 * hx * hy)
 }
 
 /// The level's node values as pixel quadrature sees them: a node whose
@@ -334,7 +121,7 @@ fn cell_values(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>, u: &[f32])
         // The far side is the one the centre is not on.
         let centre_left = d.0 * (y - pc.p.1) - d.1 * (x - pc.p.0) >= 0.0;
         let far = if centre_left { pc.right } else { pc.left };
-        let share = slice.map_or(1.0, |(lo, hi)| ((pc.fp + t * (pc.fq - pc.fp) - lo) / (hi - lo)).clamp(0.0, 1.0));
+        let share = slice.map_or(1.0, |(lo, hi)| ((pc.fade(t) - lo) / (hi - lo)).clamp(0.0, 1.0));
         out[n] = (u[n] as f64 + share * a * (far - u[n] as f64)) as f32;
     }
     out
@@ -588,64 +375,25 @@ fn assemble(g: &Grid, cuts: &Cuts) -> (Level, Vec<f32>) {
 /// Solves the diffusion-curve image of `lines` at `size` pixels: gray per
 /// pixel, row 0 at the top.
 pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(Vec<f32>, GridFigures), crate::Error> {
-    s.check().map_err(crate::Error::Input)?;
-    let d = lines.domain;
     let ss = s.supersample as usize;
     let (w, h) = (size[0] as usize, size[1] as usize);
-    let g = Grid {
-        nx: w * ss,
-        ny: h * ss,
-        hx: d.width() / (w * ss) as f64,
-        hy: d.height() / (h * ss) as f64,
-        x0: d.xmin + 0.5 * d.width() / (w * ss) as f64,
-        y0: d.ymax - 0.5 * d.height() / (h * ss) as f64,
-    };
-    // Segments with their grays.
-    let mut segs = Vec::new();
-    for l in &lines.lines {
-        for (p, f) in l.points.windows(2).zip(l.fade.windows(2)) {
-            segs.push(((p[0].x, p[0].y), (p[1].x, p[1].y), f[0], f[1], l.g_left, l.g_right));
-        }
-    }
-    let max_fade = segs.iter().map(|s| s.2.max(s.3)).fold(0.0f64, f64::max);
+    let Problem { grid: g, segs, max_fade, levels, mut figures } = Problem::new(lines, size, s)?;
     let transmissive = s.transmissive;
-    if segs.is_empty() || (transmissive && max_fade <= 0.0) {
-        return Err(crate::Error::Input(
-            "grid: no streamline is closed anywhere (no segments, or every fade is 0): nothing to diffuse".into(),
-        ));
-    }
-    let levels = if transmissive { s.levels } else { 1 };
-    let mut figures = GridFigures {
-        levels,
-        supersample: s.supersample,
-        grid: [g.nx as u32, g.ny as u32],
-        transmissive,
-        max_fade,
-        ..Default::default()
-    };
     let mut u = vec![0.5f32; g.nx * g.ny];
     let mut sum = vec![0.0f64; g.nx * g.ny];
     for k in 0..levels {
         // Slice k of the heights: the pieces closed at its bottom, each
         // crossing weighted by the share of the slice it is closed at.
-        let slice =
-            transmissive.then(|| (k as f64 / levels as f64 * max_fade, (k + 1) as f64 / levels as f64 * max_fade));
+        let slice = slice(k, levels, max_fade, transmissive);
         let bottom = slice.map_or(-1.0, |s| s.0);
         let t0 = std::time::Instant::now();
-        let pieces: Vec<Piece> = segs
-            .iter()
-            .filter_map(|&(a, b, fa, fb, left, right)| {
-                let (t0, t1) = closed_range(fa, fb, bottom)?;
-                let at = |t: f64| (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
-                let fade = |t: f64| fa + t * (fb - fa);
-                Some(Piece { p: at(t0), q: at(t1), fp: fade(t0), fq: fade(t1), left, right })
-            })
-            .collect();
+        let pieces: Vec<Piece> = segs.iter().filter_map(|pc| pc.closed_at(bottom)).collect();
         let cuts = find_cuts(&g, &pieces, slice);
         figures.cut_s += t0.elapsed().as_secs_f64();
         let t1 = std::time::Instant::now();
         let (op, b) = assemble(&g, &cuts);
         let mut hier = Hierarchy::new(op);
+        figures.multigrid_levels = hier.levels.len() as u32;
         let (it, rel) = pcg(&mut hier, &b, &mut u, s.tolerance);
         figures.solve_s += t1.elapsed().as_secs_f64();
         figures.iterations += it;
@@ -744,36 +492,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn far_areas_of_a_unit_square() {
-        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
-        // A vertical line at x = 0.25: a quarter beyond it.
-        assert!(close(far_area((0.25, 0.0), (0.0, 1.0), 1.0, 1.0), 0.25));
-        assert!(close(far_area((-0.25, 3.0), (0.0, -1.0), 1.0, 1.0), 0.25));
-        // A diagonal through the corner region: the triangle beyond x + y = 0.5.
-        assert!(close(far_area((0.5, 0.0), (-1.0, 1.0), 1.0, 1.0), 0.125));
-        // Outside the square: nothing; through the centre: half.
-        assert!(close(far_area((0.7, 0.0), (0.0, 1.0), 1.0, 1.0), 0.0));
-        assert!(close(far_area((0.0, 0.0), (1.0, 2.0), 1.0, 1.0), 0.5));
-        // A rectangle.
-        assert!(close(far_area((0.0, 0.5), (1.0, 0.0), 2.0, 2.0), 1.0));
-    }
-
-    #[test]
-    fn closed_ranges_follow_the_fade() {
-        assert_eq!(closed_range(1.0, 1.0, 0.5), Some((0.0, 1.0)));
-        assert_eq!(closed_range(0.0, 0.2, 0.5), None);
-        assert_eq!(closed_range(1.0, 0.0, 0.25), Some((0.0, 0.75)));
-        assert_eq!(closed_range(0.0, 1.0, 0.25), Some((0.25, 1.0)));
-    }
-
-    #[test]
-    fn bad_settings_name_their_key() {
-        let s = GridSettings { levels: 0, ..GridSettings::default() };
-        assert!(s.check().unwrap_err().contains("[grid] levels"));
-        let s = GridSettings { supersample: 9, ..GridSettings::default() };
-        assert!(s.check().unwrap_err().contains("[grid] supersample"));
     }
 }
