@@ -1,16 +1,21 @@
 //! The grid solver on the CPU: what `[grid] solver = "auto"` runs on CPU
 //! devices (lavapipe), where it is faster than the compute shaders (see
-//! `super`), and the reference the GPU solver is tested against
-//! (tests/it/grid.rs). The same cut cells, slices and anti-aliasing as
-//! the GPU's, found independently: the cuts per height from the pieces
-//! closed at the slice's bottom (the GPU finds every crossing once and
-//! picks per height), in f64 geometry; the same CG with an
-//! aggregation-multigrid V-cycle, written as plain loops.
+//! `super`), and the solver the GPU's is tested against (tests/it/grid.rs).
+//! Both start from the crossings found once for all heights
+//! ([`Tables`]); the per-height cut finding from the pieces closed at the
+//! slice's bottom (`find_cuts`, `cell_values`, f64 geometry) is kept as
+//! the test oracle of the tables. Threads (rayon) share the rows of every
+//! sweep, product and restriction; a half sweep writes its colour to a
+//! scratch row and copies it in (no shared mutable rows); dot products sum
+//! fixed chunks in order, so the image does not depend on the threads.
 
 use super::{
     COARSE_SCALE, COARSEST_NODES, COARSEST_SWEEPS, Grid, GridFigures, GridSettings, MAX_ITERATIONS, MIN_THETA, Piece,
-    Problem, far_area, for_each_crossing, slice,
+    Problem, far_area, slice,
 };
+use rayon::prelude::*;
+
+use super::gpu::Tables;
 use crate::streamlines::Streamlines;
 
 /// Direction indices of the per-node crossing tables.
@@ -37,6 +42,7 @@ impl Cuts {
         }
     }
 
+    #[cfg(test)]
     fn offer(&mut self, d: usize, n: usize, theta: f64, gray: f64, closed: f64) {
         if (theta as f32) < self.theta[d][n] {
             self.theta[d][n] = theta as f32;
@@ -49,7 +55,9 @@ impl Cuts {
 /// Every edge crossing of `pieces`, nearest per node and direction; a
 /// crossing whose fade is f is closed for the share clamp((f − lo) / (hi −
 /// lo)) of the height slice [lo, hi) (`slice`; `None`: always closed).
+#[cfg(test)]
 fn find_cuts(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>) -> Cuts {
+    use super::for_each_crossing;
     let mut cuts = Cuts::new(g.nx * g.ny);
     for pc in pieces {
         let share = |t: f64| slice.map_or(1.0, |(lo, hi)| ((pc.fade(t) - lo) / (hi - lo)).clamp(0.0, 1.0));
@@ -68,6 +76,77 @@ fn find_cuts(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>) -> Cuts {
     cuts
 }
 
+/// The same cuts from the crossings found once for all heights: per node
+/// and direction the nearest crossing on the edge whose fade is above the
+/// slice's bottom (what the GPU's assembly picks).
+fn cuts_from_tables(g: &Grid, t: &Tables, slice: Option<(f64, f64)>) -> Cuts {
+    let n = g.nx * g.ny;
+    let mut cuts = Cuts::new(n);
+    let (lo, hi) = slice.map_or((-1.0f32, 0.0f32), |(a, b)| (a as f32, b as f32));
+    let share = |f: f32| if slice.is_some() { ((f - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 1.0 };
+    let open = |c: &&[f32; 4]| slice.is_none() || c[1] > lo;
+    for &e in &t.busy_edges {
+        let e = e as usize;
+        let list = &t.crossings[t.edge_start[e] as usize..t.edge_start[e + 1] as usize];
+        let (a, b) = (e / 2, if e % 2 == 0 { e / 2 + 1 } else { e / 2 + g.nx });
+        let (da, db) = if e % 2 == 0 { (EAST, WEST) } else { (SOUTH, NORTH) };
+        // Node a takes the nearest crossing from its end, node b from its.
+        if let Some(c) = list.iter().find(open) {
+            cuts.theta[da][a] = c[0];
+            cuts.gray[da][a] = c[2];
+            cuts.closed[da][a] = share(c[1]);
+        }
+        if let Some(c) = list.iter().rev().find(open) {
+            cuts.theta[db][b] = 1.0 - c[0];
+            cuts.gray[db][b] = c[3];
+            cuts.closed[db][b] = share(c[1]);
+        }
+    }
+    cuts
+}
+
+/// The anti-aliasing of `cell_values` from the near-node candidates: per
+/// node beside a closed piece, the change of its value (the far side's
+/// gray weighted by the far area and the share), computed in parallel.
+fn cell_corrections(g: &Grid, t: &Tables, segs: &[Piece], slice: Option<(f64, f64)>, u: &[f32]) -> Vec<(usize, f32)> {
+    let bottom = slice.map_or(-1.0, |s| s.0);
+    let (rx, ry) = (0.5 * g.hx, 0.5 * g.hy);
+    (0..t.near_nodes.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .filter_map(|m| {
+            let n = t.near_nodes[m] as usize;
+            let (x, y) = g.pos(n % g.nx, n / g.nx);
+            let mut best: Option<(f64, Piece, f64)> = None;
+            for &k in &t.near_segments[t.near_start[m] as usize..t.near_start[m + 1] as usize] {
+                let Some(pc) = segs[k as usize].closed_at(bottom) else { continue };
+                let (dx, dy) = (pc.q.0 - pc.p.0, pc.q.1 - pc.p.1);
+                let len2 = dx * dx + dy * dy;
+                if len2 == 0.0 {
+                    continue;
+                }
+                let tt = (((x - pc.p.0) * dx + (y - pc.p.1) * dy) / len2).clamp(0.0, 1.0);
+                let (cx, cy) = (pc.p.0 + tt * dx - x, pc.p.1 + tt * dy - y);
+                // The piece must reach into the cell.
+                if cx.abs() > rx || cy.abs() > ry {
+                    continue;
+                }
+                let d2 = cx * cx + cy * cy;
+                if best.is_none_or(|b| d2 < b.0) {
+                    best = Some((d2, pc, tt));
+                }
+            }
+            let (_, pc, tt) = best?;
+            let d = (pc.q.0 - pc.p.0, pc.q.1 - pc.p.1);
+            let a = far_area((pc.p.0 - x, pc.p.1 - y), d, g.hx, g.hy) / (g.hx * g.hy);
+            let centre_left = d.0 * (y - pc.p.1) - d.1 * (x - pc.p.0) >= 0.0;
+            let far = if centre_left { pc.right } else { pc.left };
+            let share = slice.map_or(1.0, |(lo, hi)| ((pc.fade(tt) - lo) / (hi - lo)).clamp(0.0, 1.0));
+            Some((n, (share * a * (far - u[n] as f64)) as f32))
+        })
+        .collect()
+}
+
 /// The level's node values as pixel quadrature sees them: a node whose
 /// sub-pixel cell a closed piece crosses takes, for the part of the cell
 /// beyond the piece (the nearest piece's line, clipped to the cell), the
@@ -75,6 +154,7 @@ fn find_cuts(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>) -> Cuts {
 /// of the slice the piece is closed at. The box filter of plain node
 /// values gives each cell wholly to its centre's side, which is the
 /// dominant error of pixels that curves cross.
+#[cfg(test)]
 fn cell_values(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>, u: &[f32]) -> Vec<f32> {
     let mut best = vec![(f64::INFINITY, usize::MAX, 0.0f64); g.nx * g.ny];
     let (rx, ry) = (0.5 * g.hx, 0.5 * g.hy);
@@ -127,6 +207,12 @@ fn cell_values(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>, u: &[f32])
     out
 }
 
+/// Rows a parallel task takes at least (small levels run on one thread).
+const MIN_ROWS: usize = 16;
+/// Elements a dot product's fixed chunk holds (its sum order: same bits
+/// on any number of threads).
+const DOT_CHUNK: usize = 1 << 14;
+
 /// A 5-point SPD operator on an nx × ny grid: A u = diag u − Σ couplings.
 /// `cx[n]`: coupling of n to its east neighbour; `cy[n]`: to its south one.
 struct Level {
@@ -159,26 +245,56 @@ impl Level {
     }
 
     fn apply(&self, u: &[f32], out: &mut [f32]) {
-        for j in 0..self.ny {
-            for i in 0..self.nx {
-                out[j * self.nx + i] = self.apply_at(u, i, j);
+        out.par_chunks_mut(self.nx).with_min_len(MIN_ROWS).enumerate().for_each(|(j, row)| {
+            for (i, o) in row.iter_mut().enumerate() {
+                *o = self.apply_at(u, i, j);
             }
-        }
+        });
     }
 
-    /// One Gauss–Seidel half sweep over the nodes of colour `colour`.
-    fn sweep(&self, u: &mut [f32], b: &[f32], colour: usize) {
-        for j in 0..self.ny {
-            let start = (j + colour) & 1;
-            for i in (start..self.nx).step_by(2) {
-                let n = j * self.nx + i;
-                if self.diag[n] <= 0.0 {
-                    continue;
-                }
-                let r = b[n] - self.apply_at(u, i, j);
-                u[n] += r / self.diag[n];
-            }
+    /// The Gauss–Seidel value of node (i, j) from its neighbours (the other
+    /// colour): (b + Σ couplings · u) / diag; a node without couplings keeps u.
+    #[inline]
+    fn relaxed(&self, u: &[f32], b: &[f32], i: usize, j: usize) -> f32 {
+        let n = j * self.nx + i;
+        let d = self.diag[n];
+        if d <= 0.0 {
+            return u[n];
         }
+        let mut s = b[n];
+        if i + 1 < self.nx {
+            s += self.cx[n] * u[n + 1];
+        }
+        if i > 0 {
+            s += self.cx[n - 1] * u[n - 1];
+        }
+        if j + 1 < self.ny {
+            s += self.cy[n] * u[n + self.nx];
+        }
+        if j > 0 {
+            s += self.cy[n - self.nx] * u[n - self.nx];
+        }
+        s / d
+    }
+
+    /// One Gauss–Seidel half sweep over the nodes of colour `colour`
+    /// ((i + j) % 2): the new values from the old ones of the other colour
+    /// into `tmp` row by row in parallel, then copied in.
+    fn sweep(&self, u: &mut [f32], b: &[f32], colour: usize, tmp: &mut [f32]) {
+        let nx = self.nx;
+        {
+            let u: &[f32] = u;
+            tmp.par_chunks_mut(nx).with_min_len(MIN_ROWS).enumerate().for_each(|(j, row)| {
+                for i in ((j + colour) & 1..nx).step_by(2) {
+                    row[i] = self.relaxed(u, b, i, j);
+                }
+            });
+        }
+        u.par_chunks_mut(nx).zip(tmp.par_chunks(nx)).with_min_len(MIN_ROWS).enumerate().for_each(|(j, (row, t))| {
+            for i in ((j + colour) & 1..nx).step_by(2) {
+                row[i] = t[i];
+            }
+        });
     }
 
     /// The Galerkin coarse operator of 2 × 2 piecewise-constant aggregation.
@@ -186,27 +302,30 @@ impl Level {
         let (nxc, nyc) = (self.nx.div_ceil(2), self.ny.div_ceil(2));
         let mut c =
             Level { nx: nxc, ny: nyc, diag: vec![0.0; nxc * nyc], cx: vec![0.0; nxc * nyc], cy: vec![0.0; nxc * nyc] };
-        for j in 0..self.ny {
-            for i in 0..self.nx {
-                let n = j * self.nx + i;
-                let k = (j / 2) * nxc + i / 2;
-                c.diag[k] += self.diag[n];
-                if i + 1 < self.nx {
-                    if i % 2 == 0 {
-                        c.diag[k] -= 2.0 * self.cx[n];
-                    } else {
-                        c.cx[k] += self.cx[n];
+        let rows = c.diag.par_chunks_mut(nxc).zip(c.cx.par_chunks_mut(nxc)).zip(c.cy.par_chunks_mut(nxc));
+        rows.with_min_len(MIN_ROWS).enumerate().for_each(|(jc, ((d, cx), cy))| {
+            for j in 2 * jc..(2 * jc + 2).min(self.ny) {
+                for i in 0..self.nx {
+                    let n = j * self.nx + i;
+                    let k = i / 2;
+                    d[k] += self.diag[n];
+                    if i + 1 < self.nx {
+                        if i % 2 == 0 {
+                            d[k] -= 2.0 * self.cx[n];
+                        } else {
+                            cx[k] += self.cx[n];
+                        }
                     }
-                }
-                if j + 1 < self.ny {
-                    if j % 2 == 0 {
-                        c.diag[k] -= 2.0 * self.cy[n];
-                    } else {
-                        c.cy[k] += self.cy[n];
+                    if j + 1 < self.ny {
+                        if j % 2 == 0 {
+                            d[k] -= 2.0 * self.cy[n];
+                        } else {
+                            cy[k] += self.cy[n];
+                        }
                     }
                 }
             }
-        }
+        });
         c
     }
 }
@@ -214,9 +333,11 @@ impl Level {
 /// The multigrid hierarchy of one operator and its scratch vectors.
 struct Hierarchy {
     levels: Vec<Level>,
-    /// Per level: solution, right-hand side, residual.
-    scratch: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+    /// Per level: solution, right-hand side, sweep scratch.
+    scratch: Vec<Scratch>,
 }
+
+type Scratch = (Vec<f32>, Vec<f32>, Vec<f32>);
 
 impl Hierarchy {
     fn new(fine: Level) -> Hierarchy {
@@ -238,51 +359,56 @@ impl Hierarchy {
     }
 }
 
-type Scratch = (Vec<f32>, Vec<f32>, Vec<f32>);
-
 /// One V-cycle on `levels[0]` from zero: scratch[0].1 in, scratch[0].0 out.
 fn vcycle(levels: &[Level], scratch: &mut [Scratch]) {
     let level = &levels[0];
     let (here, below) = scratch.split_at_mut(1);
-    let (x, b, r) = &mut here[0];
+    let (x, b, tmp) = &mut here[0];
     x.iter_mut().for_each(|v| *v = 0.0);
     if levels.len() == 1 {
         for _ in 0..COARSEST_SWEEPS {
-            level.sweep(x, b, 0);
-            level.sweep(x, b, 1);
+            level.sweep(x, b, 0, tmp);
+            level.sweep(x, b, 1, tmp);
         }
         for _ in 0..COARSEST_SWEEPS {
-            level.sweep(x, b, 1);
-            level.sweep(x, b, 0);
+            level.sweep(x, b, 1, tmp);
+            level.sweep(x, b, 0, tmp);
         }
         return;
     }
-    level.sweep(x, b, 0);
-    level.sweep(x, b, 1);
-    level.apply(x, r);
-    r.iter_mut().zip(b.iter()).for_each(|(r, b)| *r = b - *r);
-    // Restrict: the sum over each aggregate.
+    level.sweep(x, b, 0, tmp);
+    level.sweep(x, b, 1, tmp);
+    // Restrict: the residual summed over each aggregate.
     let nxc = levels[1].nx;
-    let bc = &mut below[0].1;
-    bc.iter_mut().for_each(|v| *v = 0.0);
-    for j in 0..level.ny {
-        for i in 0..level.nx {
-            bc[(j / 2) * nxc + i / 2] += r[j * level.nx + i];
-        }
+    {
+        let (x, b): (&[f32], &[f32]) = (x, b);
+        below[0].1.par_chunks_mut(nxc).with_min_len(MIN_ROWS).enumerate().for_each(|(jc, row)| {
+            row.iter_mut().for_each(|v| *v = 0.0);
+            for j in 2 * jc..(2 * jc + 2).min(level.ny) {
+                for i in 0..level.nx {
+                    row[i / 2] += b[j * level.nx + i] - level.apply_at(x, i, j);
+                }
+            }
+        });
     }
     vcycle(&levels[1..], below);
     let xc = &below[0].0;
-    for j in 0..level.ny {
-        for i in 0..level.nx {
-            x[j * level.nx + i] += COARSE_SCALE * xc[(j / 2) * nxc + i / 2];
+    x.par_chunks_mut(level.nx).with_min_len(MIN_ROWS).enumerate().for_each(|(j, row)| {
+        for (i, v) in row.iter_mut().enumerate() {
+            *v += COARSE_SCALE * xc[(j / 2) * nxc + i / 2];
         }
-    }
-    level.sweep(x, b, 1);
-    level.sweep(x, b, 0);
+    });
+    level.sweep(x, b, 1, tmp);
+    level.sweep(x, b, 0, tmp);
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
+    let parts: Vec<f64> = a
+        .par_chunks(DOT_CHUNK)
+        .zip(b.par_chunks(DOT_CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum::<f64>())
+        .collect();
+    parts.iter().sum()
 }
 
 /// Solves A u = b by preconditioned CG from the given u; returns the
@@ -296,7 +422,7 @@ fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64) -> (u32, f64
     }
     let mut r = vec![0.0f32; n];
     h.levels[0].apply(u, &mut r);
-    r.iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
+    r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
     let mut z = vec![0.0f32; n];
     h.precondition(&r, &mut z);
     let mut p = z.clone();
@@ -311,10 +437,10 @@ fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64) -> (u32, f64
             break;
         }
         let alpha = rz / pap;
-        for k in 0..n {
-            u[k] += (alpha * p[k] as f64) as f32;
-            r[k] -= (alpha * ap[k] as f64) as f32;
-        }
+        u.par_iter_mut().zip(r.par_iter_mut()).zip(p.par_iter().zip(&ap)).for_each(|((u, r), (p, ap))| {
+            *u += (alpha * *p as f64) as f32;
+            *r -= (alpha * *ap as f64) as f32;
+        });
         it += 1;
         rel = dot(&r, &r).sqrt() / bnorm;
         if rel <= tolerance {
@@ -324,9 +450,7 @@ fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64) -> (u32, f64
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;
-        for k in 0..n {
-            p[k] = z[k] + (beta * p[k] as f64) as f32;
-        }
+        p.par_iter_mut().zip(&z).for_each(|(p, z)| *p = z + (beta * *p as f64) as f32);
     }
     (it, rel)
 }
@@ -340,7 +464,8 @@ fn assemble(g: &Grid, cuts: &Cuts) -> (Level, Vec<f32>) {
     let (wx, wy) = ((wx * scale) as f32, (wy * scale) as f32);
     let mut l = Level { nx: g.nx, ny: g.ny, diag: vec![0.0; n], cx: vec![0.0; n], cy: vec![0.0; n] };
     let mut b = vec![0.0f32; n];
-    for j in 0..g.ny {
+    let rows = l.diag.par_chunks_mut(g.nx).zip(l.cx.par_chunks_mut(g.nx)).zip(l.cy.par_chunks_mut(g.nx));
+    rows.zip(b.par_chunks_mut(g.nx)).with_min_len(MIN_ROWS).enumerate().for_each(|(j, (((diag, cx), cy), b))| {
         for i in 0..g.nx {
             let k = j * g.nx + i;
             let dirs = [(EAST, i + 1 < g.nx, wx), (WEST, i > 0, wx), (NORTH, j > 0, wy), (SOUTH, j + 1 < g.ny, wy)];
@@ -354,21 +479,21 @@ fn assemble(g: &Grid, cuts: &Cuts) -> (Level, Vec<f32>) {
                 let closed = if t.is_finite() { cuts.closed[d][k] } else { 0.0 };
                 if closed > 0.0 {
                     let c = closed * w / t.max(MIN_THETA as f32);
-                    l.diag[k] += c;
-                    b[k] += c * cuts.gray[d][k];
+                    diag[i] += c;
+                    b[i] += c * cuts.gray[d][k];
                 }
                 let open = (1.0 - closed) * w;
                 if open > 0.0 {
-                    l.diag[k] += open;
+                    diag[i] += open;
                     match d {
-                        EAST => l.cx[k] = open,
-                        SOUTH => l.cy[k] = open,
+                        EAST => cx[i] = open,
+                        SOUTH => cy[i] = open,
                         _ => {}
                     }
                 }
             }
         }
-    }
+    });
     (l, b)
 }
 
@@ -379,16 +504,17 @@ pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(V
     let (w, h) = (size[0] as usize, size[1] as usize);
     let Problem { grid: g, segs, max_fade, levels, mut figures } = Problem::new(lines, size, s)?;
     let transmissive = s.transmissive;
+    let t0 = std::time::Instant::now();
+    let tables = Tables::new(&g, &segs);
+    figures.cut_s += t0.elapsed().as_secs_f64();
     let mut u = vec![0.5f32; g.nx * g.ny];
     let mut sum = vec![0.0f64; g.nx * g.ny];
     for k in 0..levels {
-        // Slice k of the heights: the pieces closed at its bottom, each
-        // crossing weighted by the share of the slice it is closed at.
+        // Slice k of the heights: the crossings closed at its bottom, each
+        // weighted by the share of the slice it is closed at.
         let slice = slice(k, levels, max_fade, transmissive);
-        let bottom = slice.map_or(-1.0, |s| s.0);
         let t0 = std::time::Instant::now();
-        let pieces: Vec<Piece> = segs.iter().filter_map(|pc| pc.closed_at(bottom)).collect();
-        let cuts = find_cuts(&g, &pieces, slice);
+        let cuts = cuts_from_tables(&g, &tables, slice);
         figures.cut_s += t0.elapsed().as_secs_f64();
         let t1 = std::time::Instant::now();
         let (op, b) = assemble(&g, &cuts);
@@ -400,11 +526,12 @@ pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(V
         figures.max_level_iterations = figures.max_level_iterations.max(it);
         figures.max_relative_residual = figures.max_relative_residual.max(rel);
         let t2 = std::time::Instant::now();
-        let cells = cell_values(&g, &pieces, slice, &u);
-        figures.cut_s += t2.elapsed().as_secs_f64();
-        for (s, v) in sum.iter_mut().zip(&cells) {
-            *s += *v as f64;
+        let corrections = cell_corrections(&g, &tables, &segs, slice, &u);
+        sum.par_iter_mut().zip(&u).for_each(|(s, v)| *s += *v as f64);
+        for (n, c) in corrections {
+            sum[n] += c as f64;
         }
+        figures.cut_s += t2.elapsed().as_secs_f64();
     }
     // Box filter: the mean of each pixel's nodes, and of the levels.
     let mut img = vec![0.0f32; w * h];
@@ -492,5 +619,65 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Faded, crossing and touching lines: pieces start and end inside
+    /// cells and several cross one edge.
+    fn tangle() -> Streamlines {
+        let mut lines = Vec::new();
+        for k in 0..12 {
+            let a = k as f64 * 0.5;
+            let pts: Vec<(f64, f64)> = (0..=40)
+                .map(|m| {
+                    let t = m as f64 / 40.0 * 2.0 - 1.0;
+                    (0.9 * t * a.cos() - 0.3 * (3.0 * t + a).sin() * a.sin(), 0.9 * t * a.sin() + 0.2 * (2.0 * t).cos())
+                })
+                .collect();
+            let n = pts.len();
+            let fade = (0..n).map(|m| (1.0 - (2.0 * m as f64 / (n - 1) as f64 - 1.0).abs()).powf(0.5)).collect();
+            lines.push(line(&pts, Some(fade), 0.1 + 0.07 * k as f64, 0.9 - 0.05 * k as f64));
+        }
+        square(lines)
+    }
+
+    #[test]
+    fn the_tables_give_the_cuts_and_cells_that_per_height_geometry_gives() {
+        // The crossings found once for all heights (what the GPU and this
+        // solver use) against the cuts and anti-aliasing found from the
+        // pieces closed at each slice's bottom.
+        let lines = tangle();
+        let s = GridSettings { levels: 8, ..GridSettings::default() };
+        let Problem { grid: g, segs, max_fade, levels, .. } = Problem::new(&lines, [40, 30], &s).unwrap();
+        let tables = Tables::new(&g, &segs);
+        let u: Vec<f32> = (0..g.nx * g.ny).map(|n| (n % 7) as f32 / 7.0).collect();
+        let mut cut = 0;
+        for k in 0..levels {
+            let slice = slice(k, levels, max_fade, true);
+            let pieces: Vec<Piece> = segs.iter().filter_map(|pc| pc.closed_at(slice.map_or(-1.0, |s| s.0))).collect();
+            let (a, b) = (find_cuts(&g, &pieces, slice), cuts_from_tables(&g, &tables, slice));
+            for d in 0..4 {
+                for n in 0..g.nx * g.ny {
+                    let (ta, tb) = (a.theta[d][n], b.theta[d][n]);
+                    assert_eq!(ta.is_finite(), tb.is_finite(), "level {k} node {n} dir {d}");
+                    if ta.is_finite() {
+                        cut += 1;
+                        assert!((ta - tb).abs() < 1e-5, "level {k} node {n} dir {d}: theta {ta} {tb}");
+                        assert!((a.gray[d][n] - b.gray[d][n]).abs() < 1e-6);
+                        assert!((a.closed[d][n] - b.closed[d][n]).abs() < 1e-4, "level {k} node {n} dir {d}");
+                    }
+                }
+            }
+            let want = cell_values(&g, &pieces, slice, &u);
+            let mut got = u.clone();
+            for (n, c) in cell_corrections(&g, &tables, &segs, slice, &u) {
+                got[n] += c;
+            }
+            let changed = want.iter().zip(&u).filter(|(w, u)| w != u).count();
+            assert!(changed > 100, "level {k}: only {changed} cells anti-aliased");
+            for n in 0..want.len() {
+                assert!((want[n] - got[n]).abs() < 1e-5, "level {k} node {n}: {} {}", want[n], got[n]);
+            }
+        }
+        assert!(cut > 1000, "{cut} cuts");
     }
 }

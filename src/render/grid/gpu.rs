@@ -38,6 +38,8 @@ pub(crate) struct Tables {
     /// Per edge (2n: east of node n, 2n + 1: south), the start of its
     /// crossings; 2 nodes + 1 entries.
     pub edge_start: Vec<u32>,
+    /// The edges with crossings, ascending.
+    pub busy_edges: Vec<u32>,
     /// (fraction from the edge's first node, fade, gray of its side, gray beyond).
     pub crossings: Vec<[f32; 4]>,
     /// Two per segment: (p, q) in node units, (fade p, fade q, left, right).
@@ -69,6 +71,8 @@ impl Tables {
         for e in 0..2 * n {
             edge_start[e + 1] += edge_start[e];
         }
+        let mut busy_edges: Vec<u32> = found.iter().map(|(e, _)| *e).collect();
+        busy_edges.dedup();
         let crossings = found.into_iter().map(|(_, c)| c).collect();
         // Segments in node units: node (i, j) at (i, j), j down.
         let node = |p: (f64, f64)| [((p.0 - g.x0) / g.hx) as f32, ((g.y0 - p.1) / g.hy) as f32];
@@ -114,7 +118,7 @@ impl Tables {
             near_segments.push(*key as u32);
         }
         near_start.push(pairs.len() as u32);
-        Tables { edge_start, crossings, segments, near_nodes, near_start, near_segments }
+        Tables { edge_start, busy_edges, crossings, segments, near_nodes, near_start, near_segments }
     }
 }
 
