@@ -44,6 +44,11 @@ pub struct DiffusionRow {
     /// pixels at least 2 px from a curve.
     pub rmse: f64,
     pub rmse_far: f64,
+    /// Over pixels at least 2 px from a curve and 8 px from every faded
+    /// end (where the tips of the closed parts move with h), and over the
+    /// pixels within 8 px of a faded end.
+    pub rmse_far_from_ends: f64,
+    pub rmse_near_ends: f64,
     /// Streamlines plus the render time that reaches an RMSE of 1/255 (all
     /// pixels): measured for the grid, extrapolated by 1/√spp for WoS.
     pub time_to_target_s: f64,
@@ -65,15 +70,28 @@ pub struct DiffusionBench {
     pub device: String,
 }
 
+/// The distance in pixels that counts as beside a faded end.
+const END_PX: f64 = 8.0;
+
 /// Whether each pixel is at least `px` pixels from every curve point.
 fn far_mask(lines: &Streamlines, size: [u32; 2], px: f64) -> Vec<bool> {
+    mask_from(lines, size, px, false)
+}
+
+/// Whether each pixel is at least `px` pixels from every curve point,
+/// and (`ends`) only from the points of the faded ends (fade below 1:
+/// where the tips of the closed parts move with the height).
+fn mask_from(lines: &Streamlines, size: [u32; 2], px: f64, ends: bool) -> Vec<bool> {
     let (w, h) = (size[0] as usize, size[1] as usize);
     let d = lines.domain;
     let (sx, sy) = (d.width() / w as f64, d.height() / h as f64);
     let r = px * sx.max(sy);
     let mut far = vec![true; w * h];
     for l in &lines.lines {
-        for s in l.points.windows(2) {
+        for (s, f) in l.points.windows(2).zip(l.fade.windows(2)) {
+            if ends && f[0] >= 1.0 && f[1] >= 1.0 {
+                continue;
+            }
             let (a, b) = (s[0], s[1]);
             let (lo, hi) = (a.min(b), a.max(b));
             let i0 = (((lo.x - r - d.xmin) / sx).floor().max(0.0)) as usize;
@@ -114,20 +132,24 @@ fn wos_image(
     Ok((mean, se, noise, s))
 }
 
-/// RMSE of `img` against `reference` (noise `noise` taken out) over all
-/// pixels and over the `far` ones.
-fn errors(img: &[f64], reference: &[f64], noise: f64, far: &[bool]) -> (f64, f64) {
-    let (mut all, mut fs, mut nf) = (0.0, 0.0, 0usize);
-    for ((a, b), f) in img.iter().zip(reference).zip(far) {
-        let e = (a - b) * (a - b);
-        all += e;
-        if *f {
-            fs += e;
-            nf += 1;
+/// RMSE of `img` against `reference` (whose per-pixel standard errors
+/// `se` are taken out) over all pixels and over the `far` ones.
+fn errors(img: &[f64], reference: &[f64], se: &[f64], far: &[bool]) -> (f64, f64) {
+    let all = vec![true; img.len()];
+    (masked_error(img, reference, se, &all), masked_error(img, reference, se, far))
+}
+
+/// RMSE over the pixels of `mask`, the reference's noise there taken out.
+fn masked_error(img: &[f64], reference: &[f64], se: &[f64], mask: &[bool]) -> f64 {
+    let (mut sum, mut noise, mut n) = (0.0, 0.0, 0usize);
+    for (((a, b), e), m) in img.iter().zip(reference).zip(se).zip(mask) {
+        if *m {
+            sum += (a - b) * (a - b);
+            noise += e * e;
+            n += 1;
         }
     }
-    let less = |m: f64| (m - noise * noise).max(0.0).sqrt();
-    (less(all / img.len() as f64), less(fs / nf.max(1) as f64))
+    ((sum - noise) / n.max(1) as f64).max(0.0).sqrt()
 }
 
 pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<DiffusionBench, crate::Error> {
@@ -140,6 +162,12 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
     let size = crate::scene::resolve_size(job.size, &lines.domain);
     let d_sep = job.streamlines.d_sep * lines.domain.width();
     let far = far_mask(&lines, size, 2.0);
+    let far_from_ends = mask_from(&lines, size, END_PX, true);
+    let quiet: Vec<bool> = far.iter().zip(&far_from_ends).map(|(a, b)| *a && *b).collect();
+    let near_ends: Vec<bool> = far.iter().zip(&far_from_ends).map(|(a, b)| *a && !b).collect();
+    let end_errors = |img: &[f64], reference: &[f64], se: &[f64]| {
+        (masked_error(img, reference, se, &quiet), masked_error(img, reference, se, &near_ends))
+    };
     let ctx = Context::new(&ContextOptions { backend: BackendRequest::Auto, ..base.clone() })?;
     let log = ctx.validation().clone();
     let out = (|| {
@@ -147,11 +175,11 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
         let sobol = WosSettings { sampler: Sampler::Sobol, ..job.wos };
         let kept =
             o.reference_file.as_ref().filter(|p| p.exists()).map(|p| crate::output::read_image(p)).transpose()?;
-        let (reference, noise, reference_s) = match kept {
+        let (reference, reference_se, reference_s) = match kept {
             Some(r) if [r.width, r.height] == size && r.channels == 3 => {
                 let mean: Vec<f64> = r.data.chunks(3).map(|c| c[0] as f64).collect();
-                let se2 = r.data.chunks(3).map(|c| (c[1] as f64).powi(2)).sum::<f64>() / mean.len() as f64;
-                (mean, se2.sqrt(), 0.0)
+                let se: Vec<f64> = r.data.chunks(3).map(|c| c[1] as f64).collect();
+                (mean, se, 0.0)
             }
             Some(_) => {
                 return Err(crate::Error::Input(format!(
@@ -162,25 +190,28 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
                 )));
             }
             None => {
-                let (mean, se, noise, s) =
+                let (mean, se, _, s) =
                     wos_image(&ctx, &lines, size, &independent, d_sep, o.reference_spp, job.seed ^ 0x5eed)?;
                 if let Some(p) = &o.reference_file {
                     let data = mean.iter().zip(&se).flat_map(|(m, e)| [*m as f32, *e as f32, 0.0]).collect();
                     let raster = crate::raster::Raster { width: size[0], height: size[1], channels: 3, data };
                     crate::output::write_image(p, &raster, crate::output::Encoding::Display, Default::default())?;
                 }
-                (mean, noise, s)
+                (mean, se, s)
             }
         };
         let mut rows = Vec::new();
         for (name, settings) in [("wos (independent)", &independent), ("wos (sobol)", &sobol)] {
             let (img, _, _, s) = wos_image(&ctx, &lines, size, settings, d_sep, o.spp, job.seed)?;
-            let (rmse, rmse_far) = errors(&img, &reference, noise, &far);
+            let (rmse, rmse_far) = errors(&img, &reference, &reference_se, &far);
+            let (rmse_far_from_ends, rmse_near_ends) = end_errors(&img, &reference, &reference_se);
             rows.push(DiffusionRow {
                 method: format!("{name}, {} spp", o.spp),
                 render_s: s,
                 rmse,
                 rmse_far,
+                rmse_far_from_ends,
+                rmse_near_ends,
                 time_to_target_s: streamlines_s + s * (rmse / TARGET_RMSE).powi(2),
             });
         }
@@ -192,15 +223,19 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
             let (img, f) = crate::render::grid::solve(&ctx, &lines, size, &settings)?;
             let s = t.elapsed().as_secs_f64();
             let img: Vec<f64> = img.iter().map(|&v| v as f64).collect();
-            let (rmse, rmse_far) = errors(&img, &reference, noise, &far);
+            let (rmse, rmse_far) = errors(&img, &reference, &reference_se, &far);
+            let (rmse_far_from_ends, rmse_near_ends) = end_errors(&img, &reference, &reference_se);
             rows.push(DiffusionRow {
                 method: format!("grid, supersample {supersample}, {} levels", f.levels),
                 render_s: s,
                 rmse,
                 rmse_far,
+                rmse_far_from_ends,
+                rmse_near_ends,
                 time_to_target_s: if rmse <= TARGET_RMSE { streamlines_s + s } else { f64::INFINITY },
             });
         }
+        let noise = (reference_se.iter().map(|e| e * e).sum::<f64>() / reference_se.len() as f64).sqrt();
         Ok::<_, crate::Error>((reference_s, noise, rows))
     })();
     let device = ctx.info().name.clone();
@@ -238,11 +273,11 @@ impl DiffusionBench {
             self.far_pixels,
             self.size[0] * self.size[1]
         );
-        s += "method                                 render s   RMSE all   RMSE far   time to RMSE 1/255 (s)\n";
+        s += "method                                 render s   RMSE all   RMSE far  far, no ends  near ends   time to RMSE 1/255 (s)\n";
         for r in &self.rows {
             s += &format!(
-                "{:<38} {:>8.2} {:>10.2e} {:>10.2e} {:>24.1}\n",
-                r.method, r.render_s, r.rmse, r.rmse_far, r.time_to_target_s
+                "{:<38} {:>8.2} {:>10.2e} {:>10.2e} {:>13.2e} {:>10.2e} {:>24.1}\n",
+                r.method, r.render_s, r.rmse, r.rmse_far, r.rmse_far_from_ends, r.rmse_near_ends, r.time_to_target_s
             );
         }
         for (m, x) in &self.speedup_over_plain_wos {

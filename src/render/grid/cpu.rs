@@ -79,17 +79,33 @@ fn find_cuts(g: &Grid, pieces: &[Piece], slice: Option<(f64, f64)>) -> Cuts {
 /// The same cuts from the crossings found once for all heights: per node
 /// and direction the nearest crossing on the edge whose fade is above the
 /// slice's bottom (what the GPU's assembly picks).
+#[cfg(test)]
 fn cuts_from_tables(g: &Grid, t: &Tables, slice: Option<(f64, f64)>) -> Cuts {
-    let n = g.nx * g.ny;
-    let mut cuts = Cuts::new(n);
+    let mut cuts = Cuts::new(g.nx * g.ny);
+    fill_cuts(&mut cuts, g, t, slice);
+    cuts
+}
+
+/// [`cuts_from_tables`] into `cuts` as the last height left them (only
+/// the busy edges' entries are touched).
+fn fill_cuts(cuts: &mut Cuts, g: &Grid, t: &Tables, slice: Option<(f64, f64)>) {
     let (lo, hi) = slice.map_or((-1.0f32, 0.0f32), |(a, b)| (a as f32, b as f32));
     let share = |f: f32| if slice.is_some() { ((f - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 1.0 };
     let open = |c: &&[f32; 4]| slice.is_none() || c[1] > lo;
+    let ends = |e: usize| {
+        let (a, b) = (e / 2, if e % 2 == 0 { e / 2 + 1 } else { e / 2 + g.nx });
+        let (da, db) = if e % 2 == 0 { (EAST, WEST) } else { (SOUTH, NORTH) };
+        (a, b, da, db)
+    };
+    for &e in &t.busy_edges {
+        let (a, b, da, db) = ends(e as usize);
+        cuts.theta[da][a] = f32::INFINITY;
+        cuts.theta[db][b] = f32::INFINITY;
+    }
     for &e in &t.busy_edges {
         let e = e as usize;
         let list = &t.crossings[t.edge_start[e] as usize..t.edge_start[e + 1] as usize];
-        let (a, b) = (e / 2, if e % 2 == 0 { e / 2 + 1 } else { e / 2 + g.nx });
-        let (da, db) = if e % 2 == 0 { (EAST, WEST) } else { (SOUTH, NORTH) };
+        let (a, b, da, db) = ends(e);
         // Node a takes the nearest crossing from its end, node b from its.
         if let Some(c) = list.iter().find(open) {
             cuts.theta[da][a] = c[0];
@@ -102,7 +118,6 @@ fn cuts_from_tables(g: &Grid, t: &Tables, slice: Option<(f64, f64)>) -> Cuts {
             cuts.closed[db][b] = share(c[1]);
         }
     }
-    cuts
 }
 
 /// The anti-aliasing of `cell_values` from the near-node candidates: per
@@ -302,6 +317,16 @@ impl Level {
         let (nxc, nyc) = (self.nx.div_ceil(2), self.ny.div_ceil(2));
         let mut c =
             Level { nx: nxc, ny: nyc, diag: vec![0.0; nxc * nyc], cx: vec![0.0; nxc * nyc], cy: vec![0.0; nxc * nyc] };
+        self.coarsen_into(&mut c);
+        c
+    }
+
+    /// The same into `c` (of the coarse size), overwritten.
+    fn coarsen_into(&self, c: &mut Level) {
+        let nxc = c.nx;
+        c.diag.fill(0.0);
+        c.cx.fill(0.0);
+        c.cy.fill(0.0);
         let rows = c.diag.par_chunks_mut(nxc).zip(c.cx.par_chunks_mut(nxc)).zip(c.cy.par_chunks_mut(nxc));
         rows.with_min_len(MIN_ROWS).enumerate().for_each(|(jc, ((d, cx), cy))| {
             for j in 2 * jc..(2 * jc + 2).min(self.ny) {
@@ -326,7 +351,6 @@ impl Level {
                 }
             }
         });
-        c
     }
 }
 
@@ -349,6 +373,14 @@ impl Hierarchy {
         let scratch =
             levels.iter().map(|l| (vec![0.0; l.nx * l.ny], vec![0.0; l.nx * l.ny], vec![0.0; l.nx * l.ny])).collect();
         Hierarchy { levels, scratch }
+    }
+
+    /// The coarse operators again, after the fine one changed in place.
+    fn rebuild(&mut self) {
+        for l in 1..self.levels.len() {
+            let (fine, coarse) = self.levels.split_at_mut(l);
+            fine[l - 1].coarsen_into(&mut coarse[0]);
+        }
     }
 
     /// z = M r: one V-cycle from zero.
@@ -411,46 +443,58 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
     parts.iter().sum()
 }
 
+/// CG's vectors, kept across heights.
+struct CgScratch {
+    r: Vec<f32>,
+    z: Vec<f32>,
+    p: Vec<f32>,
+    ap: Vec<f32>,
+}
+
+impl CgScratch {
+    fn new(n: usize) -> CgScratch {
+        CgScratch { r: vec![0.0; n], z: vec![0.0; n], p: vec![0.0; n], ap: vec![0.0; n] }
+    }
+}
+
 /// Solves A u = b by preconditioned CG from the given u; returns the
 /// iterations and the final relative residual.
-fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64) -> (u32, f64) {
-    let n = b.len();
+fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64, cg: &mut CgScratch) -> (u32, f64) {
     let bnorm = dot(b, b).sqrt();
     if bnorm == 0.0 {
         u.iter_mut().for_each(|v| *v = 0.0);
         return (0, 0.0);
     }
-    let mut r = vec![0.0f32; n];
-    h.levels[0].apply(u, &mut r);
+    let CgScratch { r, z, p, ap } = cg;
+    let (r, z, p, ap) = (&mut r[..], &mut z[..], &mut p[..], &mut ap[..]);
+    h.levels[0].apply(u, r);
     r.par_iter_mut().zip(b).for_each(|(r, b)| *r = b - *r);
-    let mut z = vec![0.0f32; n];
-    h.precondition(&r, &mut z);
-    let mut p = z.clone();
-    let mut ap = vec![0.0f32; n];
-    let mut rz = dot(&r, &z);
-    let mut rel = dot(&r, &r).sqrt() / bnorm;
+    h.precondition(r, z);
+    p.copy_from_slice(z);
+    let mut rz = dot(r, z);
+    let mut rel = dot(r, r).sqrt() / bnorm;
     let mut it = 0;
     while rel > tolerance && it < MAX_ITERATIONS {
-        h.levels[0].apply(&p, &mut ap);
-        let pap = dot(&p, &ap);
+        h.levels[0].apply(p, ap);
+        let pap = dot(p, ap);
         if pap <= 0.0 {
             break;
         }
         let alpha = rz / pap;
-        u.par_iter_mut().zip(r.par_iter_mut()).zip(p.par_iter().zip(&ap)).for_each(|((u, r), (p, ap))| {
+        u.par_iter_mut().zip(r.par_iter_mut()).zip(p.par_iter().zip(&*ap)).for_each(|((u, r), (p, ap))| {
             *u += (alpha * *p as f64) as f32;
             *r -= (alpha * *ap as f64) as f32;
         });
         it += 1;
-        rel = dot(&r, &r).sqrt() / bnorm;
+        rel = dot(r, r).sqrt() / bnorm;
         if rel <= tolerance {
             break;
         }
-        h.precondition(&r, &mut z);
-        let rz_new = dot(&r, &z);
+        h.precondition(r, z);
+        let rz_new = dot(r, z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut().zip(&z).for_each(|(p, z)| *p = z + (beta * *p as f64) as f32);
+        p.par_iter_mut().zip(&*z).for_each(|(p, z)| *p = z + (beta * *p as f64) as f32);
     }
     (it, rel)
 }
@@ -458,16 +502,23 @@ fn pcg(h: &mut Hierarchy, b: &[f32], u: &mut [f32], tolerance: f64) -> (u32, f64
 /// The operator and right-hand side of one height's cuts.
 fn assemble(g: &Grid, cuts: &Cuts) -> (Level, Vec<f32>) {
     let n = g.nx * g.ny;
+    let mut l = Level { nx: g.nx, ny: g.ny, diag: vec![0.0; n], cx: vec![0.0; n], cy: vec![0.0; n] };
+    let mut b = vec![0.0f32; n];
+    assemble_into(g, cuts, &mut l, &mut b);
+    (l, b)
+}
+
+/// The same into `l` and `b`, overwritten.
+fn assemble_into(g: &Grid, cuts: &Cuts, l: &mut Level, b: &mut [f32]) {
     let (wx, wy) = (1.0 / (g.hx * g.hx), 1.0 / (g.hy * g.hy));
     // Scale rows by hx·hy so the coefficients are O(1).
     let scale = g.hx * g.hy;
     let (wx, wy) = ((wx * scale) as f32, (wy * scale) as f32);
-    let mut l = Level { nx: g.nx, ny: g.ny, diag: vec![0.0; n], cx: vec![0.0; n], cy: vec![0.0; n] };
-    let mut b = vec![0.0f32; n];
     let rows = l.diag.par_chunks_mut(g.nx).zip(l.cx.par_chunks_mut(g.nx)).zip(l.cy.par_chunks_mut(g.nx));
     rows.zip(b.par_chunks_mut(g.nx)).with_min_len(MIN_ROWS).enumerate().for_each(|(j, (((diag, cx), cy), b))| {
         for i in 0..g.nx {
             let k = j * g.nx + i;
+            (diag[i], cx[i], cy[i], b[i]) = (0.0, 0.0, 0.0, 0.0);
             let dirs = [(EAST, i + 1 < g.nx, wx), (WEST, i > 0, wx), (NORTH, j > 0, wy), (SOUTH, j + 1 < g.ny, wy)];
             for (d, inside, w) in dirs {
                 if !inside {
@@ -494,7 +545,6 @@ fn assemble(g: &Grid, cuts: &Cuts) -> (Level, Vec<f32>) {
             }
         }
     });
-    (l, b)
 }
 
 /// Solves the diffusion-curve image of `lines` at `size` pixels: gray per
@@ -507,20 +557,37 @@ pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(V
     let t0 = std::time::Instant::now();
     let tables = Tables::new(&g, &segs);
     figures.cut_s += t0.elapsed().as_secs_f64();
-    let mut u = vec![0.5f32; g.nx * g.ny];
-    let mut sum = vec![0.0f64; g.nx * g.ny];
+    let n = g.nx * g.ny;
+    let mut u = vec![0.5f32; n];
+    let mut sum = vec![0.0f64; n];
+    // Kept across heights: the cuts (only busy edges change), the
+    // hierarchy's arrays, the right-hand side and CG's vectors.
+    let mut cuts = Cuts::new(n);
+    let mut b = vec![0.0f32; n];
+    let mut hier: Option<Hierarchy> = None;
+    let mut cg = CgScratch::new(n);
     for k in 0..levels {
         // Slice k of the heights: the crossings closed at its bottom, each
         // weighted by the share of the slice it is closed at.
         let slice = slice(k, levels, max_fade, transmissive);
         let t0 = std::time::Instant::now();
-        let cuts = cuts_from_tables(&g, &tables, slice);
+        fill_cuts(&mut cuts, &g, &tables, slice);
         figures.cut_s += t0.elapsed().as_secs_f64();
         let t1 = std::time::Instant::now();
-        let (op, b) = assemble(&g, &cuts);
-        let mut hier = Hierarchy::new(op);
-        figures.multigrid_levels = hier.levels.len() as u32;
-        let (it, rel) = pcg(&mut hier, &b, &mut u, s.tolerance);
+        let h = match hier.as_mut() {
+            Some(h) => {
+                assemble_into(&g, &cuts, &mut h.levels[0], &mut b);
+                h.rebuild();
+                h
+            }
+            None => {
+                let (op, rhs) = assemble(&g, &cuts);
+                b = rhs;
+                hier.insert(Hierarchy::new(op))
+            }
+        };
+        figures.multigrid_levels = h.levels.len() as u32;
+        let (it, rel) = pcg(h, &b, &mut u, s.tolerance, &mut cg);
         figures.solve_s += t1.elapsed().as_secs_f64();
         figures.iterations += it;
         figures.max_level_iterations = figures.max_level_iterations.max(it);
