@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --bin flowmc
 flowmc=target/release/flowmc
-"$flowmc" render scenes/default.toml -q -o docs/img/default.wos.png
+"$flowmc" render scenes/default.toml -q -o docs/img/default.grid.png
 "$flowmc" render scenes/strips.toml -q -o docs/img/strips.pt.png
 "$flowmc" compare scenes/default.toml -o docs/img/compare.png --size 256x256 --contrast histeq
 "$flowmc" compare scenes/default.toml -o docs/img/series.png --methods wos,pt --series 1,4,16,64,256 --size 160x160

@@ -402,6 +402,21 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
         Command::Render { job, output, json, stats, quiet, progress, checkpoint, resume } => {
             let job = job.job(output)?;
             check_checkpoint_flags(&job, checkpoint, resume)?;
+            if !quiet && !job.method.is_monte_carlo() {
+                let given = [
+                    ("spp", job.spp.is_some()),
+                    ("time", job.time_s.is_some()),
+                    ("target error", job.target_error.is_some()),
+                ];
+                let given: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
+                if !given.is_empty() {
+                    eprintln!(
+                        "flowmc: note: {} renders in one go; its {} does not apply (--method wos or pt samples)",
+                        job.method.name(),
+                        given.join(", ")
+                    );
+                }
+            }
             if let Some(s) = &stats {
                 flowmc::output::check_json_path(s)?;
             }

@@ -220,7 +220,7 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
             let settings = GridSettings { supersample, levels, ..job.grid };
             settings.check().map_err(crate::Error::Input)?;
             let t = Instant::now();
-            let (img, f) = crate::render::grid::solve(&ctx, &lines, size, &settings)?;
+            let (img, f) = crate::render::grid::solve(&ctx, &lines, size, &settings, &mut |_| {})?;
             let s = t.elapsed().as_secs_f64();
             let img: Vec<f64> = img.iter().map(|&v| v as f64).collect();
             let (rmse, rmse_far) = errors(&img, &reference, &reference_se, &far);

@@ -187,8 +187,11 @@ pub fn render_raster(
     let (mut raster, encoding) = if job.method == crate::render::Method::Grid {
         on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
-            let (img, figures) =
-                crate::render::grid::solve(ctx, lines, size, &job.grid).map_err(|e| in_source(job, e))?;
+            let levels = crate::render::grid::levels_of(&job.grid);
+            let mut progress = crate::render::runner::StepProgress::new(&progress_of(job, options), "grid", levels);
+            let (img, figures) = crate::render::grid::solve(ctx, lines, size, &job.grid, &mut |k| progress.step(k))
+                .map_err(|e| in_source(job, e))?;
+            progress.finish();
             report.render_s = t1.elapsed().as_secs_f64();
             report.gpu_s = Some(figures.solve_s);
             report.method_stats = Some(crate::render::MethodStats::Grid(figures));

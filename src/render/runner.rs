@@ -362,6 +362,69 @@ pub fn run_with(
     })
 }
 
+/// Progress of a method that renders in one go but in steps (grid's
+/// height levels): a bar over the steps on a terminal, or JSON lines (a
+/// `progress` event at most once a second and a `done` event, as the
+/// sampling runner writes them, with `level` and `levels` for `spp`).
+pub struct StepProgress {
+    bar: Option<indicatif::ProgressBar>,
+    job: Option<String>,
+    method: &'static str,
+    steps: u32,
+    start: Instant,
+    last_event: Option<Instant>,
+}
+
+impl StepProgress {
+    pub fn new(progress: &Progress, method: &'static str, steps: u32) -> StepProgress {
+        let bar = (progress == &Progress::Bar && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::new(steps as u64);
+            let style = indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} levels (ETA {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+            bar.set_style(style);
+            bar
+        });
+        let job = match progress {
+            Progress::Json { job } => Some(job.clone()),
+            _ => None,
+        };
+        StepProgress { bar, job, method, steps, start: Instant::now(), last_event: None }
+    }
+
+    /// `done` of the steps are done.
+    pub fn step(&mut self, done: u32) {
+        if let Some(b) = &self.bar {
+            b.set_position(done as u64);
+        }
+        if let Some(job) = &self.job
+            && done < self.steps
+            && self.last_event.is_none_or(|t| t.elapsed().as_secs_f64() >= JSON_PROGRESS_INTERVAL_S)
+        {
+            let elapsed = self.start.elapsed().as_secs_f64();
+            let eta = elapsed / done.max(1) as f64 * (self.steps - done) as f64;
+            json_event(&serde_json::json!({
+                "event": "progress", "job": job, "method": self.method, "level": done, "levels": self.steps,
+                "elapsed_s": elapsed, "eta_s": eta,
+            }));
+            self.last_event = Some(Instant::now());
+        }
+    }
+
+    pub fn finish(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+        if let Some(job) = &self.job {
+            json_event(&serde_json::json!({
+                "event": "done", "job": job, "method": self.method, "levels": self.steps,
+                "render_s": self.start.elapsed().as_secs_f64(),
+            }));
+        }
+    }
+}
+
 /// One JSON progress event, one line on stderr.
 fn json_event(v: &serde_json::Value) {
     use std::io::Write;

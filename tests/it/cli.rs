@@ -173,6 +173,36 @@ fn grid_method_renders_the_diffusion_curves_deterministically_with_its_figures()
     std::fs::write(&bad, "[field]\nanalytic = \"four_centers\"\n[render]\nmethod = \"grid\"\n[grid]\nlevels = 0\n")
         .unwrap();
     assert_error(&flowmc(&["render", bad.to_str().unwrap()], &[]), 2, "[grid] levels = 0");
+    // The default scene renders with grid; JSON progress over its levels,
+    // a `done` event, the solver in the stats, and a note for sampling flags.
+    let out3 = dir.path().join("g3.png");
+    let o = flowmc(
+        &[
+            "render",
+            &scene_path(),
+            "--size",
+            "32x32",
+            "--spp",
+            "8",
+            "--progress",
+            "json",
+            "-o",
+            out3.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("grid renders in one go; its spp does not apply"), "{err}");
+    let events: Vec<serde_json::Value> =
+        err.lines().filter(|l| l.starts_with('{')).map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert!(events.iter().any(|e| e["event"] == "progress" && e["levels"] == 16 && e["method"] == "grid"), "{err}");
+    assert!(events.last().is_some_and(|e| e["event"] == "done" && e["levels"] == 16), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(v["method"], "grid", "{v}");
+    assert!(v["grid"]["solver"] == "cpu" || v["grid"]["solver"] == "gpu", "{v}");
 }
 
 #[test]

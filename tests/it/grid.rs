@@ -6,11 +6,25 @@
 //! backends' devices, with validation.
 
 use flowmc::gpu::BackendRequest;
-use flowmc::render::grid::cpu::solve;
-use flowmc::render::grid::{GridSettings, GridSolver};
+use flowmc::render::grid::{GridFigures, GridSettings, GridSolver};
 
 use crate::common::Gpu;
 use flowmc::streamlines::Streamlines;
+
+/// The CPU solver, without progress.
+fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(Vec<f32>, GridFigures), flowmc::Error> {
+    flowmc::render::grid::cpu::solve(lines, size, s, &mut |_| {})
+}
+
+/// The solver `s.solver` picks on the context's device.
+fn solve_on(
+    ctx: &std::sync::Arc<flowmc::gpu::Context>,
+    lines: &Streamlines,
+    size: [u32; 2],
+    s: &GridSettings,
+) -> Result<(Vec<f32>, GridFigures), flowmc::Error> {
+    flowmc::render::grid::solve(ctx, lines, size, s, &mut |_| {})
+}
 
 fn look_lines() -> Streamlines {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/look");
@@ -232,7 +246,7 @@ fn the_compute_shaders_solve_what_the_cpu_solves() {
     ];
     for (name, lines, size, s) in &cases {
         let (cpu, fc) = solve(lines, *size, s).unwrap();
-        let (img, fg) = flowmc::render::grid::solve(gpu.ctx(), lines, *size, s).unwrap();
+        let (img, fg) = solve_on(gpu.ctx(), lines, *size, s).unwrap();
         assert_eq!(fg.solver, GridSolver::Gpu);
         let (worst, rms) = differences(&img, &cpu);
         eprintln!(
@@ -244,13 +258,13 @@ fn the_compute_shaders_solve_what_the_cpu_solves() {
         // well under a gray level.
         assert!(worst < 2e-3 && rms < 2e-4, "{name}: GPU and CPU differ: max {worst:.2e}, rms {rms:.2e}");
         // Same input, same device: the same bits.
-        let again = flowmc::render::grid::solve(gpu.ctx(), lines, *size, s).unwrap().0;
+        let again = solve_on(gpu.ctx(), lines, *size, s).unwrap().0;
         assert!(img.iter().zip(&again).all(|(a, b)| a.to_bits() == b.to_bits()), "{name}: not deterministic");
     }
     // The comparison notices a wrong solve: half the levels is not the image.
     let (cpu, _) = solve(&look_lines(), [64, 64], &on_gpu).unwrap();
     let wrong = GridSettings { levels: 2, ..on_gpu };
-    let (img, _) = flowmc::render::grid::solve(gpu.ctx(), &look_lines(), [64, 64], &wrong).unwrap();
+    let (img, _) = solve_on(gpu.ctx(), &look_lines(), [64, 64], &wrong).unwrap();
     let (worst, rms) = differences(&img, &cpu);
     eprintln!("2 levels against 16: max {worst:.2e}, rms {rms:.2e}");
     assert!(worst >= 2e-3, "two levels went unnoticed");
@@ -259,7 +273,7 @@ fn the_compute_shaders_solve_what_the_cpu_solves() {
 #[test]
 fn auto_picks_the_cpu_on_cpu_devices() {
     let gpu = Gpu::new(BackendRequest::Auto);
-    let (_, f) = flowmc::render::grid::solve(gpu.ctx(), &look_lines(), [16, 16], &GridSettings::default()).unwrap();
+    let (_, f) = solve_on(gpu.ctx(), &look_lines(), [16, 16], &GridSettings::default()).unwrap();
     let want = if gpu.ctx().info().is_cpu() { GridSolver::Cpu } else { GridSolver::Gpu };
     assert_eq!(f.solver, want);
 }

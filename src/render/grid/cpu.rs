@@ -548,8 +548,13 @@ fn assemble_into(g: &Grid, cuts: &Cuts, l: &mut Level, b: &mut [f32]) {
 }
 
 /// Solves the diffusion-curve image of `lines` at `size` pixels: gray per
-/// pixel, row 0 at the top.
-pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(Vec<f32>, GridFigures), crate::Error> {
+/// pixel, row 0 at the top; `progress` hears the levels done.
+pub fn solve(
+    lines: &Streamlines,
+    size: [u32; 2],
+    s: &GridSettings,
+    progress: &mut dyn FnMut(u32),
+) -> Result<(Vec<f32>, GridFigures), crate::Error> {
     let ss = s.supersample as usize;
     let (w, h) = (size[0] as usize, size[1] as usize);
     let Problem { grid: g, segs, max_fade, levels, mut figures } = Problem::new(lines, size, s)?;
@@ -599,6 +604,7 @@ pub fn solve(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<(V
             sum[n] += c as f64;
         }
         figures.cut_s += t2.elapsed().as_secs_f64();
+        progress(k + 1);
     }
     // Box filter: the mean of each pixel's nodes, and of the levels.
     let mut img = vec![0.0f32; w * h];
@@ -642,7 +648,7 @@ mod tests {
         let l1 = line(&[(-0.5, -1.0), (-0.5, 1.0)], None, 0.2, 0.3);
         let l2 = line(&[(0.5, -1.0), (0.5, 1.0)], None, 0.9, 0.8);
         let size = [32, 8];
-        let (img, f) = solve(&square(vec![l1, l2]), size, &GridSettings::default()).unwrap();
+        let (img, f) = solve(&square(vec![l1, l2]), size, &GridSettings::default(), &mut |_| {}).unwrap();
         assert!(f.max_relative_residual <= 1e-5, "{f:?}");
         for px in 0..32 {
             let x = -1.0 + (px as f64 + 0.5) / 16.0;
@@ -673,7 +679,9 @@ mod tests {
             })
             .collect();
         // Counter-clockwise: the inside is on the left.
-        let (img, _) = solve(&square(vec![line(&pts, None, 0.75, 0.25)]), [32, 32], &GridSettings::default()).unwrap();
+        let (img, _) =
+            solve(&square(vec![line(&pts, None, 0.75, 0.25)]), [32, 32], &GridSettings::default(), &mut |_| {})
+                .unwrap();
         for py in 0..32 {
             for px in 0..32 {
                 let (x, y) = (-1.0 + (px as f64 + 0.5) / 16.0, 1.0 - (py as f64 + 0.5) / 16.0);

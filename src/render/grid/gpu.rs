@@ -342,13 +342,14 @@ pub fn solve(
     lines: &Streamlines,
     size: [u32; 2],
     s: &GridSettings,
+    progress: &mut dyn FnMut(u32),
 ) -> Result<(Vec<f32>, GridFigures), crate::Error> {
     let Problem { grid: g, segs, max_fade, levels, mut figures } = Problem::new(lines, size, s)?;
     let t0 = Instant::now();
     let tables = Tables::new(&g, &segs);
     figures.cut_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let img = run(ctx, &g, size, s, levels, max_fade, &tables, &mut figures)?;
+    let img = run(ctx, &g, size, s, levels, max_fade, &tables, &mut figures, progress)?;
     figures.solve_s = t1.elapsed().as_secs_f64();
     Ok((img, figures))
 }
@@ -363,6 +364,7 @@ fn run(
     max_fade: f64,
     tables: &Tables,
     figures: &mut GridFigures,
+    progress: &mut dyn FnMut(u32),
 ) -> GpuResult<Vec<f32>> {
     let n = g.nx * g.ny;
     let sizes = hierarchy_sizes(g.nx, g.ny);
@@ -487,6 +489,7 @@ fn run(
             }
         }
         previous = here;
+        progress(k + 1);
     }
     let sv = &solver;
     sv.base.set(GridParams { lo: previous.0, hi: previous.1, ..sv.base.get() });

@@ -77,19 +77,22 @@ pub enum GridSolver {
 }
 
 /// Solves the diffusion-curve image of `lines` at `size` pixels with the
-/// solver `s.solver` picks on `ctx`'s device: gray per pixel, row 0 at the top.
+/// solver `s.solver` picks on `ctx`'s device: gray per pixel, row 0 at the
+/// top. `progress` hears the number of height levels done after each.
 pub fn solve(
     ctx: &std::sync::Arc<crate::gpu::Context>,
     lines: &Streamlines,
     size: [u32; 2],
     s: &GridSettings,
+    progress: &mut dyn FnMut(u32),
 ) -> Result<(Vec<f32>, GridFigures), crate::Error> {
     let on_gpu = match s.solver {
         GridSolver::Auto => !ctx.info().is_cpu(),
         GridSolver::Gpu => true,
         GridSolver::Cpu => false,
     };
-    let (img, mut figures) = if on_gpu { gpu::solve(ctx, lines, size, s)? } else { cpu::solve(lines, size, s)? };
+    let (img, mut figures) =
+        if on_gpu { gpu::solve(ctx, lines, size, s, progress)? } else { cpu::solve(lines, size, s, progress)? };
     figures.solver = if on_gpu { GridSolver::Gpu } else { GridSolver::Cpu };
     Ok((img, figures))
 }
@@ -254,6 +257,11 @@ pub(crate) struct Problem {
     pub figures: GridFigures,
 }
 
+/// The number of height levels `s` solves (1 for opaque curves).
+pub fn levels_of(s: &GridSettings) -> u32 {
+    if s.transmissive { s.levels } else { 1 }
+}
+
 impl Problem {
     pub fn new(lines: &Streamlines, size: [u32; 2], s: &GridSettings) -> Result<Problem, crate::Error> {
         s.check().map_err(crate::Error::Input)?;
@@ -269,7 +277,7 @@ impl Problem {
             )));
         }
         let (segs, max_fade) = segments(lines, s.transmissive)?;
-        let levels = if s.transmissive { s.levels } else { 1 };
+        let levels = levels_of(s);
         let figures = GridFigures {
             levels,
             supersample: s.supersample,
