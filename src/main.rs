@@ -278,6 +278,10 @@ enum BenchWhat {
         /// Keep the reference in this EXR (mean, standard error): read where it exists, else written.
         #[arg(long, value_name = "FILE.exr")]
         reference_file: Option<PathBuf>,
+        /// The reference's walks end this close to a curve (a fraction of the domain width; default:
+        /// a tenth of the scene's [wos] epsilon, whose own bias the rows keep)
+        #[arg(long, value_name = "E")]
+        reference_epsilon: Option<f64>,
         /// Grid rows as SUPERSAMPLE:LEVELS, comma-separated (default: 1 and 2 with the scene's levels).
         #[arg(long, value_delimiter = ',', value_parser = parse_grid_row)]
         grid: Vec<(u32, u32)>,
@@ -570,7 +574,8 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench {
-            what: BenchWhat::Diffusion { scene, size, spp, reference_spp, reference_file, grid, json },
+            what:
+                BenchWhat::Diffusion { scene, size, spp, reference_spp, reference_file, reference_epsilon, grid, json },
         } => {
             let o = flowmc::bench::diffusion::DiffusionBenchOptions {
                 scene: scene.unwrap_or_else(|| PathBuf::from("scenes/default.toml")),
@@ -578,6 +583,7 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 spp,
                 reference_spp,
                 reference_file,
+                reference_epsilon,
                 grid,
             };
             let report = flowmc::bench::diffusion::run(&options, &o)?;

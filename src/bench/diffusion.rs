@@ -31,6 +31,12 @@ pub struct DiffusionBenchOptions {
     /// An EXR that keeps the reference (mean, standard error) between runs:
     /// read where it exists at this size, else written.
     pub reference_file: Option<std::path::PathBuf>,
+    /// The reference's walk-ending distance (fraction of the domain
+    /// width); `None`: a tenth of the scene's `[wos] epsilon`. The walks end
+    /// on the side of the curve they are closest to, which biases pixels
+    /// beside curves: on the vortex street at 1024×512 the default 5e-4
+    /// left 6e-3 RMS against the grid that 5e-5 did not.
+    pub reference_epsilon: Option<f64>,
     /// Grid rows (supersample, levels); empty: (1, scene's), (2, scene's).
     pub grid: Vec<(u32, u32)>,
 }
@@ -63,6 +69,8 @@ pub struct DiffusionBench {
     pub reference_s: f64,
     /// The reference's own RMS standard error.
     pub reference_noise: f64,
+    /// The reference's walk-ending distance (fraction of the domain width).
+    pub reference_epsilon: f64,
     pub far_pixels: usize,
     pub rows: Vec<DiffusionRow>,
     /// Plain WoS's time to target over each row's.
@@ -172,28 +180,38 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
     let log = ctx.validation().clone();
     let out = (|| {
         let independent = WosSettings { sampler: Sampler::Independent, ..job.wos };
+        let reference_settings =
+            WosSettings { epsilon: o.reference_epsilon.unwrap_or(job.wos.epsilon / 10.0), ..independent };
+        reference_settings.check().map_err(|e| crate::Error::Input(format!("--reference-epsilon: {e}")))?;
         let sobol = WosSettings { sampler: Sampler::Sobol, ..job.wos };
         let kept =
             o.reference_file.as_ref().filter(|p| p.exists()).map(|p| crate::output::read_image(p)).transpose()?;
         let (reference, reference_se, reference_s) = match kept {
-            Some(r) if [r.width, r.height] == size && r.channels == 3 => {
+            Some(r)
+                if [r.width, r.height] == size
+                    && r.channels == 3
+                    && r.data.get(2) == Some(&(reference_settings.epsilon as f32)) =>
+            {
                 let mean: Vec<f64> = r.data.chunks(3).map(|c| c[0] as f64).collect();
                 let se: Vec<f64> = r.data.chunks(3).map(|c| c[1] as f64).collect();
                 (mean, se, 0.0)
             }
             Some(_) => {
                 return Err(crate::Error::Input(format!(
-                    "{}: not a {}x{} reference of this bench",
+                    "{}: not a {}x{} reference of this bench at epsilon {:e}",
                     o.reference_file.as_ref().map_or(String::new(), |p| p.display().to_string()),
                     size[0],
-                    size[1]
+                    size[1],
+                    reference_settings.epsilon
                 )));
             }
             None => {
                 let (mean, se, _, s) =
-                    wos_image(&ctx, &lines, size, &independent, d_sep, o.reference_spp, job.seed ^ 0x5eed)?;
+                    wos_image(&ctx, &lines, size, &reference_settings, d_sep, o.reference_spp, job.seed ^ 0x5eed)?;
                 if let Some(p) = &o.reference_file {
-                    let data = mean.iter().zip(&se).flat_map(|(m, e)| [*m as f32, *e as f32, 0.0]).collect();
+                    // Channels: mean, standard error, and the epsilon it was made with.
+                    let eps = reference_settings.epsilon as f32;
+                    let data = mean.iter().zip(&se).flat_map(|(m, e)| [*m as f32, *e as f32, eps]).collect();
                     let raster = crate::raster::Raster { width: size[0], height: size[1], channels: 3, data };
                     crate::output::write_image(p, &raster, crate::output::Encoding::Display, Default::default())?;
                 }
@@ -236,12 +254,12 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
             });
         }
         let noise = (reference_se.iter().map(|e| e * e).sum::<f64>() / reference_se.len() as f64).sqrt();
-        Ok::<_, crate::Error>((reference_s, noise, rows))
+        Ok::<_, crate::Error>((reference_s, noise, reference_settings.epsilon, rows))
     })();
     let device = ctx.info().name.clone();
     drop(ctx);
     crate::job::check_validation(&log)?;
-    let (reference_s, reference_noise, rows) = out?;
+    let (reference_s, reference_noise, reference_epsilon, rows) = out?;
     let plain = rows[0].time_to_target_s;
     let speedup_over_plain_wos = rows.iter().skip(1).map(|r| (r.method.clone(), plain / r.time_to_target_s)).collect();
     Ok(DiffusionBench {
@@ -251,6 +269,7 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
         streamlines_s,
         reference_s,
         reference_noise,
+        reference_epsilon,
         far_pixels: far.iter().filter(|f| **f).count(),
         rows,
         speedup_over_plain_wos,
@@ -261,13 +280,14 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
 impl DiffusionBench {
     pub fn to_text(&self) -> String {
         let mut s = format!(
-            "diffusion curves of {} ({} lines) at {}x{}; streamlines {:.2} s; reference: independent WoS at {} spp ({:.1} s, noise {:.2e} RMS, taken out below); {} of {} pixels >= 2 px from a curve\n",
+            "diffusion curves of {} ({} lines) at {}x{}; streamlines {:.2} s; reference: independent WoS at {} spp, epsilon {:.1e} ({:.1} s, noise {:.2e} RMS, taken out below); {} of {} pixels >= 2 px from a curve\n",
             self.options.scene.display(),
             self.lines,
             self.size[0],
             self.size[1],
             self.streamlines_s,
             self.options.reference_spp,
+            self.reference_epsilon,
             self.reference_s,
             self.reference_noise,
             self.far_pixels,
