@@ -27,7 +27,7 @@ seed() { # target, file patterns...
 }
 shopt -s nullglob
 seed grid_vtk scenes/data/*.vtk tests/corpus/*.vtk
-seed grid_vti scenes/data/*.vti tests/corpus/*.vti
+seed grid_vti scenes/data/*.vti tests/corpus/*.vti tests/data/hang/*.vti
 seed grid_am scenes/data/*.am tests/corpus/*.am tests/data/hang/*.am
 seed grid_npy scenes/data/*.npy tests/corpus/*.npy
 seed grid_nrrd scenes/data/*.nrrd tests/corpus/*.nrrd tests/corpus/*.nhdr

@@ -171,6 +171,22 @@ impl SegmentIndex {
     }
 
     /// [`Self::nearest`], with the nearest point itself.
+    /// The nearest live segment point closer than `cap` to `p` (outwards
+    /// ring by ring; `None` if there is none that close): bounded work
+    /// however far the lines are.
+    pub fn nearest_point_capped(&self, p: DVec2, cap: f64) -> Option<(f64, DVec2)> {
+        let mut r = self.cell.min(cap);
+        loop {
+            if let Some(found) = self.nearest_point_within(p, r, |_| true) {
+                return Some(found);
+            }
+            if r >= cap {
+                return None;
+            }
+            r = (r * 2.0).min(cap);
+        }
+    }
+
     pub fn nearest_point(&self, p: DVec2) -> Option<(f64, DVec2)> {
         let mut r = self.cell;
         let max = self.cell * (self.nx.max(self.ny) as f64 + 2.0) * 1.5;

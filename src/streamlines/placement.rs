@@ -88,6 +88,12 @@ const FILL_OFFSET: f64 = 1.05;
 
 /// Probes per d_sep of the gap-filling sweep's grid.
 const FILL_PROBES_PER_D_SEP: f64 = 4.0;
+/// How far (in d_sep) the gap fill looks for the nearest line: a hole
+/// deeper than this counts as this deep, and its centre is its probe.
+/// Unbounded, each probe of a large live region without lines searched the
+/// whole region (a fuzzed .vti, 16 × 8 nodes over a 1:16 domain, placed in
+/// 3.2 s, 39 s under the fuzzer's instrumentation).
+const FILL_SEARCH: f64 = 8.0;
 
 /// Whether own segment `seg` (within d_test of `q`, which lies at arclength
 /// `s` along the same line) is a far part of the line rather than its
@@ -375,7 +381,7 @@ impl Placer<'_> {
             if self.index.any_within(q, scan, |_| true) || !self.live(q) {
                 continue;
             }
-            let d = self.index.nearest(q).unwrap_or(f64::MAX);
+            let d = self.index.nearest_point_capped(q, self.fill_search()).map_or(self.fill_search(), |(d, _)| d);
             heap.push((d.to_bits(), Reverse(k)));
         }
         let mut dead = vec![false; nx * ny];
@@ -389,7 +395,7 @@ impl Placer<'_> {
             if self.index.any_within(q, scan, |_| true) {
                 continue;
             }
-            let d = self.index.nearest(q).unwrap_or(f64::MAX);
+            let d = self.index.nearest_point_capped(q, self.fill_search()).map_or(self.fill_search(), |(d, _)| d);
             // Lines placed since it was queued: queue it again at its
             // distance now unless it is still the largest.
             if d.to_bits() < bits && heap.peek().is_some_and(|&(top, _)| top > d.to_bits()) {
@@ -429,8 +435,8 @@ impl Placer<'_> {
     /// the edge of a flux tube has its centre inside the tube, not in the
     /// still background, where no seed starts a line).
     fn hole_centre(&self, q: DVec2, h: f64) -> (DVec2, f64) {
-        let Some((mut d_best, mut near)) = self.index.nearest_point(q) else {
-            return (q, f64::MAX);
+        let Some((mut d_best, mut near)) = self.index.nearest_point_capped(q, self.fill_search()) else {
+            return (q, self.fill_search());
         };
         let mut best = q;
         let mut step = 0.5 * h;
@@ -467,13 +473,18 @@ impl Placer<'_> {
         {
             return Some(id);
         }
-        let (d, p) = self.index.nearest_point(q)?;
+        let (d, p) = self.index.nearest_point_capped(q, self.fill_search())?;
         let off = FILL_OFFSET * self.p.d_test;
         if d < off + 0.25 * self.p.d_sep {
             return None;
         }
         let q2 = p + (q - p) * (off / d);
         if self.seed_ok(q2, 0.999 * off) { self.trace_line(q2, None, min, false) } else { None }
+    }
+
+    /// How far the gap fill looks for the nearest line ([`FILL_SEARCH`]).
+    fn fill_search(&self) -> f64 {
+        FILL_SEARCH * self.p.d_sep
     }
 
     /// How far from other lines blocked ends are cut back to: the gap-fill
