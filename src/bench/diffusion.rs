@@ -218,20 +218,26 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
                 (mean, se, s)
             }
         };
-        let mut rows = Vec::new();
-        for (name, settings) in [("wos (independent)", &independent), ("wos (sobol)", &sobol)] {
-            let (img, _, _, s) = wos_image(&ctx, &lines, size, settings, d_sep, o.spp, job.seed)?;
-            let (rmse, rmse_far) = errors(&img, &reference, &reference_se, &far);
-            let (rmse_far_from_ends, rmse_near_ends) = end_errors(&img, &reference, &reference_se);
-            rows.push(DiffusionRow {
-                method: format!("{name}, {} spp", o.spp),
-                render_s: s,
+        // A row's errors against the reference (its time to target is the caller's).
+        let row = |method: String, render_s: f64, img: &[f64]| {
+            let (rmse, rmse_far) = errors(img, &reference, &reference_se, &far);
+            let (rmse_far_from_ends, rmse_near_ends) = end_errors(img, &reference, &reference_se);
+            DiffusionRow {
+                method,
+                render_s,
                 rmse,
                 rmse_far,
                 rmse_far_from_ends,
                 rmse_near_ends,
-                time_to_target_s: streamlines_s + s * (rmse / TARGET_RMSE).powi(2),
-            });
+                time_to_target_s: f64::INFINITY,
+            }
+        };
+        let mut rows = Vec::new();
+        for (name, settings) in [("wos (independent)", &independent), ("wos (sobol)", &sobol)] {
+            let (img, _, _, s) = wos_image(&ctx, &lines, size, settings, d_sep, o.spp, job.seed)?;
+            let mut r = row(format!("{name}, {} spp", o.spp), s, &img);
+            r.time_to_target_s = streamlines_s + s * (r.rmse / TARGET_RMSE).powi(2);
+            rows.push(r);
         }
         let grids = if o.grid.is_empty() { vec![(1, job.grid.levels), (2, job.grid.levels)] } else { o.grid.clone() };
         for (supersample, levels) in grids {
@@ -241,17 +247,9 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
             let (img, f) = crate::render::grid::solve(&ctx, &lines, size, &settings, &mut |_| {})?;
             let s = t.elapsed().as_secs_f64();
             let img: Vec<f64> = img.iter().map(|&v| v as f64).collect();
-            let (rmse, rmse_far) = errors(&img, &reference, &reference_se, &far);
-            let (rmse_far_from_ends, rmse_near_ends) = end_errors(&img, &reference, &reference_se);
-            rows.push(DiffusionRow {
-                method: format!("grid, supersample {supersample}, {} levels", f.levels),
-                render_s: s,
-                rmse,
-                rmse_far,
-                rmse_far_from_ends,
-                rmse_near_ends,
-                time_to_target_s: if rmse <= TARGET_RMSE { streamlines_s + s } else { f64::INFINITY },
-            });
+            let mut r = row(format!("grid, supersample {supersample}, {} levels", f.levels), s, &img);
+            r.time_to_target_s = if r.rmse <= TARGET_RMSE { streamlines_s + s } else { f64::INFINITY };
+            rows.push(r);
         }
         let noise = (reference_se.iter().map(|e| e * e).sum::<f64>() / reference_se.len() as f64).sqrt();
         Ok::<_, crate::Error>((reference_s, noise, reference_settings.epsilon, rows))

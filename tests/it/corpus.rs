@@ -176,12 +176,9 @@ fn fuzz_entry_points_take_the_corpus() {
     }
 }
 
-/// A fuzzed .vti (16 × 8 nodes over a 1:16 domain) whose gap fill searched
-/// a large live region without lines from every probe: 3.2 s to place
-/// (39 s under the fuzzer) before the search was capped at 8 d_sep.
-#[test]
-fn a_large_region_without_lines_is_gap_filled_in_bounded_time() {
-    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang/empty_region.vti");
+/// `flowmc streamlines FILE --d-sep 0.02` ends (within a minute, where it
+/// takes milliseconds) and places more than 10 lines.
+fn places_lines_in_bounded_time(file: &Path) {
     let out = tempfile::tempdir().unwrap();
     let json = out.path().join("l.json");
     let bin = std::env::var_os("FLOWMC_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_flowmc").into());
@@ -205,33 +202,22 @@ fn a_large_region_without_lines_is_gap_filled_in_bounded_time() {
     assert!(v["lines"].as_array().unwrap().len() > 10);
 }
 
+/// A fuzzed .vti (16 × 8 nodes over a 1:16 domain) whose gap fill searched
+/// a large live region without lines from every probe: 3.2 s to place
+/// (39 s under the fuzzer) before the search was capped at 8 d_sep.
+#[test]
+fn a_large_region_without_lines_is_gap_filled_in_bounded_time() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang/empty_region.vti");
+    places_lines_in_bounded_time(&file);
+}
+
 /// A mutant of the bundled .am sample with one node at -1e37: before traces
 /// ended where a step turns back within itself, one trace ran for ever here
 /// (the fuzz target grid_am reports it as a timeout on that variant).
 #[test]
 fn a_grid_with_a_huge_value_places_its_lines_in_bounded_time() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang/huge_value.am");
-    let out = tempfile::tempdir().unwrap();
-    let json = out.path().join("l.json");
-    let bin = std::env::var_os("FLOWMC_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_flowmc").into());
-    let mut child = Command::new(bin)
-        .args(["streamlines", file.to_str().unwrap(), "--d-sep", "0.02", "-o", json.to_str().unwrap()])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    // Not a timing assertion: it takes milliseconds; a minute means it hangs.
-    let t = std::time::Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if t.elapsed().as_secs() > 60 {
-            child.kill().unwrap();
-            panic!("flowmc streamlines still running after 60 s");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    assert!(child.wait().unwrap().success());
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert!(v["lines"].as_array().unwrap().len() > 10);
+    places_lines_in_bounded_time(&file);
 }
 
 /// The README's figures about the corpus and the fuzzing are read off the
