@@ -112,6 +112,30 @@ struct WosParams {
 const uint WOS_FLAG_OPAQUE = 1u;   // [wos] transmissive = false
 const uint WOS_FLAG_INDEPENDENT = 2u;   // [wos] sampler = "independent"
 
+// wos_cache.comp: one dispatch of one stratum pass (mode WOS_CACHE_WALK:
+// every pixel's walk at height h, its balls lent to the pixels within
+// reach; WOS_CACHE_RESOLVE: each pixel's ratio into its round).
+struct WosCacheParams {
+    uint width;
+    uint height;
+    uint seed;
+    uint max_steps;
+    float epsilon;     // domain units
+    float h;           // this pass's walk height; -1: every curve point closed
+    float shrink;      // as in WosParams
+    float reach;       // a ball lends to points within reach × its radius
+    uint pass_index;   // round × strata + stratum: the random stream
+    uint mode;         // WOS_CACHE_*
+    uint strata;       // K: a round's value is the mean of K passes' ratios
+    uint last;         // 1: this pass ends its round (resolve adds it to the sums)
+    vec4 domain;       // xmin, ymin, xmax, ymax; image row 0 at ymax
+    vec2 jitter;       // every pixel's point: its corner plus this (in pixels)
+    uint _pad0;
+    uint _pad1;
+};
+const uint WOS_CACHE_WALK = 0u;
+const uint WOS_CACHE_RESOLVE = 1u;
+
 // wos.comp's counters, added over a batch: walks, steps (64-bit as lo, hi),
 // walks stopped by the step limit, and lane slots (steps the subgroups
 // could have taken: max iterations of a subgroup times its live lanes).

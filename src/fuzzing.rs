@@ -12,6 +12,14 @@ use crate::scene::Overrides;
 
 /// The d_sep the targets place streamlines at (coarse: fast executions).
 const FUZZ_D_SEP: f64 = 0.02;
+/// The most RK4 steps (`StreamlineParams::work_estimate`) a target's
+/// placement may ask for: 4× a square domain's at [`FUZZ_D_SEP`]. On a tall
+/// domain d_sep grows to fit: the work grows with the domain's aspect ratio
+/// (a fuzzed 2 × 211 domain placed 6,853 lines in 2.3 s, 11 s under the
+/// fuzzer's instrumentation), and the placement cost per line is what the
+/// targets test, not how many lines there are. Users get the larger bound
+/// of `check_work`.
+const FUZZ_MAX_STEPS: f64 = 4.0 * 5.0 / (FUZZ_D_SEP * FUZZ_D_SEP);
 
 /// A scratch file for this thread with extension `ext`, holding `data`.
 fn scratch(data: &[u8], ext: &str) -> Option<PathBuf> {
@@ -32,8 +40,21 @@ fn overrides() -> Overrides {
 /// loaded, checked, its topology found and its streamlines placed.
 pub fn grid_file(data: &[u8], ext: &str) {
     let Some(path) = scratch(data, ext) else { return };
-    if let Ok(job) = crate::scene::job_for_field_file(&path, &overrides()) {
+    if let Ok(mut job) = crate::scene::job_for_field_file(&path, &overrides()) {
+        let domain = match crate::job::field::JobField::new(&job).get() {
+            Ok(f) => f.domain(),
+            Err(_) => return,
+        };
+        bound_work(&mut job.streamlines, &domain);
         let _ = crate::job::streamlines_for(&job);
+    }
+}
+
+/// Widens d_sep until the placement asks for at most [`FUZZ_MAX_STEPS`].
+fn bound_work(params: &mut crate::streamlines::StreamlineParams, domain: &crate::field::Domain) {
+    let n = params.work_estimate(domain);
+    if n.is_finite() && n > FUZZ_MAX_STEPS {
+        params.d_sep *= (n / FUZZ_MAX_STEPS).sqrt();
     }
 }
 
@@ -63,5 +84,27 @@ pub fn manifest(data: &[u8]) {
         for job in m.jobs.iter().take(64) {
             let _ = job.render_job(&base);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::Domain;
+    use crate::streamlines::StreamlineParams;
+
+    /// The fuzzed 2 × 211 domain of tests/data/hang/slow_fuzz.vti gets a
+    /// d_sep whose work fits the bound; a square domain keeps the targets' d_sep.
+    #[test]
+    fn a_tall_domain_gets_a_wider_d_sep_and_a_square_one_keeps_its_own() {
+        let mut p = StreamlineParams { d_sep: FUZZ_D_SEP, ..Default::default() };
+        let square = Domain::new(0.0, 0.0, 1.0, 1.0);
+        bound_work(&mut p, &square);
+        assert_eq!(p.d_sep, FUZZ_D_SEP);
+        let tall = Domain::new(0.0, 0.0, 2.0, 211.0);
+        assert!(p.work_estimate(&tall) > 20.0 * FUZZ_MAX_STEPS);
+        bound_work(&mut p, &tall);
+        let n = p.work_estimate(&tall);
+        assert!(n <= FUZZ_MAX_STEPS * (1.0 + 1e-9) && n > 0.99 * FUZZ_MAX_STEPS, "{n}");
     }
 }

@@ -628,6 +628,9 @@ output = "out.png"
         // [wos] keys.
         let w = scene("[field]\nanalytic = \"four_centers\"\n[wos]\nepsilon = 0.001\nradius = 0.1\nmax_steps = 9\ntransmissive = false\n").unwrap();
         assert_eq!((w.wos.epsilon, w.wos.radius, w.wos.max_steps, w.wos.transmissive), (0.001, Some(0.1), 9, false));
+        let c = scene("[field]\nanalytic = \"four_centers\"\n[wos]\ncache = \"mean-value\"\nstrata = 8\nreach = 0.4\n")
+            .unwrap();
+        assert_eq!((c.wos.cache, c.wos.strata, c.wos.reach), (crate::render::wos::WosCache::MeanValue, 8, 0.4));
         for (text, needle) in [
             ("[wos]\nepsilon = 0\n", "[wos] epsilon = 0"),
             ("[wos]\nradius = -1\n", "[wos] radius = -1"),
@@ -660,6 +663,9 @@ output = "out.png"
             ("[pt]\nlight = 1\n", "unknown field `light`"),
             ("[lic]\nlength = 0\n", "[lic] length = 0"),
             ("[lic]\nlen = 3\n", "unknown field `len`"),
+            ("[wos]\nstrata = 0\n", "[wos] strata = 0: must be in [1, 1024]"),
+            ("[wos]\nreach = 1.0\n", "[wos] reach = 1: must be in (0, 1)"),
+            ("[wos]\ncache = \"harmonic\"\n", "unknown variant `harmonic`"),
         ] {
             let e = scene(&format!("[field]\nanalytic = \"four_centers\"\n{text}")).unwrap_err();
             assert!(e.contains(needle), "{needle:?} not in {e:?}");

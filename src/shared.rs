@@ -195,6 +195,41 @@ pub const WOS_FLAG_OPAQUE: u32 = 1;
 pub const WOS_FLAG_INDEPENDENT: u32 = 2;
 
 gpu_struct! {
+    /// wos_cache.comp: one dispatch of one stratum pass.
+    pub struct WosCacheParams {
+        pub width: u32,
+        pub height: u32,
+        pub seed: u32,
+        pub max_steps: u32,
+        /// Domain units.
+        pub epsilon: f32,
+        /// This pass's walk height; -1: every curve point closed.
+        pub h: f32,
+        pub shrink: f32,
+        /// A ball lends to points within `reach` times its radius.
+        pub reach: f32,
+        /// round × strata + stratum: the random stream.
+        pub pass_index: u32,
+        /// [`WOS_CACHE_WALK`] or [`WOS_CACHE_RESOLVE`].
+        pub mode: u32,
+        pub strata: u32,
+        /// 1: this pass ends its round.
+        pub last: u32,
+        pub domain: [f32; 4],
+        /// Every pixel's point: its corner plus this, in pixels.
+        pub jitter: [f32; 2],
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+    size = 80;
+}
+
+/// `WosCacheParams::mode`: the walks and their lending.
+pub const WOS_CACHE_WALK: u32 = 0;
+/// `WosCacheParams::mode`: each pixel's ratio into its round.
+pub const WOS_CACHE_RESOLVE: u32 = 1;
+
+gpu_struct! {
     /// wos.comp's counters over a batch (64-bit ones as lo, hi words).
     pub struct WosCounters {
         pub walks: u32,
@@ -525,6 +560,7 @@ pub const ALL: &[StructLayout] = &[
     LineGray::LAYOUT,
     WosParams::LAYOUT,
     WosCounters::LAYOUT,
+    WosCacheParams::LAYOUT,
     LicParams::LAYOUT,
     StripPrism::LAYOUT,
     StripSceneHeader::LAYOUT,

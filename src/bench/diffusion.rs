@@ -3,7 +3,9 @@
 //! `reference_spp`, whose own noise is known from its in-pixel errors and is
 //! taken out of every error below); plain WoS (independent numbers, the
 //! paper's estimator) and Sobol' WoS at `spp`, with their time to an RMSE of
-//! 1/255 extrapolated by 1/√spp; the grid solver at supersample 1 and 2.
+//! 1/255 extrapolated by 1/√spp; mean value caching with as many walks a
+//! pixel (`[wos] cache`, extrapolated by 1/√rounds); the grid solver at
+//! supersample 1 and 2.
 //! Errors over all pixels and over pixels at least 2 px from every curve.
 //! Figures are printed, never asserted.
 
@@ -14,7 +16,8 @@ use serde::Serialize;
 use crate::gpu::{BackendRequest, Context, ContextOptions};
 use crate::render::grid::GridSettings;
 use crate::render::sampler::Sampler;
-use crate::render::wos::{WosPass, WosSettings};
+use crate::render::wos::{WosCache, WosPass, WosSettings};
+use crate::render::wos_cache::WosCachePass;
 use crate::streamlines::Streamlines;
 
 /// One gray level of an 8-bit image: the error a clean image stays under.
@@ -133,8 +136,13 @@ fn wos_image(
     seed: u32,
 ) -> Result<(Vec<f64>, Vec<f64>, f64, f64), crate::Error> {
     let t = Instant::now();
-    let mut pass = WosPass::new(ctx, lines, size, settings, d_sep, seed)?;
-    let (mean, se) = super::render_means(ctx, &mut pass, size, spp)?;
+    let (mean, se) = if settings.cache == WosCache::MeanValue {
+        let mut pass = WosCachePass::new(ctx, lines, size, settings, d_sep, seed)?;
+        super::render_means(ctx, &mut pass, size, spp)?
+    } else {
+        let mut pass = WosPass::new(ctx, lines, size, settings, d_sep, seed)?;
+        super::render_means(ctx, &mut pass, size, spp)?
+    };
     let s = t.elapsed().as_secs_f64();
     let noise = (se.iter().map(|e| e * e).sum::<f64>() / se.len() as f64).sqrt();
     Ok((mean, se, noise, s))
@@ -239,6 +247,17 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
             r.time_to_target_s = streamlines_s + s * (r.rmse / TARGET_RMSE).powi(2);
             rows.push(r);
         }
+        // Mean value caching with as many walks a pixel: spp / strata rounds.
+        let cached = WosSettings { cache: WosCache::MeanValue, ..job.wos };
+        let rounds = (o.spp / cached.strata).max(1);
+        let (img, _, _, s) = wos_image(&ctx, &lines, size, &cached, d_sep, rounds, job.seed)?;
+        let mut r = row(
+            format!("wos (mean value caching), {rounds} rounds of {} strata, reach {}", cached.strata, cached.reach),
+            s,
+            &img,
+        );
+        r.time_to_target_s = streamlines_s + s * (r.rmse / TARGET_RMSE).powi(2);
+        rows.push(r);
         let grids = if o.grid.is_empty() { vec![(1, job.grid.levels), (2, job.grid.levels)] } else { o.grid.clone() };
         for (supersample, levels) in grids {
             let settings = GridSettings { supersample, levels, ..job.grid };

@@ -5,7 +5,7 @@
 //! its parts.
 
 mod cache;
-mod field;
+pub(crate) mod field;
 mod report;
 
 use std::path::{Path, PathBuf};

@@ -29,6 +29,7 @@
 pub mod lic;
 pub mod queries;
 pub mod wos;
+pub mod wos_cache;
 
 pub use queries::{
     NearestHit, TriHit, any_hit, bvh_nearest_segment, bvh_nearest_segment_mirrored, closed_part, closest_hit,

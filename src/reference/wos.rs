@@ -54,6 +54,31 @@ fn fold(x: f64, lo: f64, hi: f64) -> f64 {
     lo + if t > w { 2.0 * w - t } else { t }
 }
 
+/// What both references read off the lines and settings: the boundary
+/// segments, the line grays, R, ε and the step shrink (domain units, as
+/// the GPU sees them in f32) and the largest fade.
+pub(crate) struct Problem {
+    pub segs: Vec<Segment>,
+    pub grays: Vec<LineGray>,
+    pub radius: f64,
+    pub eps: f64,
+    pub shrink: f64,
+    pub max_fade: f32,
+}
+
+impl Problem {
+    pub fn new(lines: &Streamlines, settings: &WosSettings, d_sep: f64) -> Problem {
+        let segs: Vec<Segment> = crate::geometry::segments::boundary(lines);
+        let grays: Vec<LineGray> = crate::geometry::segments::line_grays(lines);
+        let d = lines.domain;
+        let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * d.width()) as f32 as f64;
+        let eps = (settings.epsilon * d.width()) as f32 as f64;
+        let shrink = crate::render::wos::step_shrink(&d, settings.epsilon * d.width()) as f32 as f64;
+        let max_fade = segs.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
+        Problem { segs, grays, radius, eps, shrink, max_fade }
+    }
+}
+
 /// Renders `lines` at `size` with `spp` walks per pixel; `d_sep` in domain
 /// units (the default R is twice it).
 pub fn render(
@@ -65,14 +90,9 @@ pub fn render(
     seed: u64,
     variant: Variant,
 ) -> ReferenceImage {
-    let segs: Vec<Segment> = crate::geometry::segments::boundary(lines);
-    let grays: Vec<LineGray> = crate::geometry::segments::line_grays(lines);
+    let Problem { segs, grays, radius, eps, shrink, max_fade } = Problem::new(lines, settings, d_sep);
     let d = lines.domain;
     let (w, h) = (size[0] as usize, size[1] as usize);
-    let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * d.width()) as f32 as f64;
-    let eps = (settings.epsilon * d.width()) as f32 as f64;
-    let shrink = crate::render::wos::step_shrink(&d, settings.epsilon * d.width()) as f32 as f64;
-    let max_fade = segs.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
     let gray = |hit: &super::queries::NearestHit| {
         let g = grays[segs[hit.segment as usize].line as usize];
         let left = hit.left != (variant == Variant::SidesSwapped);

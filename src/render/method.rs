@@ -110,6 +110,9 @@ pub enum MethodStats {
 pub fn make_pass(ctx: &Arc<Context>, method: Method, input: &PassInputs<'_>) -> Result<Box<dyn Pass>, crate::Error> {
     let s = input.settings;
     Ok(match method {
+        Method::Wos if s.wos.cache == crate::render::wos::WosCache::MeanValue => Box::new(
+            crate::render::wos_cache::WosCachePass::new(ctx, input.lines, input.size, s.wos, input.d_sep, input.seed)?,
+        ),
         Method::Wos => Box::new(WosPass::new(ctx, input.lines, input.size, s.wos, input.d_sep, input.seed)?),
         Method::Pt => Box::new(PtPass::new(ctx, input.lines, input.size, s.pt, input.d_sep, input.seed)?),
         Method::Lic => {

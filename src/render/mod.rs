@@ -15,5 +15,6 @@ pub mod post;
 pub mod runner;
 pub mod sampler;
 pub mod wos;
+pub mod wos_cache;
 
 pub use method::{Method, MethodStats, make_pass};

@@ -56,6 +56,12 @@ pub trait Pass: Send {
     fn max_spp(&self) -> u32 {
         u32::MAX
     }
+    /// Whether a batch must cover every row (its samples reach across
+    /// rows, as the cached WoS's balls do); its samples then need not
+    /// number [`MIN_PASS_SPP`] a batch.
+    fn whole_image(&self) -> bool {
+        false
+    }
     /// Zeroes the pass's counters (a batch renders another job with it).
     fn reset_counters(&mut self) {}
     /// The method's own figures for the stats file, from the finished run.
@@ -240,8 +246,9 @@ pub fn run_with(
         // At least MIN_PASS_SPP samples a pixel per batch (fewer rows instead):
         // an invocation runs its samples back to back, so its lanes only
         // wait for each other once per batch.
+        let min_spp = if pass.whole_image() { 1 } else { MIN_PASS_SPP };
         let mut k = match rate {
-            Some(r) => ((r * target / pixels).floor() as u32).max(MIN_PASS_SPP),
+            Some(r) => ((r * target / pixels).floor() as u32).max(min_spp),
             None => 1,
         };
         k = k.min(stop.spp - spp);
@@ -266,6 +273,7 @@ pub fn run_with(
         let mut row = 0u32;
         while row < height {
             let rows = match rate {
+                _ if pass.whole_image() => height,
                 Some(r) => ((r * target / (width as f64 * k as f64)).floor() as u32).clamp(1, height - row),
                 None => (16_384 / width).clamp(1, height - row),
             };

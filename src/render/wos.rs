@@ -44,6 +44,34 @@ pub struct WosSettings {
     /// Where the walks' random numbers come from: pixel position, height
     /// and step directions.
     pub sampler: Sampler,
+    /// Pointwise walks, or walks whose balls lend their values to the
+    /// pixels inside them (`crate::render::wos_cache`).
+    pub cache: WosCache,
+    /// Height strata per round of the cached estimator.
+    pub strata: u32,
+    /// The cached estimator: a ball lends to points within this fraction
+    /// of its radius.
+    pub reach: f64,
+}
+
+/// `[wos] cache`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WosCache {
+    /// Every walk answers for its own pixel (the paper's estimator).
+    #[default]
+    None,
+    /// Mean value caching (`crate::render::wos_cache`).
+    MeanValue,
+}
+
+impl WosCache {
+    pub fn name(self) -> &'static str {
+        match self {
+            WosCache::None => "none",
+            WosCache::MeanValue => "mean-value",
+        }
+    }
 }
 
 impl Default for WosSettings {
@@ -54,9 +82,20 @@ impl Default for WosSettings {
             max_steps: DEFAULT_MAX_STEPS,
             transmissive: true,
             sampler: Sampler::default(),
+            cache: WosCache::None,
+            strata: DEFAULT_STRATA,
+            reach: DEFAULT_REACH,
         }
     }
 }
+
+/// Default height strata of the cached estimator (at equal walks 16 gave a
+/// 1.20× lower squared error than 1 and 1.07× lower than 4; the experiment
+/// in tests/it/wos_cache.rs).
+pub(crate) const DEFAULT_STRATA: u32 = 16;
+/// Default reach of a lending ball (0.7 and 0.85 lowered the squared error
+/// by 1.10× and 1.13× for 2× and 2.9× the lending there).
+pub(crate) const DEFAULT_REACH: f64 = 0.5;
 
 /// Default ε as a fraction of the domain width.
 pub(crate) const DEFAULT_EPSILON: f64 = 5e-4;
@@ -82,6 +121,12 @@ impl WosSettings {
         if !(1..=1_000_000).contains(&self.max_steps) {
             return Err(format!("[wos] max_steps = {}: must be in [1, 1000000]", self.max_steps));
         }
+        if !(1..=1024).contains(&self.strata) {
+            return Err(format!("[wos] strata = {}: must be in [1, 1024]", self.strata));
+        }
+        if !(self.reach.is_finite() && self.reach > 0.0 && self.reach < 1.0) {
+            return Err(format!("[wos] reach = {}: must be in (0, 1) (a fraction of a ball's radius)", self.reach));
+        }
         Ok(())
     }
 }
@@ -95,6 +140,30 @@ impl WosSettings {
 pub fn step_shrink(domain: &crate::field::Domain, epsilon: f64) -> f64 {
     let scale = [domain.xmin, domain.xmax, domain.ymin, domain.ymax].iter().fold(0.0f64, |m, v| m.max(v.abs()));
     (16.0 * f32::EPSILON as f64 * scale).min(0.5 * epsilon)
+}
+
+/// The boundary of `lines` as the WoS queries see it, its segment count
+/// and the ball radius cap R (domain units); an input error where nothing
+/// is closed.
+pub(crate) fn boundary_scene(
+    ctx: &Arc<Context>,
+    lines: &Streamlines,
+    settings: &WosSettings,
+    d_sep: f64,
+) -> Result<(SegmentScene, usize, f32), crate::Error> {
+    let segments = crate::geometry::segments::boundary(lines);
+    let grays = crate::geometry::segments::line_grays(lines);
+    let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * lines.domain.width()) as f32;
+    let closed = segments.iter().any(|s| s.fade_a > 0.0 || s.fade_b > 0.0);
+    if segments.is_empty() || (settings.transmissive && !closed) {
+        return Err(crate::Error::Input(
+            "wos: no streamline is closed anywhere (no segments, or every fade is 0): nothing to diffuse".into(),
+        ));
+    }
+    // Points between evenly-spaced lines are within d_sep/2 of one.
+    let entry_radius = (0.5 * d_sep) as f32;
+    let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius, entry_radius.min(radius))?;
+    Ok((scene, segments.len(), radius))
 }
 
 /// The figures of a WoS run (the stats' per-method object).
@@ -113,6 +182,15 @@ pub struct WosFigures {
     pub max_steps: u32,
     pub transmissive: bool,
     pub sampler: &'static str,
+    /// `[wos] cache`; with strata and reach where it is not "none".
+    pub cache: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub strata: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reach: Option<f64>,
+    /// The cached estimator: pixels a walk lent its value to (besides its own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lends_per_walk: Option<f64>,
     pub segments: usize,
     pub lines: usize,
     /// The largest fade: walk heights are U[0, max_fade).
@@ -141,20 +219,9 @@ impl WosPass {
         d_sep: f64,
         seed: u32,
     ) -> Result<WosPass, crate::Error> {
-        let segments = crate::geometry::segments::boundary(lines);
-        let grays = crate::geometry::segments::line_grays(lines);
+        let (scene, segments, radius) = boundary_scene(ctx, lines, settings, d_sep)?;
         let d = lines.domain;
         let w = d.width();
-        let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * w) as f32;
-        let closed = segments.iter().any(|s| s.fade_a > 0.0 || s.fade_b > 0.0);
-        if segments.is_empty() || (settings.transmissive && !closed) {
-            return Err(crate::Error::Input(
-                "wos: no streamline is closed anywhere (no segments, or every fade is 0): nothing to diffuse".into(),
-            ));
-        }
-        // Points between evenly-spaced lines are within d_sep/2 of one.
-        let entry_radius = (0.5 * d_sep) as f32;
-        let scene = SegmentScene::with_grays(ctx, &segments, &grays, radius, entry_radius.min(radius))?;
         let kernel = PersistentKernel::new(ctx, "wos", size)?;
         let epsilon = settings.epsilon * w;
         let shrink = step_shrink(&d, epsilon);
@@ -177,7 +244,8 @@ impl WosPass {
             max_steps: settings.max_steps,
             transmissive: settings.transmissive,
             sampler: settings.sampler.name(),
-            segments: segments.len(),
+            cache: WosCache::None.name(),
+            segments,
             lines: lines.lines.len(),
             max_fade: scene.max_fade,
             ..Default::default()

@@ -375,11 +375,16 @@ fn bench_diffusion_reports_wos_and_the_grid_against_one_reference() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rows = v["rows"].as_array().unwrap();
     let names: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
-    assert_eq!(names.len(), 4, "{names:?}");
-    assert!(names[0].starts_with("wos (independent)") && names[3].starts_with("grid, supersample 2"), "{names:?}");
+    assert_eq!(names.len(), 5, "{names:?}");
+    assert!(
+        names[0].starts_with("wos (independent)")
+            && names[2].starts_with("wos (mean value caching)")
+            && names[4].starts_with("grid, supersample 2"),
+        "{names:?}"
+    );
     // The grid is no farther from the reference than 8-spp WoS.
     let rmse = |k: usize| rows[k]["rmse"].as_f64().unwrap();
-    assert!(rmse(3) < rmse(0), "{rows:?}");
+    assert!(rmse(4) < rmse(0), "{rows:?}");
 }
 
 #[test]

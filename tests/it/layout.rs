@@ -248,6 +248,8 @@ fn constants_shared_with_the_shaders_agree() {
         ("NO_HIT", u32::MAX),
         ("RESOLVE_FLAG_CLAMP", flowmc::gpu::shared::RESOLVE_FLAG_CLAMP),
         ("WOS_FLAG_OPAQUE", flowmc::gpu::shared::WOS_FLAG_OPAQUE),
+        ("WOS_CACHE_WALK", flowmc::gpu::shared::WOS_CACHE_WALK),
+        ("WOS_CACHE_RESOLVE", flowmc::gpu::shared::WOS_CACHE_RESOLVE),
         ("WOS_FLAG_INDEPENDENT", flowmc::gpu::shared::WOS_FLAG_INDEPENDENT),
         ("LIC_FLAG_HANN", flowmc::gpu::shared::LIC_FLAG_HANN),
         ("LIC_FLAG_SPEED", flowmc::gpu::shared::LIC_FLAG_SPEED),
@@ -306,6 +308,7 @@ fn workgroup_sizes_the_host_dispatches_with_are_the_shaders_own() {
     let [lx, ly] = flowmc::render::lic::LIC_GROUP;
     for (entry, want) in [
         ("wos", [PERSISTENT_LOCAL, 1, 1]),
+        ("wos_cache", [flowmc::render::wos_cache::CACHE_LOCAL, 1, 1]),
         ("pt", [PERSISTENT_LOCAL, 1, 1]),
         ("lic", [lx, ly, 1]),
         ("resolve", [flowmc::render::accumulate::RESOLVE_LOCAL, 1, 1]),

@@ -22,3 +22,4 @@ mod queries;
 mod scenes;
 mod streamlines;
 mod wos;
+mod wos_cache;

@@ -11,22 +11,33 @@ use flowmc::field::{Analytic, Domain};
 use flowmc::gpu::BackendRequest;
 use flowmc::reference::wos::{ReferenceImage, Variant};
 use flowmc::render::accumulate::{Accumulator, pixel_mean_and_error};
+use flowmc::render::runner::Pass;
 use flowmc::render::runner::{RunOptions, StopRules, run};
 use flowmc::render::sampler::Sampler;
-use flowmc::render::wos::{WosPass, WosSettings};
+use flowmc::render::wos::{WosCache, WosPass, WosSettings};
+use flowmc::render::wos_cache::WosCachePass;
 use flowmc::streamlines::{LineKind, Streamline, StreamlineParams, Streamlines};
 use glam::DVec2;
 
 /// A GPU image: per-pixel mean and standard error, and the raw sums.
-struct Image {
-    mean: Vec<f64>,
-    std_error: Vec<f64>,
-    sums: Vec<[f32; 4]>,
-    sums2: Vec<f32>,
+pub(crate) struct Image {
+    pub(crate) mean: Vec<f64>,
+    pub(crate) std_error: Vec<f64>,
+    pub(crate) sums: Vec<[f32; 4]>,
+    pub(crate) sums2: Vec<f32>,
 }
 
+/// Both estimators: the paper's, and mean value caching with `spp / 16`
+/// rounds of its 16 strata (as many walks a pixel).
+pub(crate) fn estimators(settings: WosSettings, spp: u32) -> [(WosSettings, u32); 2] {
+    let cached = WosSettings { cache: WosCache::MeanValue, ..settings };
+    [(settings, spp), (cached, (spp / cached.strata).max(2))]
+}
+
+/// A GPU image of either estimator (`settings.cache`); for the cached one
+/// `spp` counts rounds (of `settings.strata` walks a pixel each).
 #[allow(clippy::too_many_arguments)]
-fn gpu_render(
+pub(crate) fn gpu_render(
     gpu: &Gpu,
     lines: &Streamlines,
     size: [u32; 2],
@@ -37,11 +48,16 @@ fn gpu_render(
     options: impl FnOnce(&mut RunOptions),
 ) -> Image {
     let ctx = gpu.ctx();
-    let mut pass = WosPass::new(ctx, lines, size, settings, d_sep, seed).expect("wos pass");
+    let mut pass: Box<dyn Pass> = match settings.cache {
+        WosCache::None => Box::new(WosPass::new(ctx, lines, size, settings, d_sep, seed).expect("wos pass")),
+        WosCache::MeanValue => {
+            Box::new(WosCachePass::new(ctx, lines, size, settings, d_sep, seed).expect("wos cache pass"))
+        }
+    };
     let acc = Accumulator::new(ctx, size[0], size[1]).unwrap();
     let mut o = RunOptions::new(StopRules { spp, time_s: None, target_error: None });
     options(&mut o);
-    let report = run(ctx, &mut pass, &acc, &o).unwrap();
+    let report = run(ctx, pass.as_mut(), &acc, &o).unwrap();
     assert_eq!(report.spp, spp);
     let sums = acc.save().unwrap();
     let sums2 = acc.save_squares().unwrap();
@@ -78,7 +94,7 @@ fn straight(a: (f64, f64), b: (f64, f64), n: usize) -> Vec<(f64, f64)> {
 /// The streamlines of a spiral source and sink (not a textbook-clean
 /// Hamiltonian field), sparse enough for the brute-force reference, faded
 /// at their ends as placed.
-fn spiral_lines() -> Streamlines {
+pub(crate) fn spiral_lines() -> Streamlines {
     let field = Analytic::new("source_sink", &Default::default(), None).unwrap();
     let params = StreamlineParams { d_sep: 0.12, fade: 1.0, seed: 3, ..StreamlineParams::default() };
     let lines = flowmc::streamlines::compute(&field, &params);
@@ -123,13 +139,17 @@ fn full_height_line_gives_exact_halves() {
     // borders elsewhere, so every walk ends on its own side of the line.
     let lines =
         Streamlines { domain: square(), lines: vec![line(&straight((0.0, -1.0), (0.0, 1.0), 40), None, 1.0, 0.0)] };
+    // Exact for the cached estimator too: a ball never crosses the line,
+    // and its lent sums are Σ wK·V over Σ wK with one V.
     for req in [BackendRequest::Bvh, BackendRequest::Rq] {
         let gpu = Gpu::new(req);
-        let img = gpu_render(&gpu, &lines, [16, 16], &sparse(), 0.05, 32, 1, |_| {});
-        for j in 0..16 {
-            for i in 0..16 {
-                let want = if i < 8 { 1.0 } else { 0.0 };
-                assert_eq!(img.mean[j * 16 + i], want, "{req:?}: pixel ({i}, {j})");
+        for (settings, spp) in estimators(sparse(), 32) {
+            let img = gpu_render(&gpu, &lines, [16, 16], &settings, 0.05, spp, 1, |_| {});
+            for j in 0..16 {
+                for i in 0..16 {
+                    let want = if i < 8 { 1.0 } else { 0.0 };
+                    assert_eq!(img.mean[j * 16 + i], want, "{req:?} {:?}: pixel ({i}, {j})", settings.cache);
+                }
             }
         }
     }
@@ -148,30 +168,32 @@ fn two_parallel_lines_give_a_linear_ramp_and_constants_outside() {
     };
     let gpu = Gpu::new(BackendRequest::Bvh);
     let n = 32;
-    let img = gpu_render(&gpu, &lines, [n, 8], &sparse(), 0.05, 256, 2, |_| {});
-    let mut worst: f64 = 0.0;
-    for j in 0..8usize {
-        for i in 0..n as usize {
-            let x = -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
-            let (m, se) = (img.mean[j * n as usize + i], img.std_error[j * n as usize + i]);
-            let want = if x < -0.5 {
-                0.3
-            } else if x > 0.5 {
-                0.7
-            } else {
-                x + 0.5
-            };
-            if !(-0.5..=0.5).contains(&x) {
-                assert!((m - want).abs() < 1e-5, "pixel ({i}, {j}) outside the lines: {m}");
-            } else {
-                // The mean over the pixel of a linear function is its centre value.
-                let z = (m - want).abs() / se.max(1e-9);
-                worst = worst.max(z);
-                assert!(z < 5.0, "pixel ({i}, {j}): {m} vs {want} (se {se})");
+    for (settings, spp) in estimators(sparse(), 256) {
+        let img = gpu_render(&gpu, &lines, [n, 8], &settings, 0.05, spp, 2, |_| {});
+        let mut worst: f64 = 0.0;
+        for j in 0..8usize {
+            for i in 0..n as usize {
+                let x = -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+                let (m, se) = (img.mean[j * n as usize + i], img.std_error[j * n as usize + i]);
+                let want = if x < -0.5 {
+                    0.3
+                } else if x > 0.5 {
+                    0.7
+                } else {
+                    x + 0.5
+                };
+                if !(-0.5..=0.5).contains(&x) {
+                    assert!((m - want).abs() < 1e-5, "{:?}: pixel ({i}, {j}) outside the lines: {m}", settings.cache);
+                } else {
+                    // The mean over the pixel of a linear function is its centre value.
+                    let z = (m - want).abs() / se.max(1e-9);
+                    worst = worst.max(z);
+                    assert!(z < 5.0, "{:?}: pixel ({i}, {j}): {m} vs {want} (se {se})", settings.cache);
+                }
             }
         }
+        assert!(worst > 0.0, "{:?}: the ramp is noisy, not exact", settings.cache);
     }
-    assert!(worst > 0.0, "the ramp is noisy, not exact");
 }
 
 #[test]
@@ -182,9 +204,12 @@ fn the_same_gray_everywhere_gives_that_constant() {
         lines: lines.lines.into_iter().map(|l| Streamline { g_left: 0.37, g_right: 0.37, ..l }).collect(),
     };
     let gpu = Gpu::new(BackendRequest::Bvh);
-    let img = gpu_render(&gpu, &lines, [16, 16], &WosSettings::default(), 0.24, 16, 3, |_| {});
-    for (k, m) in img.mean.iter().enumerate() {
-        assert!((m - 0.37).abs() < 1e-6, "pixel {k}: {m}");
+    for (settings, spp) in estimators(WosSettings::default(), 16) {
+        let img = gpu_render(&gpu, &lines, [16, 16], &settings, 0.24, spp, 3, |_| {});
+        // The cached sums are fixed point (2^-20 a term).
+        for (k, m) in img.mean.iter().enumerate() {
+            assert!((m - 0.37).abs() < 1e-5, "{:?}: pixel {k}: {m}", settings.cache);
+        }
     }
 }
 
@@ -196,18 +221,21 @@ fn a_closed_circle_holds_its_inside_gray_exactly() {
         (0..=n).map(|k| std::f64::consts::TAU * k as f64 / n as f64).map(|a| (0.6 * a.cos(), 0.6 * a.sin())).collect();
     let lines = Streamlines { domain: square(), lines: vec![line(&pts, None, 0.8, 0.2)] };
     let gpu = Gpu::new(BackendRequest::Bvh);
-    let img = gpu_render(&gpu, &lines, [24, 24], &sparse(), 0.05, 32, 4, |_| {});
-    let px = 2.0 / 24.0;
-    for j in 0..24 {
-        for i in 0..24 {
-            let (x, y) = (-1.0 + (i as f64 + 0.5) * px, 1.0 - (j as f64 + 0.5) * px);
-            let r = (x * x + y * y).sqrt();
-            let m = img.mean[j * 24 + i];
-            // Exact up to the rounding of a float sum of equal values.
-            if r < 0.6 - px {
-                assert!((m - 0.8).abs() < 1e-6, "inside pixel ({i}, {j}): {m}");
-            } else if r > 0.6 + px {
-                assert!((m - 0.2).abs() < 1e-6, "outside pixel ({i}, {j}): {m}");
+    for (settings, spp) in estimators(sparse(), 32) {
+        let img = gpu_render(&gpu, &lines, [24, 24], &settings, 0.05, spp, 4, |_| {});
+        let px = 2.0 / 24.0;
+        for j in 0..24 {
+            for i in 0..24 {
+                let (x, y) = (-1.0 + (i as f64 + 0.5) * px, 1.0 - (j as f64 + 0.5) * px);
+                let r = (x * x + y * y).sqrt();
+                let m = img.mean[j * 24 + i];
+                // Exact up to the rounding of a float sum of equal values (and
+                // of the cached estimator's fixed-point terms).
+                if r < 0.6 - px {
+                    assert!((m - 0.8).abs() < 1e-5, "{:?}: inside pixel ({i}, {j}): {m}", settings.cache);
+                } else if r > 0.6 + px {
+                    assert!((m - 0.2).abs() < 1e-5, "{:?}: outside pixel ({i}, {j}): {m}", settings.cache);
+                }
             }
         }
     }
@@ -228,33 +256,36 @@ fn a_line_fading_out_inside_the_image_lets_colour_through_smoothly() {
     let lines = Streamlines { domain: square(), lines: vec![line(&pts, Some(&fade), 1.0, 0.0)] };
     let gpu = Gpu::new(BackendRequest::Bvh);
     let n = 32usize;
-    let img = gpu_render(&gpu, &lines, [n as u32, n as u32], &sparse(), 0.05, 512, 6, |_| {});
-    let jump = |i: usize| img.mean[(n / 2 - 1) * n + i] - img.mean[(n / 2) * n + i];
-    let jump_se = |i: usize| {
-        let (a, b) = (img.std_error[(n / 2 - 1) * n + i], img.std_error[(n / 2) * n + i]);
-        (a * a + b * b).sqrt()
-    };
-    // Where the line is closed everywhere the rows above and below differ
-    // by nearly the full step; the jump shrinks as the fade opens the line,
-    // and past its end there is none.
-    let x = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
-    let (left, mid, right) = (2usize, (0..n).find(|&i| x(i) > 0.05).unwrap(), n - 3);
-    assert!(jump(left) > 0.8, "closed part: jump {}", jump(left));
-    assert!(jump(mid) < jump(left) - 0.1 && jump(mid) > 0.05, "fading part: jump {}", jump(mid));
-    assert!(
-        jump(right).abs() < 5.0 * jump_se(right) + 0.03,
-        "past the end: jump {} (se {})",
-        jump(right),
-        jump_se(right)
-    );
-    // The jump never grows from left to right by more than noise: no step.
-    for i in left..right {
+    for (settings, spp) in estimators(sparse(), 512) {
+        let img = gpu_render(&gpu, &lines, [n as u32, n as u32], &settings, 0.05, spp, 6, |_| {});
+        let jump = |i: usize| img.mean[(n / 2 - 1) * n + i] - img.mean[(n / 2) * n + i];
+        let jump_se = |i: usize| {
+            let (a, b) = (img.std_error[(n / 2 - 1) * n + i], img.std_error[(n / 2) * n + i]);
+            (a * a + b * b).sqrt()
+        };
+        // Where the line is closed everywhere the rows above and below differ
+        // by nearly the full step; the jump shrinks as the fade opens the line,
+        // and past its end there is none.
+        let x = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+        let (left, mid, right) = (2usize, (0..n).find(|&i| x(i) > 0.05).unwrap(), n - 3);
+        assert!(jump(left) > 0.8, "closed part: jump {}", jump(left));
+        assert!(jump(mid) < jump(left) - 0.1 && jump(mid) > 0.05, "fading part: jump {}", jump(mid));
         assert!(
-            jump(i + 1) < jump(i) + 5.0 * (jump_se(i) + jump_se(i + 1)) + 0.01,
-            "column {i}: {} -> {}",
-            jump(i),
-            jump(i + 1)
+            jump(right).abs() < 5.0 * jump_se(right) + 0.03,
+            "past the end: jump {} (se {})",
+            jump(right),
+            jump_se(right)
         );
+        // The jump never grows from left to right by more than noise: no step.
+        for i in left..right {
+            assert!(
+                jump(i + 1) < jump(i) + 5.0 * (jump_se(i) + jump_se(i + 1)) + 0.01,
+                "{:?}: column {i}: {} -> {}",
+                settings.cache,
+                jump(i),
+                jump(i + 1)
+            );
+        }
     }
 }
 
