@@ -35,6 +35,16 @@ layout(scalar, push_constant) uniform Push { WosCacheParams params; };
 
 const uint MAX_BALLS = 16u;
 const float SCALE = 1048576.0;
+// rand4 block of ball b's lattice offset (the steps use blocks 1..65).
+const uint LEND_BLOCK = 256u;
+const float LEND_POINTS = 64.0;
+
+// The lending stride of a ball that reaches `reach_px` pixels: 1 up to
+// LEND_POINTS points in its disk, then the smallest s with π (reach / s)²
+// below it. Mirrored by reference::wos_cache::lend_stride.
+int lend_stride(float reach_px) {
+    return max(1, int(ceil(reach_px * sqrt(3.14159265 / LEND_POINTS))));
+}
 
 // The pixel whose mirror image is (i, j) (unfolded indices) and its point
 // there: the image mirrored at its borders, jitter and all.
@@ -110,11 +120,20 @@ void walk_and_lend(uint q, inout uint steps, inout uint limited, inout uint lend
     lend(q, value, 1.0);
     float reach2 = params.reach * params.reach;
     ivec2 n = ivec2(params.width, params.height);
+    float px_min = min(px.x, px.y);
     for (uint b = 0u; b < nb; ++b) {
         vec2 c = balls[b].xy;
         float r = balls[b].z, inv_r2 = 1.0 / (r * r);
         vec2 y = c + r * vec2(cos(balls[b].w), sin(balls[b].w));
         float reach = params.reach * r;
+        // A large ball lends to every s-th point in each direction (s from
+        // lend_stride, the lattice's offset drawn per ball) at s² the
+        // weight: at most about LEND_POINTS points a ball whatever the
+        // image size.
+        int stride = lend_stride(reach / px_min);
+        ivec2 off = ivec2(0);
+        if (stride > 1) off = ivec2(rand4(params.seed, q, params.pass_index, LEND_BLOCK + b).xy * float(stride)) % stride;
+        float scale = float(stride * stride);
         // Rows of points within reach: point (i, j) is at
         // (dom.x + (i + jitter.x) px.x, dom.w - (j + jitter.y) px.y).
         int j0 = int(ceil((dom.w - c.y - reach) / px.y - params.jitter.y));
@@ -124,14 +143,16 @@ void walk_and_lend(uint q, inout uint steps, inout uint limited, inout uint lend
         int border = any(lessThan(c - reach, dom.xy)) || any(greaterThan(c + reach, dom.zw)) ? 1 : 0;
         j0 -= border;
         j1 += border;
-        for (int j = j0; j <= j1; ++j) {
+        j0 += (((off.y - j0) % stride) + stride) % stride;
+        for (int j = j0; j <= j1; j += stride) {
             float yy = dom.w - (float(j) + params.jitter.y) * px.y;
             float half_chord = sqrt(max(reach * reach - (yy - c.y) * (yy - c.y), 0.0));
             half_chord = border != 0 ? reach : half_chord;
             int i0 = int(ceil((c.x - half_chord - dom.x) / px.x - params.jitter.x)) - border;
             int i1 = int(floor((c.x + half_chord - dom.x) / px.x - params.jitter.x)) + border;
+            i0 += (((off.x - i0) % stride) + stride) % stride;
             bool inside = j >= 0 && j < n.y && i0 >= 0 && i1 < n.x;
-            for (int i = i0; i <= i1; ++i) {
+            for (int i = i0; i <= i1; i += stride) {
                 if (b == 0u && i == ij.x && j == ij.y) continue;
                 uint t;
                 vec2 x;
@@ -147,7 +168,7 @@ void walk_and_lend(uint q, inout uint steps, inout uint limited, inout uint lend
                 if (rho2 >= reach2) continue;
                 vec2 e = x - y;
                 float kern = (1.0 - rho2) * r * r / dot(e, e);
-                float w = (1.0 - rho2) / (1.0 + rho2);
+                float w = scale * (1.0 - rho2) / (1.0 + rho2);
                 lend(t, w * kern * value, w * kern);
                 ++lends;
             }

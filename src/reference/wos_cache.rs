@@ -78,6 +78,18 @@ pub enum Variant {
 /// this many; later balls, close to a curve, lend to few pixels).
 pub const MAX_BALLS: usize = 16;
 
+/// Points a ball lends to at most (about): a ball reaching farther lends to
+/// every s-th pixel point in each direction, on a lattice offset at random
+/// per ball, at s² the weight (wos_cache.comp: `lend_stride`). Without it a
+/// walk at 2048² lent to 16× the points it does at 512² (27.5 a walk
+/// there), and one round ran past the device timeout.
+pub const LEND_POINTS: f64 = 64.0;
+
+/// The lending stride of a ball reaching `reach_px` pixels.
+pub fn lend_stride(reach_px: f64) -> i64 {
+    ((reach_px * (std::f64::consts::PI / LEND_POINTS).sqrt()).ceil() as i64).max(1)
+}
+
 /// The weight of a value lent at ρ = |x − p| / r.
 pub fn weight(rho2: f64) -> f64 {
     (1.0 - rho2) / (1.0 + rho2)
@@ -192,12 +204,21 @@ pub fn render(
                 den[q] += 1.0;
                 for (b, ball) in balls.iter().enumerate() {
                     let reach = cache.reach * ball.r;
+                    let stride = lend_stride(reach / pw.min(ph));
+                    let off = [rng.random_range(0..stride), rng.random_range(0..stride)];
+                    let scale = (stride * stride) as f64;
                     let i0 = ((ball.p[0] - reach - d.xmin) / pw).floor() as i64;
                     let i1 = ((ball.p[0] + reach - d.xmin) / pw).floor() as i64;
                     let j0 = ((d.ymax - ball.p[1] - reach) / ph).floor() as i64;
                     let j1 = ((d.ymax - ball.p[1] + reach) / ph).floor() as i64;
                     for j in j0..=j1 {
+                        if (j - off[1]).rem_euclid(stride) != 0 {
+                            continue;
+                        }
                         for i in i0..=i1 {
+                            if (i - off[0]).rem_euclid(stride) != 0 {
+                                continue;
+                            }
                             if b == 0 && i == (q % w) as i64 && j == (q / w) as i64 {
                                 continue;
                             }
@@ -212,7 +233,7 @@ pub fn render(
                                 Variant::NoKernel => 1.0,
                                 _ => (1.0 - rho2) * ball.r * ball.r / (e[0] * e[0] + e[1] * e[1]),
                             };
-                            let wt = weight(rho2);
+                            let wt = scale * weight(rho2);
                             num[t] += wt * kern * v;
                             den[t] += wt * kern;
                         }

@@ -32,6 +32,9 @@ pub struct Batch {
     pub rows: u32,
     pub s0: u32,
     pub s1: u32,
+    /// Only part `p` of sample `s0` (`s1 = s0 + 1`), of a pass whose
+    /// samples come in [`Pass::parts`]; `None`: whole samples.
+    pub part: Option<u32>,
 }
 
 /// A render method on the GPU.
@@ -61,6 +64,13 @@ pub trait Pass: Send {
     /// number [`MIN_PASS_SPP`] a batch.
     fn whole_image(&self) -> bool {
         false
+    }
+    /// Parts a sample of a [`Pass::whole_image`] pass can be recorded in,
+    /// one batch each, where one sample takes longer than a batch should
+    /// (the cached WoS's height strata: one round at 2048² ran past the
+    /// device timeout in one submission).
+    fn parts(&self) -> u32 {
+        1
     }
     /// Zeroes the pass's counters (a batch renders another job with it).
     fn reset_counters(&mut self) {}
@@ -269,37 +279,61 @@ pub fn run_with(
             let needed = (spp as f64 * (now / e) * (now / e)).ceil() as u32;
             k = k.min(needed.saturating_sub(spp).max(1));
         }
-        let (s0, s1) = (spp, spp + k);
-        let mut row = 0u32;
-        while row < height {
-            let rows = match rate {
-                _ if pass.whole_image() => height,
-                Some(r) => ((r * target / (width as f64 * k as f64)).floor() as u32).clamp(1, height - row),
-                None => (16_384 / width).clamp(1, height - row),
-            };
-            let batch = Batch { row0: row, rows, s0, s1 };
+        // A whole-image pass whose one sample outlasts a batch (or whose
+        // speed is not known yet) runs that sample part by part.
+        let parts = if pass.whole_image() { pass.parts().max(1) } else { 1 };
+        if parts > 1 && rate.is_none_or(|r| pixels / r > target) {
             let t = Instant::now();
-            let submitted = ctx.submit(pass.name(), |rec| pass.record(rec, acc, batch))?;
-            gpu_ms += submitted.timings.iter().map(|t| t.gpu_ms).sum::<f64>();
-            pass.after_batch()?;
-            let wall = t.elapsed().as_secs_f64().max(1e-6);
-            let work = width as f64 * rows as f64 * k as f64;
-            rate = Some(work / wall);
-            samples += work;
-            batches += 1;
-            row += rows;
-            if interrupted() {
-                // Stopped after a pass's last rows: a pass boundary still.
-                if row >= height {
-                    spp = s1;
-                    uniform = true;
-                } else {
-                    uniform = false;
+            for p in 0..parts {
+                let batch = Batch { row0: 0, rows: height, s0: spp, s1: spp + 1, part: Some(p) };
+                let submitted = ctx.submit(pass.name(), |rec| pass.record(rec, acc, batch))?;
+                gpu_ms += submitted.timings.iter().map(|t| t.gpu_ms).sum::<f64>();
+                pass.after_batch()?;
+                batches += 1;
+                if interrupted() && p + 1 < parts {
+                    // The sample is not finished: the image keeps the samples before it.
+                    break 'passes StoppedBy::Interrupt;
                 }
+            }
+            rate = Some(pixels / t.elapsed().as_secs_f64().max(1e-6));
+            samples += pixels;
+            spp += 1;
+            if interrupted() {
                 break 'passes StoppedBy::Interrupt;
             }
+        } else {
+            let (s0, s1) = (spp, spp + k);
+            let mut row = 0u32;
+            while row < height {
+                let rows = match rate {
+                    _ if pass.whole_image() => height,
+                    Some(r) => ((r * target / (width as f64 * k as f64)).floor() as u32).clamp(1, height - row),
+                    None => (16_384 / width).clamp(1, height - row),
+                };
+                let batch = Batch { row0: row, rows, s0, s1, part: None };
+                let t = Instant::now();
+                let submitted = ctx.submit(pass.name(), |rec| pass.record(rec, acc, batch))?;
+                gpu_ms += submitted.timings.iter().map(|t| t.gpu_ms).sum::<f64>();
+                pass.after_batch()?;
+                let wall = t.elapsed().as_secs_f64().max(1e-6);
+                let work = width as f64 * rows as f64 * k as f64;
+                rate = Some(work / wall);
+                samples += work;
+                batches += 1;
+                row += rows;
+                if interrupted() {
+                    // Stopped after a pass's last rows: a pass boundary still.
+                    if row >= height {
+                        spp = s1;
+                        uniform = true;
+                    } else {
+                        uniform = false;
+                    }
+                    break 'passes StoppedBy::Interrupt;
+                }
+            }
+            spp = s1;
         }
-        spp = s1;
         if let Some(hook) = checkpoint.as_mut()
             && last_checkpoint.elapsed().as_secs_f64() >= options.checkpoint_every_s
         {

@@ -175,6 +175,10 @@ impl Pass for WosCachePass {
         true
     }
 
+    fn parts(&self) -> u32 {
+        self.params.strata
+    }
+
     fn record(&self, rec: &mut Recorder<'_>, acc: &Accumulator, batch: Batch) -> GpuResult<()> {
         if [acc.width(), acc.height()] != self.size {
             return Err(GpuError::Internal("wos_cache: accumulator size differs from the pass's".into()));
@@ -182,12 +186,18 @@ impl Pass for WosCachePass {
         if batch.row0 != 0 || batch.rows != self.size[1] {
             return Err(GpuError::Internal("wos_cache: a batch must cover every row".into()));
         }
+        if batch.part.is_some_and(|p| p >= self.params.strata || batch.s1 != batch.s0 + 1) {
+            return Err(GpuError::Internal("wos_cache: a part names one stratum of one round".into()));
+        }
         let pixels = self.size[0] as u64 * self.size[1] as u64;
         let groups = groups_1d(pixels, CACHE_LOCAL);
         let lanes = persistent_groups(rec.ctx, pixels);
         rec.zero_buffer(&self.counters);
-        rec.zero_buffer(&self.cache);
-        rec.zero_buffer(&self.round);
+        // A round's sums start at zero; its later parts add to them.
+        if batch.part.unwrap_or(0) == 0 {
+            rec.zero_buffer(&self.cache);
+            rec.zero_buffer(&self.round);
+        }
         let [b0, b1] = self.scene.binds();
         let binds = [
             b0,
@@ -199,9 +209,10 @@ impl Pass for WosCachePass {
             Bind::Buffer(&self.counters),
         ];
         let strata = self.params.strata;
+        let ks = batch.part.map_or(0..strata, |p| p..p + 1);
         rec.time("wos_cache", |rec| {
             for s in batch.s0..batch.s1 {
-                for k in 0..strata {
+                for k in ks.clone() {
                     let walk = WosCacheParams {
                         h: self.height(s, k),
                         jitter: self.jitter(s.wrapping_mul(strata).wrapping_add(k)),

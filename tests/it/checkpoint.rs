@@ -129,6 +129,14 @@ fn wos_killed_and_resumed_is_bit_identical() {
 }
 
 #[test]
+fn cached_wos_killed_and_resumed_is_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo("tests/data/wos_cache.toml");
+    let at = kill_and_resume(dir.path(), &[&scene], 400);
+    eprintln!("cached wos: killed at {at} rounds");
+}
+
+#[test]
 fn pt_killed_and_resumed_is_bit_identical() {
     let dir = tempfile::tempdir().unwrap();
     let scene = repo("tests/data/pt_spiral.toml");

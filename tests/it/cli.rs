@@ -511,6 +511,31 @@ fn wos_stop_rules_say_which_one_stopped_the_render() {
     }
 }
 
+/// The cached estimator through the command line: its stats name it, the
+/// stop rules count rounds, and the standard error comes from their scatter.
+#[test]
+fn cached_wos_stops_on_time_and_on_target_error_and_reports_its_lending() {
+    let dir = workdir();
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/wos_cache.toml");
+    let scene = scene.to_str().unwrap();
+    for (extra, want) in
+        [(vec!["--spp", "100000", "--time", "1"], "time"), (vec!["--target-error", "0.02"], "target_error")]
+    {
+        let v = wos_stats_of(scene, dir.path(), &extra);
+        assert_eq!(v["stopped_by"], want, "{v}");
+        let w = &v["wos"];
+        assert_eq!((w["cache"].as_str(), w["strata"].as_u64()), (Some("mean-value"), Some(4)), "{v}");
+        // At 16² a ball is mostly smaller than a pixel: few lends, but some.
+        assert!(w["lends_per_walk"].as_f64().unwrap() > 0.0, "{v}");
+        let spp = v["spp"].as_u64().unwrap();
+        assert_eq!(w["walks"].as_u64(), Some(spp * 4 * 16 * 16), "{v}");
+        if want == "target_error" {
+            let e = v["mean_std_error"].as_f64().unwrap();
+            assert!(e > 0.0 && e <= 0.02 && spp >= 2, "{v}");
+        }
+    }
+}
+
 /// Renders the default scene as wos at 16² with `extra` and returns its stats.
 fn wos_stats(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     wos_stats_of(&scene_path(), dir, extra)
