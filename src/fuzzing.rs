@@ -45,18 +45,27 @@ pub fn grid_file(data: &[u8], ext: &str) {
             Ok(f) => f.domain(),
             Err(_) => return,
         };
-        bound_work(&mut job.streamlines, &domain);
-        let _ = crate::job::streamlines_for(&job);
+        if bound_work(&mut job.streamlines, &domain) {
+            let _ = crate::job::streamlines_for(&job);
+        }
     }
 }
 
-/// Widens d_sep until the placement asks for at most [`FUZZ_MAX_STEPS`].
-fn bound_work(params: &mut crate::streamlines::StreamlineParams, domain: &crate::field::Domain) {
+/// Widens d_sep until the placement asks for at most [`FUZZ_MAX_STEPS`],
+/// up to the largest d_sep a scene may give ([`MAX_D_SEP`]); false where
+/// even that asks for more (the placement is then not run: a fuzzed
+/// 2 × 1e9 domain at a d_sep of 224 widths, past what a user can ask for,
+/// traced for over 10 s).
+fn bound_work(params: &mut crate::streamlines::StreamlineParams, domain: &crate::field::Domain) -> bool {
     let n = params.work_estimate(domain);
     if n.is_finite() && n > FUZZ_MAX_STEPS {
-        params.d_sep *= (n / FUZZ_MAX_STEPS).sqrt();
+        params.d_sep = (params.d_sep * (n / FUZZ_MAX_STEPS).sqrt()).min(MAX_D_SEP);
     }
+    params.work_estimate(domain) <= FUZZ_MAX_STEPS * (1.0 + 1e-9)
 }
+
+/// The largest `[streamlines] d_sep` a scene may give.
+const MAX_D_SEP: f64 = 0.5;
 
 /// A scene file: parsed and validated; an analytic or expression field's
 /// streamlines placed (file fields point at nothing here).
@@ -94,17 +103,22 @@ mod tests {
     use crate::streamlines::StreamlineParams;
 
     /// The fuzzed 2 × 211 domain of tests/data/hang/slow_fuzz.vti gets a
-    /// d_sep whose work fits the bound; a square domain keeps the targets' d_sep.
+    /// d_sep whose work fits the bound; a square domain keeps the targets'
+    /// d_sep; a 2 × 1e9 one is not placed.
     #[test]
     fn a_tall_domain_gets_a_wider_d_sep_and_a_square_one_keeps_its_own() {
         let mut p = StreamlineParams { d_sep: FUZZ_D_SEP, ..Default::default() };
         let square = Domain::new(0.0, 0.0, 1.0, 1.0);
-        bound_work(&mut p, &square);
+        assert!(bound_work(&mut p, &square));
         assert_eq!(p.d_sep, FUZZ_D_SEP);
         let tall = Domain::new(0.0, 0.0, 2.0, 211.0);
         assert!(p.work_estimate(&tall) > 20.0 * FUZZ_MAX_STEPS);
-        bound_work(&mut p, &tall);
+        assert!(bound_work(&mut p, &tall));
         let n = p.work_estimate(&tall);
         assert!(n <= FUZZ_MAX_STEPS * (1.0 + 1e-9) && n > 0.99 * FUZZ_MAX_STEPS, "{n}");
+        // tests/data/hang/tall_domain.am: past any d_sep a scene may give.
+        let mut q = StreamlineParams { d_sep: FUZZ_D_SEP, ..Default::default() };
+        assert!(!bound_work(&mut q, &Domain::new(0.0, 0.0, 2.0, 1e9)));
+        assert_eq!(q.d_sep, MAX_D_SEP);
     }
 }

@@ -667,13 +667,16 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             // One line, like every other error: clap's first line without its
-            // prefix, with the indented lines under it (the missing
-            // arguments) joined on.
+            // prefix, with what it says before its usage (the missing
+            // arguments, a "tip: a similar argument exists") joined on.
             let text = e.to_string();
             let mut lines = text.lines();
             let first = lines.next().unwrap_or("bad arguments").trim_start_matches("error: ").to_owned();
-            let more: Vec<&str> =
-                lines.take_while(|l| l.starts_with("  ")).map(str::trim).filter(|l| !l.is_empty()).collect();
+            let more: Vec<&str> = lines
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .collect();
             let line = if more.is_empty() { first } else { format!("{} {}", first, more.join(", ")) };
             eprintln!("flowmc: error: {line} (see flowmc --help)");
             return ExitCode::from(2);

@@ -55,7 +55,8 @@ struct StreamlinesSection {
 #[serde(deny_unknown_fields)]
 struct RenderSection {
     method: Option<Method>,
-    size: Option<[i64; 2]>,
+    /// `[width, height]` or `"WxH"` (as in batch manifests).
+    size: Option<toml::Value>,
     spp: Option<i64>,
     seed: Option<i64>,
     output: Option<String>,
@@ -393,11 +394,24 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     sp.d_test = s.d_test.unwrap_or(sp.d_test);
     sp.separatrices = s.separatrices.unwrap_or(sp.separatrices);
     sp.gap_fill = s.gap_fill.unwrap_or(sp.gap_fill);
-    if let Some([w, h]) = r.size {
-        job.size = [
-            check_count(path, "[render] size[0]", w, 0, MAX_SIDE_PX as i64)?,
-            check_count(path, "[render] size[1]", h, 0, MAX_SIDE_PX as i64)?,
-        ];
+    match &r.size {
+        None => {}
+        Some(toml::Value::String(text)) => {
+            job.size = parse_size(text).map_err(|m| format!("{}: [render] size = {m}", path.display()))?;
+        }
+        Some(toml::Value::Array(a)) if a.len() == 2 && a.iter().all(toml::Value::is_integer) => {
+            let side = |k: usize| a[k].as_integer().unwrap_or(-1);
+            job.size = [
+                check_count(path, "[render] size[0]", side(0), 0, MAX_SIDE_PX as i64)?,
+                check_count(path, "[render] size[1]", side(1), 0, MAX_SIDE_PX as i64)?,
+            ];
+        }
+        Some(v) => {
+            return Err(format!(
+                "{}: [render] size = {v}: expected [width, height] or \"WIDTHxHEIGHT\", e.g. [512, 256] or \"512x256\"",
+                path.display()
+            ));
+        }
     }
     if let Some(v) = r.spp {
         job.spp = Some(check_count(path, "[render] spp", v, 1, MAX_SPP as i64)?);
@@ -573,6 +587,8 @@ output = "out.png"
         assert_eq!(j.method, Method::Lines);
         assert_eq!(j.size, [256, 0]);
         assert_eq!((j.spp, j.seed), (Some(16), 9));
+        let t = scene("[field]\nanalytic = \"four_centers\"\n[render]\nsize = \"512x256\"\n").unwrap();
+        assert_eq!(t.size, [512, 256], "size as WxH, as in batch manifests");
         assert_eq!(j.streamlines.d_sep, 0.03);
         assert!(!j.streamlines.separatrices);
         assert_eq!(j.output.file_name().unwrap(), "out.png");
@@ -593,6 +609,12 @@ output = "out.png"
             ("[render]\nmethod = \"lines\"\nsizes = [1, 2]\n", "DIR/s.toml: line 3: unknown field `sizes`"),
             ("[field]\nanalytic = \"x\"\n[render]\nspp = 0\n", "spp = 0"),
             ("[field]\nanalytic = \"x\"\n[render]\nsize = [100000, 4]\n", "size[0] = 100000"),
+            (
+                "[field]\nanalytic = \"x\"\n[render]\nsize = \"512by2\"\n",
+                "[render] size = \"512by2\": expected WIDTHxHEIGHT",
+            ),
+            ("[field]\nanalytic = \"x\"\n[render]\nsize = 5\n", "[render] size = 5: expected [width, height] or"),
+            ("[field]\nanalytic = \"x\"\n[render]\nsize = [1, 2, 3]\n", "expected [width, height]"),
             ("[field]\nanalytic = \"four_centers\"\nfile = \"a.vtk\"\n", "exactly one of analytic, file, expr"),
             ("[field]\nexpr = [\"x\", \"y\"]\n", "expr fields need domain"),
             ("[field]\nfile = \"a.vtk\"\nt = 1\n", "unknown key 't' for a file field"),

@@ -423,7 +423,8 @@ fn run_pass(
     report.render_s = run.render_s;
     report.batches = Some(run.batches);
     report.samples_per_s = Some(run.samples_per_s);
-    report.mean_std_error = Some(run.mean_std_error);
+    // From one sample a pixel the error is unknown, not 0.
+    report.mean_std_error = (run.spp >= 2).then_some(run.mean_std_error);
     report.gpu_s = Some(run.gpu_s);
     report.method_stats = Some(pass.stats(&run));
     let raster = match pass.channels() {

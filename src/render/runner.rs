@@ -390,7 +390,8 @@ pub fn run_with(
     if let Progress::Json { job } = &options.progress {
         json_event(&serde_json::json!({
             "event": "done", "job": job, "method": pass.name(), "spp": spp, "stopped_by": stopped_by.name(),
-            "render_s": render_s, "samples_per_s": samples / render_s.max(1e-9), "mean_std_error": mean_std_error,
+            "render_s": render_s, "samples_per_s": samples / render_s.max(1e-9),
+            "mean_std_error": (spp >= 2).then_some(mean_std_error),
         }));
     }
     Ok(RunReport {

@@ -476,6 +476,14 @@ fn render_wos_writes_the_image_and_its_stats() {
     assert_eq!(v["stopped_by"], "spp");
     assert_eq!(v["size"], serde_json::json!([48, 48]));
     assert_eq!(v["wos"]["walks"].as_u64(), Some(48 * 48 * 8));
+    // One sample a pixel: the error is unknown, and the stats say so.
+    let one = dir.path().join("w1.json");
+    let one_png = dir.path().join("w1.png");
+    let mut args1 = wos_args(one_png.to_str().unwrap(), &["--spp", "1", "--stats", one.to_str().unwrap()]);
+    args1.insert(1, &scene);
+    assert!(flowmc(&args1, &[]).status.success());
+    let v1: serde_json::Value = serde_json::from_slice(&std::fs::read(&one).unwrap()).unwrap();
+    assert!(v1["mean_std_error"].is_null() && v1["spp"] == 1, "{v1}");
     // The same seed again: the same bytes.
     let again = dir.path().join("w2.png");
     let mut args = wos_args(again.to_str().unwrap(), &["--spp", "8", "--seed", "3"]);
@@ -893,6 +901,9 @@ fn errors_name_the_scene_file_and_the_missing_arguments() {
     assert_error(&o, 2, &format!("{s}: [field] analytic = \"foo\": unknown field"));
     assert_error(&flowmc(&["render"], &[]), 2, "were not provided: <INPUT>");
     assert_error(&flowmc(&["compare", s], &[]), 2, "were not provided: --output <OUTPUT>");
+    // A near miss of a flag names the flag meant, on the same line.
+    assert_error(&flowmc(&["render", s, "--dsep", "0.03"], &[]), 2, "similar argument exists: '--d-sep'");
+    assert_error(&flowmc(&["render", s, "--colour"], &[]), 2, "similar argument exists: '--color'");
     assert!(!out.exists());
 }
 

@@ -152,14 +152,17 @@ fn every_malformed_input_is_one_line_exit_2_and_leaves_nothing() {
     assert!(failures.is_empty(), "{} of {} cases fail:\n{}", failures.len(), cases.case.len(), failures.join("\n"));
 }
 
-/// The fuzz targets' entry points (fuzz/) on every corpus file and the
-/// bundled samples: no panic (a panic fails this test).
+/// The fuzz targets' entry points (fuzz/) on every corpus file, the
+/// bundled samples and the inputs that once hung them (tests/data/hang):
+/// no panic (a panic fails this test), and an end.
 #[test]
 fn fuzz_entry_points_take_the_corpus() {
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
     let mut files: Vec<PathBuf> = std::fs::read_dir(corpus()).unwrap().map(|e| e.unwrap().path()).collect();
     files.extend(std::fs::read_dir(samples.join("data")).unwrap().map(|e| e.unwrap().path()));
     files.extend(std::fs::read_dir(&samples).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_file()));
+    let hang = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang");
+    files.extend(std::fs::read_dir(hang).unwrap().map(|e| e.unwrap().path()));
     for f in files {
         let data = std::fs::read(&f).unwrap();
         let name = f.file_name().unwrap().to_string_lossy().into_owned();

@@ -147,6 +147,9 @@ struct Level {
 }
 
 /// A buffer's address, as the push constants hold it.
+/// `b`'s address as the shaders hold it. The one way it can fail, a
+/// device without buffer device addresses, is refused before a solve
+/// starts (`grid::solve`; and by [`solve`] itself): 0 is never pushed.
 fn at(b: &Buffer) -> [u32; 2] {
     b.shader_address().unwrap_or_default()
 }
@@ -344,6 +347,12 @@ pub fn solve(
     s: &GridSettings,
     progress: &mut dyn FnMut(u32),
 ) -> Result<(Vec<f32>, GridFigures), crate::Error> {
+    if !ctx.info().buffer_device_address {
+        return Err(crate::Error::Gpu(GpuError::Internal(format!(
+            "grid shaders: {} has no buffer device addresses",
+            ctx.info().name
+        ))));
+    }
     let Problem { grid: g, segs, max_fade, levels, mut figures } = Problem::new(lines, size, s)?;
     let t0 = Instant::now();
     let tables = Tables::new(&g, &segs);

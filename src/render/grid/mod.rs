@@ -86,8 +86,17 @@ pub fn solve(
     s: &GridSettings,
     progress: &mut dyn FnMut(u32),
 ) -> Result<(Vec<f32>, GridFigures), crate::Error> {
+    // The shaders read every array through buffer device addresses.
+    let addresses = ctx.info().buffer_device_address;
     let on_gpu = match s.solver {
-        GridSolver::Auto => !ctx.info().is_cpu(),
+        GridSolver::Auto => !ctx.info().is_cpu() && addresses,
+        GridSolver::Gpu if !addresses => {
+            return Err(crate::Error::Input(format!(
+                "[grid] solver = \"gpu\": {} has no buffer device addresses, which the grid shaders read \
+                 their arrays through: use solver = \"cpu\" or \"auto\"",
+                ctx.info().name
+            )));
+        }
         GridSolver::Gpu => true,
         GridSolver::Cpu => false,
     };
