@@ -21,7 +21,7 @@
 //! ```
 //! Job keys: `scene`, `output`, `name`, `method`, `size`, `spp`, `seed`,
 //! `d_sep`, `lines`, `line_width`, `time`, `target_error`, `contrast`,
-//! `color`, `png16`, `linear`, `grid`. `{key}` in `output` is replaced by the
+//! `color`, `colormap`, `color_range`, `colorbar`, `png16`, `linear`, `grid`. `{key}` in `output` is replaced by the
 //! job's value (`{scene}` by the scene file's stem, `{index}` by the job's
 //! number).
 
@@ -36,7 +36,7 @@ use crate::render::post::Contrast;
 use crate::scene::{Method, Overrides, RenderJob};
 
 /// The keys a job (or `[defaults]`) may set, besides `scene`/`output`/`name`/`grid`.
-const VALUE_KEYS: [&str; 13] = [
+const VALUE_KEYS: [&str; 16] = [
     "method",
     "size",
     "spp",
@@ -48,11 +48,15 @@ const VALUE_KEYS: [&str; 13] = [
     "target_error",
     "contrast",
     "color",
+    "colormap",
+    "color_range",
+    "colorbar",
     "png16",
     "linear",
 ];
 /// Keys a `grid` may vary.
-const GRID_KEYS: [&str; 9] = ["method", "size", "spp", "seed", "d_sep", "time", "target_error", "contrast", "color"];
+const GRID_KEYS: [&str; 10] =
+    ["method", "size", "spp", "seed", "d_sep", "time", "target_error", "contrast", "color", "colormap"];
 /// The most jobs one manifest may expand to.
 pub(crate) const MAX_JOBS: usize = 100_000;
 
@@ -406,6 +410,12 @@ impl JobEntry {
             target_error: num("target_error")?,
             contrast: choice::<Contrast>("contrast", text("contrast")?)?,
             color: choice::<crate::render::color::ColorBy>("color", text("color")?)?,
+            colormap: text("colormap")?.map(|t| t.parse().map_err(|m| format!("colormap = {m}"))).transpose()?,
+            color_range: v
+                .get("color_range")
+                .map(|x| crate::render::color::range_from_toml(x).map_err(|m| format!("color_range = {m}")))
+                .transpose()?,
+            colorbar: choice::<crate::render::color::Colorbar>("colorbar", text("colorbar")?)?,
         })
     }
 }
@@ -718,6 +728,30 @@ mod tests {
         );
         assert_eq!(m.jobs[6].values["spp"], "8");
         assert!(m.jobs.iter().enumerate().all(|(i, j)| j.index == i));
+    }
+
+    #[test]
+    fn a_series_shares_one_colour_scale_from_the_defaults() {
+        let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/default.toml");
+        let m = manifest(&format!(
+            "[defaults]\ncolor = \"vorticity\"\ncolor_range = [-2, 2]\ncolorbar = \"separate\"\n\
+             [[job]]\nscene = \"{scene}\"\noutput = \"f-{{colormap}}.png\"\ngrid = {{ colormap = [\"coolwarm\", \"magma_r\"] }}\n\
+             [[job]]\nscene = \"{scene}\"\noutput = \"g.png\"\ncolor_range = \"0,1\"\ncolor = \"speed\"\n"
+        ))
+        .unwrap();
+        let jobs: Vec<RenderJob> = m.jobs.iter().map(|j| j.render_job(Path::new("/")).unwrap()).collect();
+        assert_eq!(jobs[0].color_range, Some([-2.0, 2.0]));
+        assert_eq!(jobs[1].color_range, Some([-2.0, 2.0]));
+        assert_eq!(jobs[0].colormap.map(|c| c.name()).as_deref(), Some("coolwarm"));
+        assert_eq!(jobs[1].colormap.map(|c| c.name()).as_deref(), Some("magma_r"));
+        assert_eq!(jobs[0].colorbar, crate::render::color::Colorbar::Separate);
+        assert_eq!(jobs[2].color_range, Some([0.0, 1.0]));
+        let m = manifest(&format!(
+            "[[job]]\nscene = \"{scene}\"\noutput = \"x.png\"\ncolor = \"speed\"\ncolor_range = [1, 0]\n"
+        ))
+        .unwrap();
+        let e = m.jobs[0].render_job(Path::new("/")).unwrap_err().to_string();
+        assert!(e.contains("color_range") && e.contains("MIN < MAX"), "{e}");
     }
 
     #[test]

@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::Error;
 use crate::field::{FieldSpec, Subtract};
 use crate::render::Method;
-use crate::render::color::ColorBy;
+use crate::render::color::{ColorBy, Colorbar};
 use crate::render::grid::GridSettings;
 use crate::render::lic::LicSettings;
 use crate::render::pathtrace::PtSettings;
@@ -101,6 +101,9 @@ pub struct Stopping {
 pub struct Post {
     pub contrast: Contrast,
     pub color: ColorBy,
+    pub colormap: Option<String>,
+    pub color_range: Option<[f64; 2]>,
+    pub colorbar: Colorbar,
     pub png_bits: u8,
     pub linear: bool,
 }
@@ -141,6 +144,9 @@ impl<'a> JobParts<'a> {
             grid,
             contrast,
             color,
+            colormap,
+            color_range,
+            colorbar,
         } = job;
         let settings = match method {
             Method::Wos => Settings::Wos(wos),
@@ -160,7 +166,15 @@ impl<'a> JobParts<'a> {
             sampling: Sampling { method: *method, seed: *seed, settings },
             size: *size,
             stopping: Stopping { spp: *spp, time_s: *time_s, target_error: *target_error },
-            post: Post { contrast: *contrast, color: *color, png_bits: *png_bits, linear: *linear },
+            post: Post {
+                contrast: *contrast,
+                color: *color,
+                colormap: colormap.map(|m| m.name()),
+                color_range: *color_range,
+                colorbar: *colorbar,
+                png_bits: *png_bits,
+                linear: *linear,
+            },
         }
     }
 }
@@ -364,6 +378,9 @@ mod tests {
             ("target_error", Box::new(|j| j.target_error = Some(0.01))),
             ("contrast", Box::new(|j| j.contrast = Contrast::Histeq)),
             ("color", Box::new(|j| j.color = ColorBy::Speed)),
+            ("colormap", Box::new(|j| j.colormap = "magma".parse().ok())),
+            ("color_range", Box::new(|j| j.color_range = Some([0.0, 2.0]))),
+            ("colorbar", Box::new(|j| j.colorbar = Colorbar::Append)),
             ("png_bits", Box::new(|j| j.png_bits = 16)),
             ("linear", Box::new(|j| j.linear ^= true)),
         ];

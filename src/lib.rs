@@ -15,6 +15,7 @@ pub mod compare;
 pub mod error;
 pub mod export;
 pub mod field;
+pub mod figure;
 pub mod fuzzing;
 pub mod geometry;
 pub mod gpu;

@@ -86,6 +86,19 @@ struct JobArgs {
     /// (viridis) or vorticity (red counter-clockwise, blue clockwise).
     #[arg(long, value_enum)]
     color: Option<flowmc::render::color::ColorBy>,
+    /// The colormap of --color: viridis, magma, inferno, plasma, cividis,
+    /// turbo, rdbu, piyg, brbg, coolwarm, gray; NAME_r reversed (default:
+    /// viridis for speed, rdbu_r for vorticity).
+    #[arg(long, value_name = "NAME", value_parser = clap::value_parser!(flowmc::render::color::Colormap))]
+    colormap: Option<flowmc::render::color::Colormap>,
+    /// The --color values at the colormap's ends (default: from the image,
+    /// its 99th percentile); give one range to renders that must share a scale.
+    #[arg(long, value_name = "MIN,MAX", value_parser = flowmc::render::color::parse_range, allow_hyphen_values = true)]
+    color_range: Option<[f64; 2]>,
+    /// A colour bar for --color: appended under the image, or written
+    /// beside it as OUTPUT's stem + .colorbar.png.
+    #[arg(long, value_enum, value_name = "WHERE")]
+    colorbar: Option<flowmc::render::color::Colorbar>,
     /// Write 16-bit PNG.
     #[arg(long)]
     png16: bool,
@@ -111,6 +124,9 @@ impl JobArgs {
             target_error: self.target_error,
             contrast: self.contrast,
             color: self.color,
+            colormap: self.colormap,
+            color_range: self.color_range,
+            colorbar: self.colorbar,
         };
         let is_scene = self.input.extension().is_some_and(|e| e.eq_ignore_ascii_case("toml"));
         let job = if is_scene {
@@ -165,9 +181,16 @@ enum Command {
         /// The methods, in order (pt renders its own, denser streamline set).
         #[arg(long, value_enum, value_delimiter = ',', default_values_t = flowmc::compare::ALL)]
         methods: Vec<Method>,
-        /// Each panel's size, WIDTHxHEIGHT.
-        #[arg(long, value_name = "WxH", value_parser = flowmc::scene::parse_size)]
+        /// Each panel's size, WIDTHxHEIGHT (a 0 keeps the domain's aspect ratio).
+        #[arg(long = "panel-size", visible_alias = "size", value_name = "WxH", value_parser = flowmc::scene::parse_size)]
         size: Option<[u32; 2]>,
+        /// auto (the grid closest to a portrait page for the domain's
+        /// shape), row, column, or ROWSxCOLUMNS.
+        #[arg(long, default_value = "auto", value_parser = clap::value_parser!(flowmc::compare::Layout))]
+        layout: flowmc::compare::Layout,
+        /// Panel letters (a), (b), … before the labels.
+        #[arg(long)]
+        letters: bool,
         /// Samples per pixel of the Monte Carlo methods.
         #[arg(long)]
         spp: Option<u32>,
@@ -184,6 +207,13 @@ enum Command {
         /// under the sheet.
         #[arg(long, value_enum)]
         color: Option<flowmc::render::color::ColorBy>,
+        /// The colormap of --color (see render --colormap).
+        #[arg(long, value_name = "NAME", value_parser = clap::value_parser!(flowmc::render::color::Colormap))]
+        colormap: Option<flowmc::render::color::Colormap>,
+        /// The --color values at the colormap's ends, shared by every panel
+        /// (default: from each image).
+        #[arg(long, value_name = "MIN,MAX", value_parser = flowmc::render::color::parse_range, allow_hyphen_values = true)]
+        color_range: Option<[f64; 2]>,
         /// Print a JSON report instead of a line.
         #[arg(long)]
         json: bool,
@@ -469,10 +499,27 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Compare { input, output, methods, size, spp, seed, series, contrast, color, json } => {
-            let o = Overrides { size, spp, seed, contrast, color, ..Default::default() };
+        Command::Compare {
+            input,
+            output,
+            methods,
+            size,
+            layout,
+            letters,
+            spp,
+            seed,
+            series,
+            contrast,
+            color,
+            colormap,
+            color_range,
+            json,
+        } => {
+            let o = Overrides { size, spp, seed, contrast, color, colormap, color_range, ..Default::default() };
             let render_options = flowmc::job::RenderOptions { gpu: options, quiet: true, ..Default::default() };
-            let report = flowmc::compare::compare(&input, &o, &methods, series.as_deref(), &render_options, &output)?;
+            let sheet = flowmc::compare::SheetOptions { layout, letters };
+            let series = series.as_deref();
+            let report = flowmc::compare::compare(&input, &o, &methods, series, &render_options, &sheet, &output)?;
             if json {
                 println!("{}", to_json(&report)?);
             } else {

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::field::{Domain, FieldSpec, SliceAxis, Subtract};
-use crate::render::color::ColorBy;
+use crate::render::color::{ColorBy, Colorbar, Colormap};
 use crate::render::lic::LicSettings;
 use crate::render::pathtrace::PtSettings;
 use crate::render::post::Contrast;
@@ -67,6 +67,10 @@ struct RenderSection {
     target_error: Option<f64>,
     contrast: Option<Contrast>,
     color: Option<ColorBy>,
+    colormap: Option<Colormap>,
+    /// `[min, max]` or `"min,max"`.
+    color_range: Option<toml::Value>,
+    colorbar: Option<Colorbar>,
 }
 
 /// Command-line overrides (the same meaning as the scene keys).
@@ -86,6 +90,9 @@ pub struct Overrides {
     pub target_error: Option<f64>,
     pub contrast: Option<Contrast>,
     pub color: Option<ColorBy>,
+    pub colormap: Option<Colormap>,
+    pub color_range: Option<[f64; 2]>,
+    pub colorbar: Option<Colorbar>,
 }
 
 /// A validated render: everything checked, paths resolved.
@@ -121,6 +128,11 @@ pub struct RenderJob {
     pub contrast: Contrast,
     /// A second attribute in colour.
     pub color: ColorBy,
+    /// Its map (`None`: the attribute's default).
+    pub colormap: Option<Colormap>,
+    /// The values at the map's ends (`None`: from the image).
+    pub color_range: Option<[f64; 2]>,
+    pub colorbar: Colorbar,
 }
 
 impl Default for RenderJob {
@@ -149,6 +161,9 @@ impl Default for RenderJob {
             grid: GridSettings::default(),
             contrast: Contrast::None,
             color: ColorBy::None,
+            colormap: None,
+            color_range: None,
+            colorbar: Colorbar::None,
         }
     }
 }
@@ -388,6 +403,16 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         grid: scene.grid,
         contrast: r.contrast.unwrap_or(d.contrast),
         color: r.color.unwrap_or(d.color),
+        colormap: r.colormap,
+        color_range: r
+            .color_range
+            .as_ref()
+            .map(|v| {
+                crate::render::color::range_from_toml(v)
+                    .map_err(|m| format!("{}: [render] color_range = {m}", path.display()))
+            })
+            .transpose()?,
+        colorbar: r.colorbar.unwrap_or(d.colorbar),
         ..d
     };
     let sp = &mut job.streamlines;
@@ -468,6 +493,26 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     if let Some(c) = o.color {
         job.color = c;
+    }
+    if o.colormap.is_some() {
+        job.colormap = o.colormap;
+    }
+    if o.color_range.is_some() {
+        job.color_range = o.color_range;
+    }
+    if let Some(c) = o.colorbar {
+        job.colorbar = c;
+    }
+    if let Some(r) = job.color_range {
+        crate::render::color::check_range(r)?;
+    }
+    if job.color == ColorBy::None
+        && (job.colormap.is_some() || job.color_range.is_some() || job.colorbar != Colorbar::None)
+    {
+        return Err(
+            "--colormap, --color-range and --colorbar colour an attribute: name one with --color speed|vorticity"
+                .into(),
+        );
     }
     if job.color != ColorBy::None && job.field.is_none() {
         return Err(format!("--color {}: needs a [field] (a lines file has no vectors)", job.color.name()));
@@ -589,6 +634,18 @@ output = "out.png"
         assert_eq!((j.spp, j.seed), (Some(16), 9));
         let t = scene("[field]\nanalytic = \"four_centers\"\n[render]\nsize = \"512x256\"\n").unwrap();
         assert_eq!(t.size, [512, 256], "size as WxH, as in batch manifests");
+        let c = scene(
+            "[field]\nanalytic = \"four_centers\"\n[render]\ncolor = \"vorticity\"\ncolormap = \"coolwarm\"\n\
+             color_range = [-3, 3.5]\ncolorbar = \"append\"\n",
+        )
+        .unwrap();
+        assert_eq!(
+            (c.colormap.unwrap().name(), c.color_range, c.colorbar),
+            ("coolwarm".into(), Some([-3.0, 3.5]), Colorbar::Append)
+        );
+        let c = scene("[field]\nanalytic = \"four_centers\"\n[render]\ncolor = \"speed\"\ncolor_range = \"0, 2\"\n")
+            .unwrap();
+        assert_eq!(c.color_range, Some([0.0, 2.0]));
         assert_eq!(j.streamlines.d_sep, 0.03);
         assert!(!j.streamlines.separatrices);
         assert_eq!(j.output.file_name().unwrap(), "out.png");

@@ -23,6 +23,7 @@ use crate::gpu::{Context, ContextOptions, ValidationLog};
 use crate::keys::JobKeys;
 use crate::output::{Encoding, WriteOptions, write_image};
 use crate::render::accumulate::{Accumulator, ResolveOptions};
+use crate::render::color::{ColorSpec, Colorbar};
 use crate::render::method::{MethodSettings, PassInputs};
 use crate::render::runner::{Pass, Progress, RunOptions, StopRules};
 use crate::scene::{RenderJob, resolve_size};
@@ -125,6 +126,12 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
     }
 }
 
+/// Where `--colorbar separate` writes the bar: OUTPUT's stem + `.colorbar.png`.
+pub fn colorbar_path(output: &Path) -> PathBuf {
+    let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "image".into());
+    output.with_file_name(format!("{stem}.colorbar.png"))
+}
+
 /// Seconds between checkpoints with `--resume` and no `--checkpoint`.
 pub(crate) const DEFAULT_CHECKPOINT_S: f64 = 60.0;
 
@@ -136,8 +143,36 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
     if let Some(stats) = &options.stats {
         crate::output::check_writable(stats)?;
     }
-    let (raster, encoding, mut report) = render_raster(job, options, None)?;
+    let bar_path = (job.colorbar == Colorbar::Separate).then(|| colorbar_path(&job.output));
+    if let Some(p) = &bar_path {
+        crate::output::check_writable(p)?;
+    }
+    let (mut raster, encoding, mut report) = render_raster(job, options, None)?;
+    let mut separate_bar = None;
+    if let (true, Some(range)) = (job.colorbar != Colorbar::None, report.color_range) {
+        let map = ColorSpec::new(job.color, job.colormap, job.color_range).map;
+        let (mut strip, mut rect) = crate::figure::color_bar(job.color, map, range, raster.width)?;
+        if job.colorbar == Colorbar::Append {
+            if encoding == Encoding::Radiometric {
+                strip.data.iter_mut().for_each(|v| *v = crate::output::srgb_decode(*v));
+            }
+            rect[1] += raster.height;
+            raster = crate::figure::stack(&raster, &strip);
+        } else {
+            separate_bar = Some(strip);
+        }
+        report.colorbar = Some(crate::figure::ColorBar {
+            attribute: job.color,
+            colormap: map.name(),
+            range,
+            rect,
+            file: bar_path.as_ref().map(|p| p.display().to_string()),
+        });
+    }
     write_image(&job.output, &raster, encoding, WriteOptions { png_bits: job.png_bits, linear: job.linear })?;
+    if let (Some(strip), Some(p)) = (&separate_bar, &bar_path) {
+        write_image(p, strip, Encoding::Display, WriteOptions::default())?;
+    }
     report.total_s = t0.elapsed().as_secs_f64();
     if let Some(path) = &options.stats {
         let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
@@ -216,9 +251,11 @@ pub fn render_raster(
     }
     if job.color != crate::render::color::ColorBy::None {
         let field = job_field.get().map_err(|_| Error::Input("--color needs a [field]".into()))?;
-        let (colored, range) = crate::render::color::colorize_with_range(&raster, field, job.color);
+        let spec = crate::render::color::ColorSpec::new(job.color, job.colormap, job.color_range);
+        let (colored, range) = crate::render::color::colorize_with_range(&raster, field, &spec);
         raster = colored;
         report.color = Some(job.color);
+        report.colormap = Some(spec.map.name());
         report.color_range = Some(range);
     }
     report.total_s = t0.elapsed().as_secs_f64();

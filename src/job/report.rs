@@ -76,9 +76,15 @@ pub struct RenderReport {
     pub contrast: Option<crate::render::post::ContrastReport>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub color: Option<crate::render::color::ColorBy>,
+    /// Its colormap.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub colormap: Option<String>,
     /// The attribute values at the colormap's ends.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub color_range: Option<[f64; 2]>,
+    /// The colour bar (`--colorbar`): its range, and where it was drawn.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub colorbar: Option<crate::figure::ColorBar>,
 }
 
 impl Default for RenderReport {
@@ -114,7 +120,9 @@ impl Default for RenderReport {
             checkpoint: None,
             contrast: None,
             color: None,
+            colormap: None,
             color_range: None,
+            colorbar: None,
         }
     }
 }

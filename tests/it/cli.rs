@@ -1,5 +1,6 @@
 //! The `flowmc` binary as a user runs it: output, messages and exit codes.
 
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn flowmc(args: &[&str], env: &[(&str, &str)]) -> Output {
@@ -833,15 +834,19 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
         assert_eq!(p["method"], m);
         assert!(p["label"].as_str().unwrap().starts_with(&format!("{m} — ")), "{p}");
     }
-    // 8 px gaps around three 64 px panels, a 28 px label strip under them.
+    // Three square panels: auto picks 2 x 2 (closest to a page), gaps and
+    // label strips from the panel width.
+    let sp = flowmc::compare::Spacing::for_panel(64);
+    assert_eq!(v["grid"], serde_json::json!([2, 2]));
     let img = flowmc::output::read_image(&out).unwrap();
-    assert_eq!((img.width, img.height), (8 + 3 * (64 + 8), 8 + 64 + 28 + 8));
+    assert_eq!([img.width, img.height], sp.sheet([64, 64], 2, 2));
     assert_eq!(v["size"], serde_json::json!([img.width, img.height]));
     // Each label strip has ink (dark text on white), the gaps none.
-    for k in 0..3u32 {
-        let x0 = 8 + k * 72;
+    for (k, p) in panels.iter().enumerate() {
+        let [x0, y0] = sp.corner([64, 64], k as u32 / 2, k as u32 % 2);
+        assert_eq!((p["x"].as_u64().unwrap() as u32, p["y"].as_u64().unwrap() as u32), (x0, y0));
         let ink = (x0..x0 + 64)
-            .flat_map(|x| (8 + 64..8 + 64 + 28).map(move |y| (x, y)))
+            .flat_map(|x| (y0 + 64..y0 + 64 + sp.label_h).map(move |y| (x, y)))
             .filter(|&(x, y)| img.at(x, y, 0) < 0.5)
             .count();
         assert!(ink > 20, "panel {k}: {ink} dark label pixels");
@@ -858,7 +863,8 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
     let label = panels[3]["label"].as_str().unwrap();
     let n: usize = label.strip_prefix("pt, ").and_then(|l| l.split(' ').next()).and_then(|n| n.parse().ok()).unwrap();
     assert!(n > v["lines"].as_u64().unwrap() as usize, "pt's set ({label}) is not denser than {}", v["lines"]);
-    assert_eq!(flowmc::output::read_image(&full).unwrap().width, 8 + 4 * (48 + 8));
+    let sp48 = flowmc::compare::Spacing::for_panel(48);
+    assert_eq!(flowmc::output::read_image(&full).unwrap().width, sp48.sheet([48, 48], 2, 2)[0]);
     // --color: every panel coloured, and a colour bar under them from
     // viridis(0) at the left to viridis(1) at the right, with its range.
     let colored = dir.path().join("color.png");
@@ -871,15 +877,16 @@ fn compare_writes_a_labelled_sheet_and_refuses_missing_methods() {
     assert_eq!(bar["range"][0], 0.0);
     assert!(bar["range"][1].as_f64().unwrap() > 0.0, "{bar}");
     let img = flowmc::output::read_image(&colored).unwrap();
-    assert_eq!(img.height, 8 + 48 + 28 + 8 + 14 + 28 + 8);
+    assert_eq!(v["grid"], serde_json::json!([2, 1]), "two square panels: a column");
+    assert!(img.height > sp48.sheet([48, 48], 2, 1)[1], "the bar strip under the panels");
     let r = |k: usize| bar["rect"][k].as_u64().unwrap() as u32;
-    let (x0, y, bw) = (r(0), r(1) + 7, r(2));
+    let (x0, y, bw) = (r(0), r(1) + r(3) / 2, r(2));
     let near = |x: u32, want: [f32; 3]| (0..3u32).all(|c| (img.at(x, y, c) - want[c as usize]).abs() < 0.03);
     assert!(near(x0, [68.0 / 255.0, 1.0 / 255.0, 84.0 / 255.0]), "bar start is not viridis(0)");
     assert!(near(x0 + bw - 1, [253.0 / 255.0, 231.0 / 255.0, 37.0 / 255.0]), "bar end is not viridis(1)");
     // The panels are coloured: many pixels far from gray.
-    let colourful = (8..112)
-        .flat_map(|x| (8..56).map(move |y| (x, y)))
+    let colourful = (sp48.gap..sp48.gap + 48)
+        .flat_map(|x| (sp48.gap..sp48.gap + 96).map(move |y| (x, y)))
         .filter(|&(x, y)| {
             let c = [img.at(x, y, 0), img.at(x, y, 1), img.at(x, y, 2)];
             c.iter().cloned().fold(0.0f32, f32::max) - c.iter().cloned().fold(1.0f32, f32::min) > 0.15
@@ -937,8 +944,21 @@ fn compare_series_is_a_convergence_sheet() {
     // The error against the last falls with spp, and the last is 0.
     assert!(rmse[0] > rmse[1] && rmse[1] > rmse[2] && rmse[2] == 0.0, "{rmse:?}");
     assert_eq!(panels.iter().map(|p| p["spp"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 4, 16]);
+    // One method's counts, square panels: auto flows them like a plain sheet.
     let img = flowmc::output::read_image(&out).unwrap();
-    assert_eq!((img.width, img.height), (8 + 3 * (48 + 8), 8 + 48 + 28 + 8));
+    let sp = flowmc::compare::Spacing::for_panel(48);
+    let [rows, cols] = [v["grid"][0].as_u64().unwrap() as u32, v["grid"][1].as_u64().unwrap() as u32];
+    assert_eq!([img.width, img.height], sp.sheet([48, 48], rows, cols));
+    // --layout row --letters: one row, lettered labels.
+    let row = dir.path().join("row.png");
+    let args = ["compare", &scene, "-o", row.to_str().unwrap(), "--methods", "wos", "--series", "1,4,16"];
+    let o = flowmc(&[&args[..], &["--panel-size", "48x48", "--layout", "row", "--letters", "--json"]].concat(), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["grid"], serde_json::json!([1, 3]));
+    let labels: Vec<&str> = v["panels"].as_array().unwrap().iter().map(|p| p["label"].as_str().unwrap()).collect();
+    assert!(labels[0].starts_with("(a) 1 spp") && labels[2].starts_with("(c) 16 spp"), "{labels:?}");
+    assert_eq!(flowmc::output::read_image(&row).unwrap().width, sp.sheet([48, 48], 1, 3)[0]);
     let bad = dir.path().join("bad.png");
     let b = bad.to_str().unwrap();
     assert_error(
@@ -951,5 +971,128 @@ fn compare_series_is_a_convergence_sheet() {
         2,
         "increasing sample counts",
     );
+    assert_error(
+        &flowmc(&["compare", &scene, "-o", b, "--methods", "wos", "--series", "1,4,16", "--layout", "1x2"], &[]),
+        2,
+        "--layout 1x2 holds 2 panels, the sheet has 3",
+    );
+    assert_error(&flowmc(&["compare", &scene, "-o", b, "--layout", "3by2"], &[]), 2, "expected auto, row, column");
     assert!(!bad.exists());
+}
+
+#[test]
+fn a_wide_field_gets_a_column_sheet() {
+    // A 5 : 1 channel (the issue's 2088 x 189 single row): auto stacks the
+    // panels into a column a page can hold.
+    let dir = workdir();
+    let scene = dir.path().join("channel.toml");
+    std::fs::write(
+        &scene,
+        "[field]\nexpr = [\"1 - y*y\", \"0.3*sin(3*x)\"]\ndomain = [0.0, -1.0, 10.0, 1.0]\n\
+         [streamlines]\nd_sep = 0.02\n[render]\nsize = [200, 0]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("sheet.png");
+    let args = ["compare", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--methods", "lines,lic,wos"];
+    let o = flowmc(&[&args[..], &["--spp", "2", "--letters", "--json"]].concat(), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["grid"], serde_json::json!([3, 1]));
+    assert_eq!(v["panel_size"], serde_json::json!([200, 40]));
+    let img = flowmc::output::read_image(&out).unwrap();
+    assert_eq!([img.width, img.height], flowmc::compare::Spacing::for_panel(200).sheet([200, 40], 3, 1));
+    assert!((img.width as f64 / img.height as f64) < 1.5, "{}x{}", img.width, img.height);
+    let ys: Vec<u64> = v["panels"].as_array().unwrap().iter().map(|p| p["y"].as_u64().unwrap()).collect();
+    assert!(ys[0] < ys[1] && ys[1] < ys[2], "{ys:?}");
+    assert!(v["panels"][1]["label"].as_str().unwrap().starts_with("(b) lic"));
+}
+
+#[test]
+fn a_colour_range_is_shared_and_a_colour_bar_is_drawn() {
+    // Speed x + 1 on [-1, 1] and on [-1, 3]: with one --color-range the
+    // pixels at equal x (equal speed) get equal colours in both images.
+    let dir = workdir();
+    let scene = |name: &str, xmax: f64| {
+        let p = dir.path().join(name);
+        std::fs::write(
+            &p,
+            format!(
+                "[field]\nexpr = [\"x + 1\", \"0\"]\ndomain = [-1.0, -1.0, {xmax}, 1.0]\n[render]\nmethod = \"lines\"\n"
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let (a, b) = (scene("a.toml", 1.0), scene("b.toml", 3.0));
+    let render = |s: &Path, size: &str, extra: &[&str]| {
+        let out = s.with_extension("png");
+        let stats = s.with_extension("json");
+        let args = ["render", s.to_str().unwrap(), "-o", out.to_str().unwrap(), "--size", size, "--color", "speed"];
+        let st = ["--stats", stats.to_str().unwrap(), "--quiet", "--d-sep", "0.2", "--line-width", "0.5"];
+        let o = flowmc(&[&args[..], &st[..], extra].concat(), &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+        (flowmc::output::read_image(&out).unwrap(), v)
+    };
+    let range = ["--color-range", "0,4", "--colormap", "magma"];
+    let (ia, va) = render(&a, "32x32", &range);
+    let (ib, vb) = render(&b, "64x32", &range);
+    assert_eq!(va["color_range"], serde_json::json!([0.0, 4.0]));
+    assert_eq!(va["colormap"], "magma");
+    assert_eq!(vb["color_range"], va["color_range"]);
+    // The lines differ between the two sets; the white between them is the
+    // colormap itself: compare pixels unlit in both.
+    let rgb = |img: &flowmc::raster::Raster, x: u32, y: u32| [0, 1, 2].map(|k| img.at(x, y, k));
+    let lum = |c: [f32; 3]| c[0] + c[1] + c[2];
+    let (mut worst, mut count) = (0.0f32, 0);
+    for x in 0..32 {
+        for y in 0..32 {
+            let (p, q) = (rgb(&ia, x, y), rgb(&ib, x, y));
+            // Both background: the brighter of the pixels in its column.
+            let top = |img: &flowmc::raster::Raster| (0..32).map(|j| lum(rgb(img, x, j))).fold(0.0, f32::max);
+            if lum(p) >= top(&ia) - 1e-6 && lum(q) >= top(&ib) - 1e-6 {
+                worst = worst.max((0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f32::max));
+                count += 1;
+            }
+        }
+    }
+    assert!(count > 100, "{count} background pixels compared");
+    assert!(worst == 0.0, "equal speeds, colours differ by {worst}");
+    // Each image's own range: the same speeds differ.
+    let (ia, _) = render(&a, "32x32", &[]);
+    let (ib, _) = render(&b, "64x32", &[]);
+    let brightest = |img: &flowmc::raster::Raster, x: u32| {
+        (0..32).map(|j| rgb(img, x, j)).max_by(|a, b| lum(*a).total_cmp(&lum(*b))).unwrap()
+    };
+    let differ =
+        (0..32).filter(|&x| (0..3).any(|k| (brightest(&ia, x)[k] - brightest(&ib, x)[k]).abs() > 0.05)).count();
+    assert!(differ > 16, "own percentiles should differ ({differ} columns)");
+    // --colorbar append: the image grows by the strip, whose ends are magma's.
+    let (img, v) = render(&a, "128x128", &[&range[..], &["--colorbar", "append"]].concat());
+    let bar = &v["colorbar"];
+    assert_eq!(bar["range"], serde_json::json!([0.0, 4.0]));
+    assert!(img.height > 128 && img.width == 128, "{}x{}", img.width, img.height);
+    let r = |k: usize| bar["rect"][k].as_u64().unwrap() as u32;
+    let y = r(1) + r(3) / 2;
+    let near =
+        |x: u32, want: [u8; 3]| (0..3u32).all(|c| (img.at(x, y, c) - want[c as usize] as f32 / 255.0).abs() < 0.03);
+    assert!(near(r(0), [0, 0, 4]) && near(r(0) + r(2) - 1, [0xfc, 0xfd, 0xbf]), "magma's ends");
+    // --colorbar separate: the image keeps its size, the bar is its own file.
+    let (img, v) = render(&a, "128x128", &[&range[..], &["--colorbar", "separate"]].concat());
+    assert_eq!((img.width, img.height), (128, 128));
+    let file = v["colorbar"]["file"].as_str().unwrap();
+    assert!(file.ends_with("a.colorbar.png"), "{file}");
+    assert_eq!(flowmc::output::read_image(Path::new(file)).unwrap().width, 128);
+    // Bad values: one line, nothing written.
+    let out = dir.path().join("bad.png");
+    let o = flowmc(
+        &["render", a.to_str().unwrap(), "-o", out.to_str().unwrap(), "--color", "speed", "--color-range", "2,1"],
+        &[],
+    );
+    assert_error(&o, 2, "needs finite MIN < MAX");
+    let o = flowmc(&["render", a.to_str().unwrap(), "-o", out.to_str().unwrap(), "--colormap", "jet"], &[]);
+    assert_error(&o, 2, "unknown colormap 'jet'");
+    let o = flowmc(&["render", a.to_str().unwrap(), "-o", out.to_str().unwrap(), "--colorbar", "append"], &[]);
+    assert_error(&o, 2, "name one with --color speed|vorticity");
+    assert!(!out.exists());
 }
