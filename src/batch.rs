@@ -20,7 +20,7 @@
 //! grid = { method = ["wos", "pt"], spp = [64, 256] }   # optional: one job per combination
 //! ```
 //! Job keys: `scene`, `output`, `name`, `method`, `size`, `spp`, `seed`,
-//! `d_sep`, `lines`, `line_width`, `time`, `target_error`, `contrast`,
+//! `d_sep`, `lines`, `line_width`, `line_ends`, `arrows`, `arrow_spacing`, `time`, `target_error`, `contrast`,
 //! `color`, `colormap`, `color_range`, `colorbar`, `png16`, `linear`, `grid`. `{key}` in `output` is replaced by the
 //! job's value (`{scene}` by the scene file's stem, `{index}` by the job's
 //! number).
@@ -36,7 +36,7 @@ use crate::render::post::Contrast;
 use crate::scene::{Method, Overrides, RenderJob};
 
 /// The keys a job (or `[defaults]`) may set, besides `scene`/`output`/`name`/`grid`.
-const VALUE_KEYS: [&str; 16] = [
+const VALUE_KEYS: [&str; 19] = [
     "method",
     "size",
     "spp",
@@ -44,6 +44,9 @@ const VALUE_KEYS: [&str; 16] = [
     "d_sep",
     "lines",
     "line_width",
+    "line_ends",
+    "arrows",
+    "arrow_spacing",
     "time",
     "target_error",
     "contrast",
@@ -404,6 +407,9 @@ impl JobEntry {
             lines: text("lines")?.map(|l| base.join(l)),
             d_sep: num("d_sep")?,
             line_width: num("line_width")?,
+            line_ends: choice::<crate::render::lines::LineEnds>("line_ends", text("line_ends")?)?,
+            arrows: v.contains_key("arrows").then(|| flag("arrows")).transpose()?,
+            arrow_spacing: num("arrow_spacing")?,
             png_bits: flag("png16")?.then_some(16),
             linear: flag("linear")?,
             time_s: num("time")?,
@@ -685,12 +691,7 @@ pub fn run(
 }
 
 fn write_summary(path: &Path, summary: &Summary) -> Result<(), Error> {
-    let text = serde_json::to_string_pretty(summary).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
-    crate::output::write_atomic(path, |f| {
-        use std::io::Write;
-        f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
-    })?;
-    Ok(())
+    crate::output::write_json(path, summary)
 }
 
 #[cfg(test)]

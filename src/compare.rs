@@ -198,6 +198,9 @@ pub fn compare(
     out: &Path,
 ) -> Result<CompareReport, Error> {
     crate::output::check_writable(out)?;
+    if crate::render::vector::vector_format(out).is_some() {
+        return Err(Error::Input(format!("{}: a sheet is an image of pixels: use .png or .exr", out.display())));
+    }
     if methods.is_empty() {
         return Err(Error::Input("compare: --methods names no method".into()));
     }

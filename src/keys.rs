@@ -24,6 +24,7 @@ use crate::render::Method;
 use crate::render::color::{ColorBy, Colorbar};
 use crate::render::grid::GridSettings;
 use crate::render::lic::LicSettings;
+use crate::render::lines::LineEnds;
 use crate::render::pathtrace::PtSettings;
 use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
@@ -75,7 +76,7 @@ pub enum Settings<'a> {
     Wos(&'a WosSettings),
     Pt(&'a PtSettings),
     Lic(&'a LicSettings),
-    Lines { line_width_px: f64 },
+    Lines { line_width_px: f64, line_ends: LineEnds, arrows: bool, arrow_spacing: f64 },
     Grid(&'a GridSettings),
 }
 
@@ -134,6 +135,9 @@ impl<'a> JobParts<'a> {
             seed,
             output: _, // where the image goes: the output's own stats hold its key
             line_width_px,
+            line_ends,
+            arrows,
+            arrow_spacing,
             png_bits,
             linear,
             time_s,
@@ -152,7 +156,13 @@ impl<'a> JobParts<'a> {
             Method::Wos => Settings::Wos(wos),
             Method::Pt => Settings::Pt(pt),
             Method::Lic => Settings::Lic(lic),
-            Method::Lines => Settings::Lines { line_width_px: *line_width_px },
+            Method::Lines => Settings::Lines {
+                line_width_px: *line_width_px,
+                line_ends: *line_ends,
+                // Spacing decides nothing without arrows.
+                arrows: *arrows,
+                arrow_spacing: if *arrows { *arrow_spacing } else { 0.0 },
+            },
             Method::Grid => Settings::Grid(grid),
         };
         JobParts {
@@ -335,6 +345,8 @@ mod tests {
         let sampling: Vec<(&str, &RenderJob, Change)> = vec![
             ("method", &job, Box::new(|j| j.method = Method::Wos)),
             ("line_width", &job, Box::new(|j| j.line_width_px = 2.0)),
+            ("line_ends", &job, Box::new(|j| j.line_ends = LineEnds::Taper)),
+            ("arrows", &job, Box::new(|j| j.arrows = true)),
             ("wos.epsilon", &wos, Box::new(|j| j.wos.epsilon *= 2.0)),
             ("wos.radius", &wos, Box::new(|j| j.wos.radius = Some(0.1))),
             ("wos.max_steps", &wos, Box::new(|j| j.wos.max_steps += 1)),

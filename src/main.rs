@@ -78,6 +78,16 @@ struct JobArgs {
     /// Line width in pixels (lines method).
     #[arg(long, value_name = "PX")]
     line_width: Option<f64>,
+    /// How the lines method draws faded ends: fade (lighter) or taper
+    /// (narrower; what vector output draws).
+    #[arg(long, value_enum)]
+    line_ends: Option<flowmc::render::lines::LineEnds>,
+    /// Arrowheads along the lines showing the flow's direction (lines method).
+    #[arg(long)]
+    arrows: bool,
+    /// Arrowheads this many d_sep apart along a line (default 5).
+    #[arg(long, value_name = "D_SEP")]
+    arrow_spacing: Option<f64>,
     /// Contrast enhancement of the output: a 1–99 percentile stretch,
     /// histogram equalization or CLAHE.
     #[arg(long, value_enum)]
@@ -118,6 +128,9 @@ impl JobArgs {
             lines: self.lines.clone(),
             d_sep: self.d_sep,
             line_width: self.line_width,
+            line_ends: self.line_ends,
+            arrows: self.arrows.then_some(true),
+            arrow_spacing: self.arrow_spacing,
             png_bits: self.png16.then_some(16),
             linear: self.linear,
             time_s: self.time,

@@ -57,6 +57,9 @@ impl Default for WriteOptions {
 pub enum Format {
     Png,
     Exr,
+    /// Vector formats: the lines method and `flowmc streamlines` only.
+    Svg,
+    Pdf,
 }
 
 /// The format chosen by the file extension.
@@ -65,6 +68,8 @@ pub fn format_of(path: &Path) -> Result<Format, OutputError> {
     match ext.as_str() {
         "png" => Ok(Format::Png),
         "exr" => Ok(Format::Exr),
+        "svg" => Ok(Format::Svg),
+        "pdf" => Ok(Format::Pdf),
         _ => Err(OutputError::UnknownFormat { path: path.to_owned(), ext }),
     }
 }
@@ -112,6 +117,12 @@ pub(crate) fn srgb_decode(x: f32) -> f32 {
 /// Writes `raster` to `path` (format from the extension), atomically.
 pub fn write_image(path: &Path, raster: &Raster, encoding: Encoding, options: WriteOptions) -> Result<(), OutputError> {
     let format = format_of(path)?;
+    if matches!(format, Format::Svg | Format::Pdf) {
+        return Err(OutputError::Bad {
+            path: path.to_owned(),
+            message: "an image of pixels is written as .png or .exr (vector output draws the lines method)".into(),
+        });
+    }
     raster.check().map_err(|message| OutputError::Bad { path: path.to_owned(), message })?;
     if !matches!(options.png_bits, 8 | 16) {
         return Err(OutputError::Bad {
@@ -122,7 +133,18 @@ pub fn write_image(path: &Path, raster: &Raster, encoding: Encoding, options: Wr
     write_atomic(path, |file| match format {
         Format::Png => write_png(file, raster, encoding, options),
         Format::Exr => write_exr(file, raster),
+        Format::Svg | Format::Pdf => Err(("image", "not a raster format".into())),
     })
+}
+
+/// Writes `value` as pretty JSON (and a newline) to `path`, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), crate::Error> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| crate::Error::Internal(format!("JSON: {e}")))?;
+    write_atomic(path, |f| {
+        use std::io::Write;
+        f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
+    })?;
+    Ok(())
 }
 
 /// Runs `write` on a temporary file next to `path`, then renames it into place.
@@ -248,6 +270,7 @@ pub fn read_image(path: &Path) -> Result<Raster, OutputError> {
             };
             Ok(Raster { width: w, height: h, channels, data })
         }
+        Format::Svg | Format::Pdf => Err(err("a vector file is not read back as an image".into())),
         Format::Exr => {
             use exr::prelude::*;
             let image = read()

@@ -14,6 +14,7 @@ use serde::Deserialize;
 use crate::field::{Domain, FieldSpec, SliceAxis, Subtract};
 use crate::render::color::{ColorBy, Colorbar, Colormap};
 use crate::render::lic::LicSettings;
+use crate::render::lines::LineEnds;
 use crate::render::pathtrace::PtSettings;
 use crate::render::post::Contrast;
 use crate::render::wos::WosSettings;
@@ -61,6 +62,9 @@ struct RenderSection {
     seed: Option<i64>,
     output: Option<String>,
     line_width: Option<f64>,
+    line_ends: Option<LineEnds>,
+    arrows: Option<bool>,
+    arrow_spacing: Option<f64>,
     png_bits: Option<i64>,
     linear: Option<bool>,
     time: Option<f64>,
@@ -84,6 +88,9 @@ pub struct Overrides {
     pub lines: Option<PathBuf>,
     pub d_sep: Option<f64>,
     pub line_width: Option<f64>,
+    pub line_ends: Option<LineEnds>,
+    pub arrows: Option<bool>,
+    pub arrow_spacing: Option<f64>,
     pub png_bits: Option<u8>,
     pub linear: bool,
     pub time_s: Option<f64>,
@@ -114,6 +121,12 @@ pub struct RenderJob {
     pub seed: u32,
     pub output: PathBuf,
     pub line_width_px: f64,
+    /// Faded ends as lighter or as narrower ink (lines method).
+    pub line_ends: LineEnds,
+    /// Arrowheads showing the flow's direction (lines method).
+    pub arrows: bool,
+    /// Their spacing along a line, in d_sep.
+    pub arrow_spacing: f64,
     pub png_bits: u8,
     pub linear: bool,
     /// Stop after this many seconds of rendering (Monte Carlo methods).
@@ -151,6 +164,9 @@ impl Default for RenderJob {
             seed: 1,
             output: PathBuf::new(),
             line_width_px: 1.5,
+            line_ends: LineEnds::Fade,
+            arrows: false,
+            arrow_spacing: crate::render::lines::DEFAULT_ARROW_SPACING,
             png_bits: 8,
             linear: false,
             time_s: None,
@@ -172,6 +188,17 @@ impl Default for RenderJob {
 pub const DEFAULT_SPP: u32 = 64;
 
 impl RenderJob {
+    /// How the lines method draws this job's lines (in `domain`).
+    pub fn line_style(&self, domain: &Domain) -> crate::render::lines::LineStyle {
+        crate::render::lines::LineStyle {
+            width_px: self.line_width_px,
+            ends: self.line_ends,
+            arrows: self.arrows,
+            arrow_spacing: self.arrow_spacing,
+            d_sep: self.streamlines.d_sep * domain.width(),
+        }
+    }
+
     /// The sample count the render stops at (Monte Carlo methods): the one
     /// named (scene, command line, manifest), which caps `time` and
     /// `target_error` too (whichever comes first); else, with `time` or
@@ -394,6 +421,9 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         lines,
         method: r.method.unwrap_or(d.method),
         line_width_px: r.line_width.unwrap_or(d.line_width_px),
+        line_ends: r.line_ends.unwrap_or(d.line_ends),
+        arrows: r.arrows.unwrap_or(d.arrows),
+        arrow_spacing: r.arrow_spacing.unwrap_or(d.arrow_spacing),
         linear: r.linear.unwrap_or(d.linear),
         time_s: r.time,
         target_error: r.target_error,
@@ -519,6 +549,24 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     if let Some(v) = o.line_width {
         job.line_width_px = v;
+    }
+    if let Some(v) = o.line_ends {
+        job.line_ends = v;
+    }
+    if let Some(v) = o.arrows {
+        if v && job.method != Method::Lines {
+            return Err(format!(
+                "--arrows: the lines method draws arrowheads; {} does not (render --method lines)",
+                job.method.name()
+            ));
+        }
+        job.arrows = v;
+    }
+    if let Some(v) = o.arrow_spacing {
+        job.arrow_spacing = v;
+    }
+    if !(job.arrow_spacing.is_finite() && (1.0..=1000.0).contains(&job.arrow_spacing)) {
+        return Err(format!("arrow_spacing = {}: must be in [1, 1000] d_sep", job.arrow_spacing));
     }
     if let Some(v) = o.png_bits {
         job.png_bits = v;

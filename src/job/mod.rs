@@ -126,6 +126,54 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
     }
 }
 
+/// `render -o fig.svg|fig.pdf`: the lines method's drawing as vector art.
+fn render_vector(job: &RenderJob, options: &RenderOptions, t0: Instant) -> Result<RenderReport, Error> {
+    let out = job.output.display();
+    if job.method != crate::render::Method::Lines {
+        return Err(Error::Input(format!(
+            "{out}: vector output draws the lines method; {} renders pixels (use .png or .exr)",
+            job.method.name()
+        )));
+    }
+    let refuse = |what: &str| Err(Error::Input(format!("{out}: {what} applies to pixels, not to vector output")));
+    if job.contrast != crate::render::post::Contrast::None {
+        return refuse("--contrast");
+    }
+    if job.color != crate::render::color::ColorBy::None {
+        return refuse("--color (the gray image times a colormap)");
+    }
+    if options.checkpoint_s.is_some() || options.resume {
+        return Err(Error::Input(format!("{out}: --checkpoint and --resume are for Monte Carlo methods")));
+    }
+    if let Some(stats) = &options.stats {
+        crate::output::check_writable(stats)?;
+    }
+    let job_field = JobField::new(job);
+    let mut report = RenderReport::for_job(job, options);
+    let (lines, times) = streamlines_timed_in(job, &job_field)?;
+    report.stages = times;
+    report.streamlines_s = t0.elapsed().as_secs_f64();
+    let size = resolve_size(job.size, &lines.domain);
+    report.size = size;
+    report.lines = lines.lines.len();
+    let t1 = Instant::now();
+    let d = crate::render::vector::write_vector(&job.output, &lines, size, &job.line_style(&lines.domain))?;
+    report.render_s = t1.elapsed().as_secs_f64();
+    report.vector = Some(crate::job::report::VectorReport {
+        paths: d.lines.len(),
+        arrows: d.arrows.len(),
+        bytes: std::fs::metadata(&job.output).map(|m| m.len()).unwrap_or(0),
+    });
+    if options.stats.is_some() {
+        report.placement = Some(placement_report_in(job, &lines, &job_field)?);
+    }
+    report.total_s = t0.elapsed().as_secs_f64();
+    if let Some(path) = &options.stats {
+        write_stats(path, &report)?;
+    }
+    Ok(report)
+}
+
 /// Where `--colorbar separate` writes the bar: OUTPUT's stem + `.colorbar.png`.
 pub fn colorbar_path(output: &Path) -> PathBuf {
     let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "image".into());
@@ -142,6 +190,9 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
     crate::output::check_writable(&job.output)?;
     if let Some(stats) = &options.stats {
         crate::output::check_writable(stats)?;
+    }
+    if crate::render::vector::vector_format(&job.output).is_some() {
+        return render_vector(job, options, t0);
     }
     let bar_path = (job.colorbar == Colorbar::Separate).then(|| colorbar_path(&job.output));
     if let Some(p) = &bar_path {
@@ -175,13 +226,13 @@ pub fn render(job: &RenderJob, options: &RenderOptions) -> Result<RenderReport, 
     }
     report.total_s = t0.elapsed().as_secs_f64();
     if let Some(path) = &options.stats {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(format!("JSON: {e}")))?;
-        crate::output::write_atomic(path, |f| {
-            use std::io::Write;
-            f.write_all(text.as_bytes()).and_then(|_| f.write_all(b"\n")).map_err(|e| ("JSON", e.to_string()))
-        })?;
+        write_stats(path, &report)?;
     }
     Ok(report)
+}
+
+fn write_stats(path: &Path, report: &RenderReport) -> Result<(), Error> {
+    crate::output::write_json(path, report)
 }
 
 /// Runs the job into an image (post-processed, not written): with `lines`,
@@ -200,13 +251,7 @@ pub fn render_raster(
     } else {
         None
     };
-    let mut report = RenderReport {
-        output: job.output.display().to_string(),
-        method: job.method,
-        seed: job.seed,
-        job_hash: options.job_hash.clone(),
-        ..RenderReport::default()
-    };
+    let mut report = RenderReport::for_job(job, options);
     let owned: Arc<Streamlines>;
     let lines = match lines {
         Some(l) => l,
@@ -238,7 +283,7 @@ pub fn render_raster(
         })?
     } else {
         let t1 = Instant::now();
-        let r = crate::render::lines::render_lines(lines, size[0], size[1], job.line_width_px);
+        let r = crate::render::lines::render_lines(lines, size[0], size[1], &job.line_style(&lines.domain));
         report.render_s = t1.elapsed().as_secs_f64();
         (r, Encoding::Display)
     };
@@ -502,9 +547,9 @@ pub fn write_streamlines_with(
     report: bool,
 ) -> Result<(usize, StreamlineTimes, Option<streamlines::report::PlacementReport>), Error> {
     let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
-    if !matches!(ext.as_str(), "json" | "vtp") {
+    if !matches!(ext.as_str(), "json" | "vtp" | "svg" | "pdf") {
         return Err(Error::Input(format!(
-            "{}: unsupported streamline format {ext:?} (use .json, or .vtp for ParaView)",
+            "{}: unsupported streamline format {ext:?} (use .json, .vtp for ParaView, or .svg/.pdf for a drawing)",
             out.display()
         )));
     }
@@ -519,6 +564,12 @@ pub fn write_streamlines_with(
         "seed": job.seed,
         "source": job.source.display().to_string(),
     });
+    if matches!(ext.as_str(), "svg" | "pdf") {
+        let size = resolve_size(job.size, &lines.domain);
+        crate::render::vector::write_vector(out, &lines, size, &job.line_style(&lines.domain))?;
+        let r = if report { Some(placement_report_in(job, &lines, &job_field)?) } else { None };
+        return Ok((lines.lines.len(), times, r));
+    }
     let (what, text) = match ext.as_str() {
         "vtp" => ("VTP", streamlines::vtp::to_vtp(&lines)),
         _ => ("JSON", streamlines::json::to_json(&lines, params)),

@@ -85,6 +85,30 @@ pub struct RenderReport {
     /// The colour bar (`--colorbar`): its range, and where it was drawn.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub colorbar: Option<crate::figure::ColorBar>,
+    /// Vector output (`-o .svg|.pdf`): what it holds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vector: Option<VectorReport>,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct VectorReport {
+    /// One closed path per line.
+    pub paths: usize,
+    pub arrows: usize,
+    pub bytes: u64,
+}
+
+impl RenderReport {
+    /// An empty report of `job`'s render under `options`.
+    pub fn for_job(job: &crate::scene::RenderJob, options: &super::RenderOptions) -> RenderReport {
+        RenderReport {
+            output: job.output.display().to_string(),
+            method: job.method,
+            seed: job.seed,
+            job_hash: options.job_hash.clone(),
+            ..RenderReport::default()
+        }
+    }
 }
 
 impl Default for RenderReport {
@@ -123,6 +147,7 @@ impl Default for RenderReport {
             colormap: None,
             color_range: None,
             colorbar: None,
+            vector: None,
         }
     }
 }

@@ -14,6 +14,7 @@ pub mod pathtrace;
 pub mod post;
 pub mod runner;
 pub mod sampler;
+pub mod vector;
 pub mod wos;
 pub mod wos_cache;
 

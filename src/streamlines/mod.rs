@@ -178,6 +178,8 @@ pub fn finish(domain: Domain, placed: Vec<PlacedLine>, fade_len: f64, d_sep: f64
         .map(|(i, (l, ends))| {
             let fade = if fade_len > 0.0 { fading::fade_values(&l.points, ends) } else { vec![1.0; l.points.len()] };
             let (g_left, g_right, height) = attributes(seed, i);
+            // A line turned around keeps its grays on the same sides.
+            let (g_left, g_right) = if l.reversed { (g_right, g_left) } else { (g_left, g_right) };
             Streamline {
                 points: l.points,
                 fade,
@@ -201,31 +203,43 @@ pub fn compute(field: &dyn VectorField, params: &StreamlineParams) -> Streamline
 pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Streamlines, [f64; 2]) {
     let t = std::time::Instant::now();
     let p = params.placement(field);
-    let seps = if params.separatrices { separatrix_curves(field, &p) } else { Vec::new() };
+    let (seps, forward): (Vec<_>, Vec<_>) =
+        if params.separatrices { separatrix_curves(field, &p).into_iter().unzip() } else { Default::default() };
     let topology_s = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let placed = placement::place(field, &p, &seps);
+    let mut placed = placement::place(field, &p, &seps);
+    // A stable separatrix was traced backward from its saddle: turned
+    // around, every line's points run with the flow (arrows follow them).
+    // The separatrices are the first lines placed, one per curve, in order.
+    for (line, forward) in placed.iter_mut().zip(forward) {
+        if line.separatrix && !forward {
+            line.points.reverse();
+            line.stops.swap(0, 1);
+            line.reversed = true;
+        }
+    }
     let lines = finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed);
     (lines, [topology_s, t.elapsed().as_secs_f64()])
 }
 
 /// The saddle separatrices of `field` (topology.rs), traced finely and then
 /// thinned to about the placement's step, so they weigh like other lines.
-pub(crate) fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) -> Vec<Vec<DVec2>> {
+/// Each with whether it was traced forward (unstable) from its saddle.
+pub(crate) fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) -> Vec<(Vec<DVec2>, bool)> {
     let points = crate::topology::critical_points(field);
     let mut sp = crate::topology::SeparatrixParams::for_domain(&field.domain());
     sp.max_length = sp.max_length.min(p.max_length);
-    let curves: Vec<Vec<DVec2>> = crate::topology::separatrices(field, &points, &sp)
+    let curves: Vec<(Vec<DVec2>, bool)> = crate::topology::separatrices(field, &points, &sp)
         .into_iter()
-        .map(|s| thin(&s.points, p.step))
-        .filter(|s| s.len() >= 2)
+        .map(|s| (thin(&s.points, p.step), s.forward))
+        .filter(|(s, _)| s.len() >= 2)
         .collect();
     // A homoclinic (or heteroclinic) orbit is traced twice, once as an
     // unstable and once as a stable separatrix: keep one copy.
     let tol = 0.25 * p.d_test;
     let mut index = index::SegmentIndex::new(field.domain(), p.d_sep);
     let mut kept = Vec::new();
-    for (k, c) in curves.into_iter().enumerate() {
+    for (k, (c, forward)) in curves.into_iter().enumerate() {
         let covered = c.iter().filter(|q| index.nearest_within(**q, tol, |_| true).is_some()).count();
         if covered * 10 >= c.len() * 9 {
             continue;
@@ -233,7 +247,7 @@ pub(crate) fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) ->
         for w in c.windows(2) {
             index.insert(index::Segment { a: w[0], b: w[1], line: k as u32, s: 0.0 });
         }
-        kept.push(c);
+        kept.push((c, forward));
     }
     kept
 }

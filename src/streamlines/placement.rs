@@ -67,6 +67,9 @@ pub struct PlacedLine {
     pub closed: bool,
     /// Why each end stopped: [start (backward), end (forward)].
     pub stops: [Stop; 2],
+    /// Its points were turned around after placement (a stable separatrix,
+    /// traced from its saddle against the flow).
+    pub reversed: bool,
 }
 
 /// A separatrix's first stretch (in d_sep) at its saddle, where its own
@@ -272,7 +275,7 @@ impl Placer<'_> {
             return None;
         }
         let closed = fstop == Stop::Closed;
-        self.lines.push(PlacedLine { points: pts, separatrix: false, closed, stops: [bstop, fstop] });
+        self.lines.push(PlacedLine { points: pts, separatrix: false, closed, stops: [bstop, fstop], reversed: false });
         Some(id as usize)
     }
 
@@ -524,6 +527,7 @@ pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[
             separatrix: true,
             closed: false,
             stops: [Stop::CriticalPoint, stop],
+            reversed: false,
         });
         queue.push_back(id as usize);
     }

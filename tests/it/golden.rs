@@ -19,7 +19,7 @@ fn lines_default_scene_matches_golden() {
     let o = Overrides { size: Some([128, 128]), ..Default::default() };
     let job = load_scene(&root().join("scenes/default.toml"), &o).unwrap();
     let lines = flowmc::job::streamlines_for(&job).unwrap();
-    let img = flowmc::render::lines::render_lines(&lines, 128, 128, job.line_width_px);
+    let img = flowmc::render::lines::render_lines(&lines, 128, 128, &job.line_style(&lines.domain));
     let golden = root().join("tests/golden/lines_default_128.png");
     if std::env::var_os("FLOWMC_BLESS").is_some() {
         write_image(&golden, &img, Encoding::Display, WriteOptions::default()).unwrap();

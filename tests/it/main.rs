@@ -21,5 +21,6 @@ mod pt;
 mod queries;
 mod scenes;
 mod streamlines;
+mod vector;
 mod wos;
 mod wos_cache;
