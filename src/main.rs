@@ -491,8 +491,11 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
             if json {
                 println!("{}", to_json(&report)?);
             } else {
-                let spp = match (report.spp, report.stopped_by) {
-                    (Some(n), Some(by)) => format!(", {n} spp (stopped by {})", by.name()),
+                let spp = match (report.spp, report.spp_max, report.stopped_by) {
+                    (Some(n), Some(m), Some(by)) => {
+                        format!(", {n}–{m} spp (stopped by {} part-way through a pass)", by.name())
+                    }
+                    (Some(n), None, Some(by)) => format!(", {n} spp (stopped by {})", by.name()),
                     _ => String::new(),
                 };
                 println!(

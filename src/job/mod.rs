@@ -447,6 +447,7 @@ fn run_pass(
     let mut run_options = RunOptions {
         progress: progress_of(job, options),
         interrupt: options.interrupt.clone(),
+        notes: !options.quiet,
         ..RunOptions::new(stop)
     };
     // A deterministic pass has nothing to checkpoint.
@@ -501,6 +502,7 @@ fn run_pass(
     report.gpu_memory_bytes = Some(ctx.memory_in_use());
     let (raster, _) = acc.resolve(ResolveOptions::default())?;
     report.spp = Some(run.spp);
+    report.spp_max = (run.spp_max > run.spp).then_some(run.spp_max);
     report.stopped_by = Some(run.stopped_by);
     report.render_s = run.render_s;
     report.batches = Some(run.batches);

@@ -35,6 +35,10 @@ pub struct RenderReport {
     pub lines: usize,
     /// Samples per pixel done (Monte Carlo methods).
     pub spp: Option<u32>,
+    /// Where `--time` stopped a pass part-way: the samples of its first
+    /// rows (the rest have `spp`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spp_max: Option<u32>,
     pub seed: u32,
     pub stopped_by: Option<StoppedBy>,
     /// Field, topology and placement together (0 where a batch reused them).
@@ -123,6 +127,7 @@ impl Default for RenderReport {
             size: [0, 0],
             lines: 0,
             spp: None,
+            spp_max: None,
             seed: 0,
             stopped_by: None,
             streamlines_s: 0.0,

@@ -143,6 +143,9 @@ pub struct RunOptions {
     /// Seconds between two checkpoints at least (with a checkpoint hook);
     /// one is also written when the run ends at a pass boundary.
     pub checkpoint_every_s: f64,
+    /// Say on stderr (or as a JSON `note` event) when a stop rule cannot be
+    /// honoured, e.g. a `--time` shorter than one sample of every pixel.
+    pub notes: bool,
 }
 
 impl RunOptions {
@@ -156,6 +159,7 @@ impl RunOptions {
             max_batch_spp: u32::MAX,
             start_spp: 0,
             checkpoint_every_s: 60.0,
+            notes: false,
         }
     }
 }
@@ -165,6 +169,9 @@ impl RunOptions {
 pub struct RunReport {
     /// Samples every pixel has.
     pub spp: u32,
+    /// Samples the most-sampled pixels have: more than `spp` where a time
+    /// limit stopped a pass part-way (its first rows have this many).
+    pub spp_max: u32,
     pub stopped_by: StoppedBy,
     pub render_s: f64,
     pub batches: u32,
@@ -243,6 +250,9 @@ pub fn run_with(
     // Whether every pixel has `spp` samples (false after an interrupt
     // between row chunks).
     let mut uniform = true;
+    // Samples of the rows a stopped pass got to (more than `spp`).
+    let mut spp_max = 0;
+    let mut noted = false;
     let mut gpu_ms = 0.0;
     let interrupted = || options.interrupt.as_ref().is_some_and(|f| f.load(Ordering::SeqCst));
     let target = options.batch_target_s.max(1e-3);
@@ -266,10 +276,14 @@ pub fn run_with(
         {
             k = k.min(options.max_batch_spp.max(1));
         }
+        // A pass after the first may stop part-way (rows of equal samples,
+        // below), so a time limit is honoured to a batch; a whole-image
+        // pass (its samples lend across rows) only whole.
+        let partial_ok = !pass.whole_image() && spp >= 1;
         if let (Some(limit), Some(r)) = (stop.time_s, rate) {
             let left = limit - elapsed;
             let one = pixels / r;
-            if left < 0.5 * one {
+            if left <= 0.0 || (!partial_ok && left < 0.5 * one) {
                 break StoppedBy::Time;
             }
             k = k.min(((left / one).floor() as u32).max(1));
@@ -298,6 +312,9 @@ pub fn run_with(
             rate = Some(pixels / t.elapsed().as_secs_f64().max(1e-6));
             samples += pixels;
             spp += 1;
+            if spp == options.start_spp + 1 {
+                note_slow_pass(options, pass.name(), stop.time_s, t.elapsed().as_secs_f64(), [width, height], "round");
+            }
             if interrupted() {
                 break 'passes StoppedBy::Interrupt;
             }
@@ -305,11 +322,25 @@ pub fn run_with(
             let (s0, s1) = (spp, spp + k);
             let mut row = 0u32;
             while row < height {
-                let rows = match rate {
+                let mut rows = match rate {
                     _ if pass.whole_image() => height,
                     Some(r) => ((r * target / (width as f64 * k as f64)).floor() as u32).clamp(1, height - row),
                     None => (16_384 / width).clamp(1, height - row),
                 };
+                if let (true, Some(limit), Some(r)) = (partial_ok, stop.time_s, rate) {
+                    // The rows that fit the time left; none: stop here, the
+                    // rows above with s1 samples, those below with s0.
+                    let left = limit - start.elapsed().as_secs_f64();
+                    let fit = (left * r / (width as f64 * k as f64)).floor();
+                    if fit < 1.0 {
+                        if row > 0 {
+                            spp_max = s1;
+                            uniform = false;
+                        }
+                        break 'passes StoppedBy::Time;
+                    }
+                    rows = rows.min(fit as u32);
+                }
                 let batch = Batch { row0: row, rows, s0, s1, part: None };
                 let t = Instant::now();
                 let submitted = ctx.submit(pass.name(), |rec| pass.record(rec, acc, batch))?;
@@ -321,6 +352,12 @@ pub fn run_with(
                 samples += work;
                 batches += 1;
                 row += rows;
+                if spp == options.start_spp && !noted {
+                    // The first batch of the first pass: its rate says what the pass takes.
+                    let one = pixels * k as f64 / (work / wall);
+                    note_slow_pass(options, pass.name(), stop.time_s, one, [width, height], "sample");
+                    noted = true;
+                }
                 if interrupted() {
                     // Stopped after a pass's last rows: a pass boundary still.
                     if row >= height {
@@ -389,13 +426,15 @@ pub fn run_with(
     let mean_std_error = acc.mean_std_error()?;
     if let Progress::Json { job } = &options.progress {
         json_event(&serde_json::json!({
-            "event": "done", "job": job, "method": pass.name(), "spp": spp, "stopped_by": stopped_by.name(),
+            "event": "done", "job": job, "method": pass.name(), "spp": spp, "spp_max": spp_max.max(spp),
+            "stopped_by": stopped_by.name(),
             "render_s": render_s, "samples_per_s": samples / render_s.max(1e-9),
             "mean_std_error": (spp >= 2).then_some(mean_std_error),
         }));
     }
     Ok(RunReport {
         spp,
+        spp_max: spp_max.max(spp),
         stopped_by,
         render_s,
         batches,
@@ -403,6 +442,25 @@ pub fn run_with(
         mean_std_error,
         gpu_s: gpu_ms * 1e-3,
     })
+}
+
+/// Says once, where `--time` is shorter than the first pass (one `what` of
+/// every pixel, measured or estimated as `one_s`), that the render takes
+/// that pass whole: an image needs every pixel sampled.
+fn note_slow_pass(options: &RunOptions, method: &str, limit: Option<f64>, one_s: f64, size: [u32; 2], what: &str) {
+    let Some(limit) = limit else { return };
+    if !options.notes || one_s <= 1.1 * limit {
+        return;
+    }
+    let text = format!(
+        "--time {limit} s: one {what} of every pixel of {}x{} takes about {one_s:.1} s on this device ({method}); \
+         the render stops after that first pass (a smaller --size, or --time of at least that)",
+        size[0], size[1]
+    );
+    match &options.progress {
+        Progress::Json { job } => json_event(&serde_json::json!({ "event": "note", "job": job, "message": text })),
+        _ => eprintln!("flowmc: note: {text}"),
+    }
 }
 
 /// Progress of a method that renders in one go but in steps (grid's

@@ -1096,3 +1096,50 @@ fn a_colour_range_is_shared_and_a_colour_bar_is_drawn() {
     assert_error(&o, 2, "name one with --color speed|vorticity");
     assert!(!out.exists());
 }
+
+#[test]
+fn time_is_honoured_within_a_tenth_at_2048_squared() {
+    // A pass over 4M pixels takes seconds on lavapipe: the render stops
+    // part-way through one (rows of equal samples), so --time 10 lands
+    // within 1 s of 10 s; where even one sample of every pixel takes
+    // longer (a slow machine), a note says so at the start and the render
+    // stops after that first pass.
+    let dir = workdir();
+    let (out, stats) = (dir.path().join("t.png"), dir.path().join("t.json"));
+    let args = ["render", &scene_path(), "--method", "wos", "--size", "2048x2048", "--time", "10"];
+    let o = flowmc(
+        &[&args[..], &["-o", out.to_str().unwrap(), "--stats", stats.to_str().unwrap(), "--progress", "json"]].concat(),
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!(v["stopped_by"], "time");
+    let render_s = v["render_s"].as_f64().unwrap();
+    let events: Vec<serde_json::Value> = stderr(&o).lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let note = events.iter().find(|e| e["event"] == "note");
+    match note {
+        None => {
+            assert!((render_s - 10.0).abs() <= 1.0, "--time 10 rendered {render_s:.2} s");
+            assert!(v["spp"].as_u64().unwrap() >= 1);
+            if let Some(m) = v["spp_max"].as_u64() {
+                assert_eq!(m, v["spp"].as_u64().unwrap() + 1, "rows ahead by one pass: {v}");
+            }
+        }
+        Some(n) => {
+            let text = n["message"].as_str().unwrap();
+            assert!(text.contains("one sample of every pixel of 2048x2048 takes about"), "{text}");
+            assert_eq!(v["spp"], 1, "{v}");
+            // The note came before the render ended, from the first batch.
+            let first_progress = events.iter().position(|e| e["event"] == "progress");
+            let at = events.iter().position(|e| e["event"] == "note");
+            assert!(first_progress.is_none_or(|p| at.unwrap() < p), "the note comes first");
+        }
+    }
+    // --time 0.5: shorter than a pass here; where a pass fits (a GPU), no note.
+    let more = ["--time", "0.5", "-o", out.to_str().unwrap(), "--progress", "none", "--stats", stats.to_str().unwrap()];
+    let o = flowmc(&[&args[..6], &more].concat(), &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    let noted = stderr(&o).contains("flowmc: note: --time 0.5 s: one sample of every pixel");
+    assert_eq!(noted, v["render_s"].as_f64().unwrap() > 0.6, "{} {v}", stderr(&o));
+}
