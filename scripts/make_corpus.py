@@ -153,6 +153,8 @@ def main():
     case("scene_bad_colormap.toml", "unknown colormap 'jet'", text=sc + "[render]\ncolor = \"speed\"\ncolormap = \"jet\"\n")
     case("scene_bad_color_range.toml", "color_range", text=sc + "[render]\ncolor = \"speed\"\ncolor_range = [2, 1]\n")
     case("scene_color_range_nan.toml", "color_range", text=sc + "[render]\ncolor = \"speed\"\ncolor_range = [nan, 1]\n")
+    case("scene_bad_seeds.toml", "seeds[0]", text=sc + "[streamlines]\nseeds = [[0.1]]\n")
+    case("scene_seeds_outside.toml", "outside the domain", text=sc + "[streamlines]\nseeds = [[100.0, 0.0]]\n")
     case("scene_colorbar_no_color.toml", "--color speed|vorticity", text=sc + "[render]\ncolorbar = \"append\"\n")
     case("scene_missing_data.toml", "no_such_grid.npy", text="[field]\nfile = \"no_such_grid.npy\"\n", names="no_such_grid.npy")
     case("scene_nan_expr.toml", "", text="[field]\nexpr = [\"0/0\", \"y\"]\ndomain = [0, 0, 1, 1]\n")

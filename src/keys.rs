@@ -324,6 +324,8 @@ mod tests {
             ("fade", Box::new(|j| j.streamlines.fade *= 2.0)),
             ("separatrices", Box::new(|j| j.streamlines.separatrices ^= true)),
             ("gap_fill", Box::new(|j| j.streamlines.gap_fill = 0.0)),
+            ("step", Box::new(|j| j.streamlines.step *= 0.5)),
+            ("seeds", Box::new(|j| j.streamlines.seeds.push([0.1, 0.2]))),
             ("streamlines.seed", Box::new(|j| j.streamlines.seed += 1)),
             ("seed", Box::new(|j| j.seed += 1)),
         ];

@@ -16,12 +16,16 @@ use crate::raster::Raster;
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
-    #[error("{path}: unsupported output format {ext:?} (use .png or .exr)")]
+    #[error("{path}: unsupported output format {ext:?} (use .png or .exr; .svg or .pdf for the lines method)")]
     UnknownFormat { path: PathBuf, ext: String },
     #[error("{path}: a stats file must be named *.json")]
     NotJson { path: PathBuf },
     #[error("{path}: cannot write: {source}")]
     Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write: its folder {} does not exist", dir.display())]
+    NoFolder { path: PathBuf, dir: PathBuf },
+    #[error("{path}: cannot write into its folder {}: {reason}", dir.display())]
+    Folder { path: PathBuf, dir: PathBuf, reason: String },
     #[error("{path}: cannot encode {format}: {message}")]
     Encode { path: PathBuf, format: &'static str, message: String },
     #[error("{path}: cannot read: {message}")]
@@ -101,7 +105,27 @@ pub fn check_writable(path: &Path) -> Result<(), OutputError> {
         Some(p) if !p.as_os_str().is_empty() => p.to_owned(),
         _ => PathBuf::from("."),
     };
-    tempfile::Builder::new().prefix(".flowmc-").suffix(".tmp").tempfile_in(&dir).map(drop).map_err(io)
+    temp_next_to(path, &dir).map(drop)
+}
+
+/// A temporary file in `dir` (the output's folder), or an error naming
+/// that folder (not the temporary name).
+fn temp_next_to(path: &Path, dir: &Path) -> Result<tempfile::NamedTempFile, OutputError> {
+    if !dir.is_dir() {
+        return Err(OutputError::NoFolder { path: path.to_owned(), dir: dir.to_owned() });
+    }
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".flowmc-").suffix(".tmp");
+    // tempfile creates 0600 files; an output gets the mode any new file gets
+    // (0666 less the umask), as if written in place.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    builder.tempfile_in(dir).map_err(|e| OutputError::Folder {
+        path: path.to_owned(),
+        dir: dir.to_owned(),
+        // The kind alone: tempfile's message names the temporary file.
+        reason: std::io::Error::from(e.kind()).to_string(),
+    })
 }
 
 /// The sRGB transfer function (IEC 61966-2-1) of a linear value in [0, 1].
@@ -161,13 +185,7 @@ pub fn write_atomic(
     if path.is_dir() {
         return Err(io(std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory")));
     }
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".flowmc-").suffix(".tmp");
-    // tempfile creates 0600 files; an output gets the mode any new file gets
-    // (0666 less the umask), as if written in place.
-    #[cfg(unix)]
-    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    let mut tmp = builder.tempfile_in(&dir).map_err(io)?;
+    let mut tmp = temp_next_to(path, &dir)?;
     write(tmp.as_file_mut()).map_err(|(format, message)| OutputError::Encode {
         path: path.to_owned(),
         format,
@@ -379,6 +397,18 @@ mod tests {
         write_image(&out, &ramp(2, 2, 1), Encoding::Display, WriteOptions::default()).unwrap();
         let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
         assert_eq!(mode(&out), mode(&plain));
+    }
+
+    #[test]
+    fn a_missing_folder_is_named_not_the_temporary_file() {
+        // Regression: the error named ".flowmc-XXXX.tmp" in the folder.
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("no/such/fig.png");
+        for e in [check_writable(&out).unwrap_err(), write_atomic(&out, |_| Ok(())).unwrap_err()] {
+            let m = e.to_string();
+            assert!(m.contains("its folder") && m.contains("no/such does not exist"), "{m}");
+            assert!(!m.contains(".flowmc-"), "{m}");
+        }
     }
 
     #[test]

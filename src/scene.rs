@@ -50,6 +50,9 @@ struct StreamlinesSection {
     fade: Option<f64>,
     separatrices: Option<bool>,
     gap_fill: Option<f64>,
+    step: Option<f64>,
+    /// `[[x, y], …]`, or a text file of `x y` (or `x, y`) lines.
+    seeds: Option<toml::Value>,
 }
 
 #[derive(Deserialize, Default)]
@@ -449,6 +452,10 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     sp.d_test = s.d_test.unwrap_or(sp.d_test);
     sp.separatrices = s.separatrices.unwrap_or(sp.separatrices);
     sp.gap_fill = s.gap_fill.unwrap_or(sp.gap_fill);
+    sp.step = s.step.unwrap_or(sp.step);
+    if let Some(v) = &s.seeds {
+        sp.seeds = parse_seeds(path, &base, v)?;
+    }
     match &r.size {
         None => {}
         Some(toml::Value::String(text)) => {
@@ -482,6 +489,54 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     }
     let defaults = MethodDefaults { d_sep: s.d_sep, fade: s.fade };
     apply(job, overrides, defaults).map_err(|m| format!("{}: {m}", path.display()))
+}
+
+/// `[streamlines] seeds`: an array of `[x, y]`, or a text file (relative to
+/// the scene) of one `x y` or `x, y` per line, `#` comments.
+fn parse_seeds(path: &Path, base: &Path, v: &toml::Value) -> Result<Vec<[f64; 2]>, String> {
+    let num = |x: &toml::Value| x.as_float().or_else(|| x.as_integer().map(|i| i as f64));
+    match v {
+        toml::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .map(|(k, p)| match p.as_array().map(|q| q.iter().map(num).collect::<Option<Vec<f64>>>()) {
+                Some(Some(q)) if q.len() == 2 => Ok([q[0], q[1]]),
+                _ => Err(format!("{}: [streamlines] seeds[{k}] = {p}: expected [x, y]", path.display())),
+            })
+            .collect(),
+        toml::Value::String(file) => {
+            let f = base.join(file);
+            // A regular file of sane size (not a device, not a fuzzer's /dev/zero).
+            let meta = std::fs::metadata(&f).map_err(|e| format!("{}: cannot read: {e}", f.display()))?;
+            if !meta.is_file() || meta.len() > 16 << 20 {
+                return Err(format!("{}: cannot read: not a seed file (a text file of at most 16 MiB)", f.display()));
+            }
+            let text = std::fs::read_to_string(&f).map_err(|e| format!("{}: cannot read: {e}", f.display()))?;
+            let mut seeds = Vec::new();
+            for (n, line) in text.lines().enumerate() {
+                let line = line.split('#').next().unwrap_or("").trim();
+                if line.is_empty() {
+                    continue;
+                }
+                let q: Vec<Option<f64>> = line
+                    .split(|c: char| c == ',' || c.is_whitespace())
+                    .filter(|t| !t.is_empty())
+                    .map(|t| t.parse().ok())
+                    .collect();
+                match q.as_slice() {
+                    [Some(x), Some(y)] => seeds.push([*x, *y]),
+                    _ => {
+                        return Err(format!("{}: line {}: expected 'x y' or 'x, y', got {line:?}", f.display(), n + 1));
+                    }
+                }
+                if seeds.len() > crate::streamlines::MAX_SEEDS {
+                    return Err(format!("{}: more than {} seeds", f.display(), crate::streamlines::MAX_SEEDS));
+                }
+            }
+            Ok(seeds)
+        }
+        _ => Err(format!("{}: [streamlines] seeds = {v}: expected [[x, y], ...] or a file name", path.display())),
+    }
 }
 
 /// A job for a field file given directly (`flowmc render data.vtk`): defaults

@@ -60,6 +60,21 @@ fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Stream
     job.streamlines
         .check_work(&field.domain())
         .map_err(|m| Error::Input(format!("{}: {m}", field_file(job).display())))?;
+    let d = field.domain();
+    if let Some((k, p)) =
+        job.streamlines.seeds.iter().enumerate().find(|(_, p)| !d.contains(glam::DVec2::new(p[0], p[1])))
+    {
+        return Err(Error::Input(format!(
+            "{}: [streamlines] seeds[{k}] = [{}, {}]: outside the domain [{}, {}] x [{}, {}]",
+            job.source.display(),
+            p[0],
+            p[1],
+            d.xmin,
+            d.xmax,
+            d.ymin,
+            d.ymax
+        )));
+    }
     let field_s = t.elapsed().as_secs_f64();
     let (lines, [topology_s, placement_s]) = streamlines::compute_timed(field, &job.streamlines);
     Ok((lines, StreamlineTimes { field_s, topology_s, placement_s }))
@@ -563,6 +578,8 @@ pub fn write_streamlines_with(
         "fade": job.streamlines.fade,
         "separatrices": job.streamlines.separatrices,
         "gap_fill": job.streamlines.gap_fill,
+        "step": job.streamlines.step,
+        "seeds": job.streamlines.seeds.len(),
         "seed": job.seed,
         "source": job.source.display().to_string(),
     });

@@ -52,7 +52,7 @@ impl Streamline {
 }
 
 /// User-facing streamline parameters (scene `[streamlines]`), in fractions.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StreamlineParams {
     /// Separation, as a fraction of the domain width.
     pub d_sep: f64,
@@ -64,11 +64,28 @@ pub struct StreamlineParams {
     /// Gap-filling threshold as a fraction of d_sep (0: off).
     pub gap_fill: f64,
     pub seed: u32,
+    /// The RK4 step, as a fraction of d_sep.
+    pub step: f64,
+    /// User seed points (domain coordinates): their lines are placed after
+    /// the separatrices and before the evenly-spaced fill.
+    pub seeds: Vec<[f64; 2]>,
 }
+
+/// The most user seed points a scene may give.
+pub const MAX_SEEDS: usize = 100_000;
 
 impl Default for StreamlineParams {
     fn default() -> Self {
-        StreamlineParams { d_sep: 0.02, d_test: 0.5, fade: 0.1, separatrices: true, gap_fill: 0.7, seed: 1 }
+        StreamlineParams {
+            d_sep: 0.02,
+            d_test: 0.5,
+            fade: 0.1,
+            separatrices: true,
+            gap_fill: 0.7,
+            seed: 1,
+            step: 0.2,
+            seeds: Vec::new(),
+        }
     }
 }
 
@@ -87,6 +104,15 @@ impl StreamlineParams {
         if !(self.gap_fill.is_finite() && (self.gap_fill == 0.0 || (0.3..=1.0).contains(&self.gap_fill))) {
             return Err(format!("gap_fill = {}: must be 0 (off) or in [0.3, 1]", self.gap_fill));
         }
+        if !(self.step.is_finite() && (0.01..=1.0).contains(&self.step)) {
+            return Err(format!("step = {}: must be in [0.01, 1] (a fraction of d_sep)", self.step));
+        }
+        if self.seeds.len() > MAX_SEEDS {
+            return Err(format!("seeds: {} points, at most {MAX_SEEDS}", self.seeds.len()));
+        }
+        if let Some((k, p)) = self.seeds.iter().enumerate().find(|(_, p)| !p.iter().all(|v| v.is_finite())) {
+            return Err(format!("seeds[{k}] = [{}, {}]: not a finite point", p[0], p[1]));
+        }
         Ok(())
     }
 
@@ -97,7 +123,7 @@ impl StreamlineParams {
         PlacementParams {
             d_sep,
             d_test: self.d_test * d_sep,
-            step: d_sep / 5.0,
+            step: self.step * d_sep,
             min_length: d_sep,
             max_length: 50.0 * (d.width() + d.height()),
             gap_fill: self.gap_fill,
@@ -112,10 +138,10 @@ pub(crate) const MAX_PLACEMENT_STEPS: f64 = 2e8;
 
 impl StreamlineParams {
     /// About how many RK4 steps evenly-spaced lines over `domain` take: their
-    /// total length (area / d_sep) over the step (d_sep / 5).
+    /// total length (area / d_sep) over the step.
     pub(crate) fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
         let d_sep = self.d_sep * domain.width();
-        domain.width() * domain.height() / (d_sep * d_sep / 5.0)
+        domain.width() * domain.height() / (d_sep * d_sep * self.step)
     }
 
     /// Refuses a placement of more than [`MAX_PLACEMENT_STEPS`] (a very
@@ -207,7 +233,8 @@ pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Str
         if params.separatrices { separatrix_curves(field, &p).into_iter().unzip() } else { Default::default() };
     let topology_s = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let mut placed = placement::place(field, &p, &seps);
+    let seeds: Vec<DVec2> = params.seeds.iter().map(|s| DVec2::new(s[0], s[1])).collect();
+    let mut placed = placement::place_with_seeds(field, &p, &seps, &seeds);
     // A stable separatrix was traced backward from its saddle: turned
     // around, every line's points run with the flow (arrows follow them).
     // The separatrices are the first lines placed, one per curve, in order.

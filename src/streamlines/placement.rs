@@ -513,6 +513,19 @@ impl Placer<'_> {
 /// traced curves, each from its saddle) go in first, cut where the placement
 /// rule says (`admit_separatrix`).
 pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[Vec<DVec2>]) -> Vec<PlacedLine> {
+    place_with_seeds(field, params, separatrices, &[])
+}
+
+/// [`place`], with the lines through the user's `seeds` placed after the
+/// separatrices and before the fill, in order: a seed within d_test of a
+/// line already placed is on that line and adds none; each seeded line
+/// stops at d_test from the others, as any line does, and seeds the fill.
+pub fn place_with_seeds(
+    field: &dyn VectorField,
+    params: &PlacementParams,
+    separatrices: &[Vec<DVec2>],
+    seeds: &[DVec2],
+) -> Vec<PlacedLine> {
     let domain = field.domain();
     let mut placer = Placer { field, p: *params, index: SegmentIndex::new(domain, params.d_sep), lines: Vec::new() };
     let mut queue = VecDeque::new();
@@ -530,6 +543,14 @@ pub fn place(field: &dyn VectorField, params: &PlacementParams, separatrices: &[
             reversed: false,
         });
         queue.push_back(id as usize);
+    }
+    for &seed in seeds {
+        if domain.contains(seed)
+            && placer.seed_ok(seed, params.d_test)
+            && let Some(new) = placer.trace_line(seed, None, 0.0, false)
+        {
+            queue.push_back(new);
+        }
     }
     if placer.lines.is_empty() {
         // First seed: the domain centre, else the first usable point of a coarse grid.

@@ -302,7 +302,7 @@ fn bad_render_input_is_one_line_exit_2_and_writes_nothing() {
             vec!["render".into(), scene_path(), "--lines".into(), s("lines.json"), "-o".into(), o.into()],
             "lines.json: lines[0]: 1 points",
         ),
-        (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write"),
+        (vec!["render".into(), scene_path(), "-o".into(), s("no/such/dir/x.png")], "cannot write: its folder"),
         (vec!["render".into(), scene_path(), "-o".into(), s("x.jpg")], "unsupported output format"),
         (
             vec!["render".into(), s("empty_pt.toml"), "-o".into(), o.into()],

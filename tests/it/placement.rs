@@ -409,3 +409,85 @@ fn the_computed_street_is_even_in_both_snapshots() {
         .count();
     assert!(wake_orbits >= 8, "{wake_orbits} closed orbits in the wake");
 }
+
+#[test]
+fn user_seeds_are_placed_before_the_fill_and_keep_its_spacing() {
+    // Spiral foci: seeds near a source, in the saddle region, and two a
+    // hair apart (the second is on the first's line and adds none).
+    let field = analytic("spiral_foci");
+    let seeds = vec![[-0.45, 0.5], [0.05, 0.02], [0.7, -0.2], [0.7005, -0.2]];
+    let params = StreamlineParams { d_sep: 0.02, seeds: seeds.clone(), ..Default::default() };
+    let lines = compute(field.as_ref(), &params);
+    let plain = compute(field.as_ref(), &StreamlineParams { d_sep: 0.02, ..Default::default() });
+    let first = lines.lines.iter().position(|l| l.kind == LineKind::Streamline).unwrap();
+    let dist = |l: &flowmc::streamlines::Streamline, q: DVec2| {
+        l.points
+            .windows(2)
+            .map(|w| {
+                let e = w[1] - w[0];
+                let t = ((q - w[0]).dot(e) / e.length_squared().max(1e-300)).clamp(0.0, 1.0);
+                (w[0] + e * t - q).length()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    // The first three streamlines (after the separatrices) run through the first three seeds.
+    for (k, s) in seeds.iter().take(3).enumerate() {
+        let q = DVec2::new(s[0], s[1]);
+        let d = dist(&lines.lines[first + k], q);
+        assert!(d < 1e-9, "seed {k} {q}: its line passes {d} from it");
+    }
+    // The fourth seed lies on the third's line: no line of its own.
+    let d_sep = 0.02 * field.domain().width();
+    let near_fourth = lines.lines.iter().filter(|l| dist(l, DVec2::new(0.7005, -0.2)) < 0.5 * d_sep).count();
+    assert_eq!(near_fourth, 1);
+    // Without seeds no line need pass through them; the seeded set is as even.
+    assert!(dist(&plain.lines[first], DVec2::new(-0.45, 0.5)) > 1e-9);
+    let r = of_streamlines(&lines, d_sep, Some(field.as_ref()));
+    let r0 = of_streamlines(&plain, d_sep, Some(field.as_ref()));
+    assert!(r.crowded_share < r0.crowded_share + 0.02, "seeded {:.3}, plain {:.3}", r.crowded_share, r0.crowded_share);
+    assert!(r.max_gap < 1.3 * r0.max_gap.max(d_sep), "{r:?}");
+    // A halved RK4 step: about twice the points, about the same lines.
+    let fine = compute(field.as_ref(), &StreamlineParams { d_sep: 0.02, step: 0.1, ..Default::default() });
+    let pts = |s: &Streamlines| s.lines.iter().map(|l| l.points.len()).sum::<usize>() as f64;
+    let ratio = pts(&fine) / pts(&plain);
+    assert!((1.6..2.4).contains(&ratio), "points ratio {ratio}");
+    let n = (fine.lines.len() as f64 / plain.lines.len() as f64 - 1.0).abs();
+    assert!(n < 0.15, "{} vs {} lines", fine.lines.len(), plain.lines.len());
+}
+
+#[test]
+fn seeds_come_from_scenes_and_files_with_errors_that_name_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    write("seeds.txt", "# x y\n-0.45 0.5\n0.05, 0.02  # saddle region\n\n");
+    let scene = |seeds: &str| {
+        write("s.toml", &format!("[field]\nanalytic = \"spiral_foci\"\n[streamlines]\nstep = 0.25\nseeds = {seeds}\n"))
+    };
+    let load = |p: &std::path::Path| flowmc::scene::load_scene(p, &Default::default());
+    let j = load(&scene("\"seeds.txt\"")).unwrap();
+    assert_eq!(j.streamlines.seeds, [[-0.45, 0.5], [0.05, 0.02]]);
+    assert_eq!(j.streamlines.step, 0.25);
+    let j = load(&scene("[[0, 0.5], [0.25, -0.5]]")).unwrap();
+    assert_eq!(j.streamlines.seeds, [[0.0, 0.5], [0.25, -0.5]]);
+    for (seeds, needle) in [
+        ("[[0, 0.5], [1]]", "seeds[1] = [1]: expected [x, y]"),
+        ("\"missing.txt\"", "missing.txt: cannot read"),
+        ("3", "expected [[x, y], ...] or a file name"),
+    ] {
+        let e = load(&scene(seeds)).unwrap_err();
+        assert!(e.contains(needle) && e.contains("s.toml") || e.contains("missing.txt"), "{e}");
+    }
+    write("bad.txt", "0 0\n0.1 zero\n");
+    let e = load(&scene("\"bad.txt\"")).unwrap_err();
+    assert!(e.contains("bad.txt: line 2: expected 'x y'"), "{e}");
+    let e = load(&write("st.toml", "[field]\nanalytic = \"spiral_foci\"\n[streamlines]\nstep = 2\n")).unwrap_err();
+    assert!(e.contains("step = 2: must be in [0.01, 1]"), "{e}");
+    // Outside the domain: named when the field's domain is known.
+    let j = load(&scene("[[0, 0.5], [3, 0]]")).unwrap();
+    let e = flowmc::job::streamlines_for(&j).unwrap_err().to_string();
+    assert!(e.contains("seeds[1] = [3, 0]: outside the domain [-1, 1] x [-1, 1]"), "{e}");
+}
