@@ -20,7 +20,7 @@
 //! grid = { method = ["wos", "pt"], spp = [64, 256] }   # optional: one job per combination
 //! ```
 //! Job keys: `scene`, `output`, `name`, `method`, `size`, `spp`, `seed`,
-//! `d_sep`, `lines`, `line_width`, `line_ends`, `arrows`, `arrow_spacing`, `time`, `target_error`, `contrast`,
+//! `d_sep`, `lines`, `line_width`, `line_ends`, `line_width_by`, `arrows`, `arrow_spacing`, `time`, `target_error`, `contrast`,
 //! `color`, `colormap`, `color_range`, `colorbar`, `png16`, `linear`, `grid`. `{key}` in `output` is replaced by the
 //! job's value (`{scene}` by the scene file's stem, `{index}` by the job's
 //! number).
@@ -36,7 +36,7 @@ use crate::render::post::Contrast;
 use crate::scene::{Method, Overrides, RenderJob};
 
 /// The keys a job (or `[defaults]`) may set, besides `scene`/`output`/`name`/`grid`.
-const VALUE_KEYS: [&str; 19] = [
+const VALUE_KEYS: [&str; 20] = [
     "method",
     "size",
     "spp",
@@ -45,6 +45,7 @@ const VALUE_KEYS: [&str; 19] = [
     "lines",
     "line_width",
     "line_ends",
+    "line_width_by",
     "arrows",
     "arrow_spacing",
     "time",
@@ -408,6 +409,7 @@ impl JobEntry {
             d_sep: num("d_sep")?,
             line_width: num("line_width")?,
             line_ends: choice::<crate::render::lines::LineEnds>("line_ends", text("line_ends")?)?,
+            line_width_by: choice::<crate::render::color::ColorBy>("line_width_by", text("line_width_by")?)?,
             arrows: v.contains_key("arrows").then(|| flag("arrows")).transpose()?,
             arrow_spacing: num("arrow_spacing")?,
             png_bits: flag("png16")?.then_some(16),

@@ -223,7 +223,7 @@ pub fn compare(
     // diffusion-curve density. pt has its own denser set (docs/architecture.md: strips
     // want more lines), d_sep scaled by the methods' default ratio.
     let base = Overrides { method: Some(Method::Wos), ..overrides.clone() };
-    let job = crate::scene::load_scene(scene, &base).map_err(Error::Input)?;
+    let mut job = crate::scene::load_scene(scene, &base).map_err(Error::Input)?;
     let lines = crate::job::streamlines_for(&job)?;
     let pt = if methods.contains(&Method::Pt) {
         let ratio = Method::Pt.default_d_sep() / Method::Wos.default_d_sep();
@@ -235,12 +235,24 @@ pub fn compare(
         None
     };
     let [w, h] = crate::scene::resolve_size(job.size, &lines.domain);
+    // One colour scale for every panel (the lines panel colours its ink,
+    // whose own range would come from the lines' points): the image's.
+    if job.color != ColorBy::None && job.color_range.is_none() {
+        let spec = job.field.as_ref().ok_or_else(|| Error::Input("--color needs a [field]".into()))?;
+        let field = crate::job::build_field_of(&job, spec)?;
+        job.color_range = Some(crate::render::color::default_range(field.as_ref(), w, h, job.color));
+    }
     let render = |m: Method, spp: Option<u32>| -> Result<Rendered, Error> {
         let (base_job, set) = match (&pt, m) {
             (Some((j, l)), Method::Pt) => (j, l),
             _ => (&job, &lines),
         };
-        let mjob = crate::scene::RenderJob { method: m, spp: spp.or(job.spp), ..base_job.clone() };
+        let mjob = crate::scene::RenderJob {
+            method: m,
+            spp: spp.or(job.spp),
+            color_range: job.color_range,
+            ..base_job.clone()
+        };
         let (img, encoding, report) = render_raster(&mjob, options, Some(set))?;
         let mut image = img.with_channels(3);
         if encoding == Encoding::Radiometric {

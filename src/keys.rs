@@ -76,7 +76,7 @@ pub enum Settings<'a> {
     Wos(&'a WosSettings),
     Pt(&'a PtSettings),
     Lic(&'a LicSettings),
-    Lines { line_width_px: f64, line_ends: LineEnds, arrows: bool, arrow_spacing: f64 },
+    Lines { line_width_px: f64, line_ends: LineEnds, line_width_by: ColorBy, arrows: bool, arrow_spacing: f64 },
     Grid(&'a GridSettings),
 }
 
@@ -136,6 +136,7 @@ impl<'a> JobParts<'a> {
             output: _, // where the image goes: the output's own stats hold its key
             line_width_px,
             line_ends,
+            line_width_by,
             arrows,
             arrow_spacing,
             png_bits,
@@ -159,6 +160,7 @@ impl<'a> JobParts<'a> {
             Method::Lines => Settings::Lines {
                 line_width_px: *line_width_px,
                 line_ends: *line_ends,
+                line_width_by: *line_width_by,
                 // Spacing decides nothing without arrows.
                 arrows: *arrows,
                 arrow_spacing: if *arrows { *arrow_spacing } else { 0.0 },
@@ -349,6 +351,7 @@ mod tests {
             ("line_width", &job, Box::new(|j| j.line_width_px = 2.0)),
             ("line_ends", &job, Box::new(|j| j.line_ends = LineEnds::Taper)),
             ("arrows", &job, Box::new(|j| j.arrows = true)),
+            ("line_width_by", &job, Box::new(|j| j.line_width_by = ColorBy::Speed)),
             ("wos.epsilon", &wos, Box::new(|j| j.wos.epsilon *= 2.0)),
             ("wos.radius", &wos, Box::new(|j| j.wos.radius = Some(0.1))),
             ("wos.max_steps", &wos, Box::new(|j| j.wos.max_steps += 1)),

@@ -82,6 +82,10 @@ struct JobArgs {
     /// (narrower; what vector output draws).
     #[arg(long, value_enum)]
     line_ends: Option<flowmc::render::lines::LineEnds>,
+    /// The lines method's width follows this attribute (0.2 to 1 times
+    /// --line-width, by |value| over its 99th percentile along the lines).
+    #[arg(long, value_enum, value_name = "ATTRIBUTE")]
+    line_width_by: Option<flowmc::render::color::ColorBy>,
     /// Arrowheads along the lines showing the flow's direction (lines method).
     #[arg(long)]
     arrows: bool,
@@ -93,7 +97,8 @@ struct JobArgs {
     #[arg(long, value_enum)]
     contrast: Option<flowmc::render::post::Contrast>,
     /// A second attribute in colour, modulating the gray image: speed
-    /// (viridis) or vorticity (red counter-clockwise, blue clockwise).
+    /// (viridis) or vorticity (red counter-clockwise, blue clockwise); the
+    /// lines method colours its ink, along each line.
     #[arg(long, value_enum)]
     color: Option<flowmc::render::color::ColorBy>,
     /// The colormap of --color: viridis, magma, inferno, plasma, cividis,
@@ -129,6 +134,7 @@ impl JobArgs {
             d_sep: self.d_sep,
             line_width: self.line_width,
             line_ends: self.line_ends,
+            line_width_by: self.line_width_by,
             arrows: self.arrows.then_some(true),
             arrow_spacing: self.arrow_spacing,
             png_bits: self.png16.then_some(16),

@@ -66,6 +66,7 @@ struct RenderSection {
     output: Option<String>,
     line_width: Option<f64>,
     line_ends: Option<LineEnds>,
+    line_width_by: Option<ColorBy>,
     arrows: Option<bool>,
     arrow_spacing: Option<f64>,
     png_bits: Option<i64>,
@@ -92,6 +93,7 @@ pub struct Overrides {
     pub d_sep: Option<f64>,
     pub line_width: Option<f64>,
     pub line_ends: Option<LineEnds>,
+    pub line_width_by: Option<ColorBy>,
     pub arrows: Option<bool>,
     pub arrow_spacing: Option<f64>,
     pub png_bits: Option<u8>,
@@ -126,6 +128,8 @@ pub struct RenderJob {
     pub line_width_px: f64,
     /// Faded ends as lighter or as narrower ink (lines method).
     pub line_ends: LineEnds,
+    /// An attribute the lines method's width follows (none: constant).
+    pub line_width_by: ColorBy,
     /// Arrowheads showing the flow's direction (lines method).
     pub arrows: bool,
     /// Their spacing along a line, in d_sep.
@@ -168,6 +172,7 @@ impl Default for RenderJob {
             output: PathBuf::new(),
             line_width_px: 1.5,
             line_ends: LineEnds::Fade,
+            line_width_by: ColorBy::None,
             arrows: false,
             arrow_spacing: crate::render::lines::DEFAULT_ARROW_SPACING,
             png_bits: 8,
@@ -425,6 +430,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         method: r.method.unwrap_or(d.method),
         line_width_px: r.line_width.unwrap_or(d.line_width_px),
         line_ends: r.line_ends.unwrap_or(d.line_ends),
+        line_width_by: r.line_width_by.unwrap_or(d.line_width_by),
         arrows: r.arrows.unwrap_or(d.arrows),
         arrow_spacing: r.arrow_spacing.unwrap_or(d.arrow_spacing),
         linear: r.linear.unwrap_or(d.linear),
@@ -607,6 +613,15 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     }
     if let Some(v) = o.line_ends {
         job.line_ends = v;
+    }
+    if let Some(v) = o.line_width_by {
+        job.line_width_by = v;
+    }
+    if job.line_width_by != ColorBy::None && job.field.is_none() {
+        return Err(format!(
+            "line_width_by {}: needs a [field] (a lines file has no vectors)",
+            job.line_width_by.name()
+        ));
     }
     if let Some(v) = o.arrows {
         if v && job.method != Method::Lines {

@@ -141,6 +141,22 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
     }
 }
 
+/// The lines method's paint for `job` (colour and width along the lines,
+/// where it asks for them) and the colour range used.
+fn line_paint(
+    job: &RenderJob,
+    lines: &Streamlines,
+    field: &JobField<'_>,
+) -> Result<(crate::render::color::LinePaint, Option<[f64; 2]>), Error> {
+    use crate::render::color::ColorBy;
+    if job.color == ColorBy::None && job.line_width_by == ColorBy::None {
+        return Ok(Default::default());
+    }
+    let f = field.get().map_err(|_| Error::Input(format!("{}: --color needs a [field]", job.source.display())))?;
+    let spec = ColorSpec::new(job.color, job.colormap, job.color_range);
+    Ok(crate::render::color::paint_lines(lines, f, Some(&spec), job.line_width_by))
+}
+
 /// `render -o fig.svg|fig.pdf`: the lines method's drawing as vector art.
 fn render_vector(job: &RenderJob, options: &RenderOptions, t0: Instant) -> Result<RenderReport, Error> {
     let out = job.output.display();
@@ -154,8 +170,8 @@ fn render_vector(job: &RenderJob, options: &RenderOptions, t0: Instant) -> Resul
     if job.contrast != crate::render::post::Contrast::None {
         return refuse("--contrast");
     }
-    if job.color != crate::render::color::ColorBy::None {
-        return refuse("--color (the gray image times a colormap)");
+    if job.colorbar == Colorbar::Append {
+        return refuse("--colorbar append");
     }
     if options.checkpoint_s.is_some() || options.resume {
         return Err(Error::Input(format!("{out}: --checkpoint and --resume are for Monte Carlo methods")));
@@ -172,8 +188,26 @@ fn render_vector(job: &RenderJob, options: &RenderOptions, t0: Instant) -> Resul
     report.size = size;
     report.lines = lines.lines.len();
     let t1 = Instant::now();
-    let d = crate::render::vector::write_vector(&job.output, &lines, size, &job.line_style(&lines.domain))?;
+    let bar_path = (job.colorbar == Colorbar::Separate).then(|| colorbar_path(&job.output));
+    if let Some(p) = &bar_path {
+        crate::output::check_writable(p)?;
+    }
+    let (paint, range) = line_paint(job, &lines, &job_field)?;
+    let d = crate::render::vector::write_vector(&job.output, &lines, size, &job.line_style(&lines.domain), &paint)?;
     report.render_s = t1.elapsed().as_secs_f64();
+    if let Some(range) = range {
+        let map = ColorSpec::new(job.color, job.colormap, job.color_range).map;
+        report.color = Some(job.color);
+        report.colormap = Some(map.name());
+        report.color_range = Some(range);
+        if let Some(p) = &bar_path {
+            let (strip, rect) = crate::figure::color_bar(job.color, map, range, size[0])?;
+            write_image(p, &strip, Encoding::Display, WriteOptions::default())?;
+            let file = Some(p.display().to_string());
+            report.colorbar =
+                Some(crate::figure::ColorBar { attribute: job.color, colormap: map.name(), range, rect, file });
+        }
+    }
     report.vector = Some(crate::job::report::VectorReport {
         paths: d.lines.len(),
         arrows: d.arrows.len(),
@@ -298,8 +332,16 @@ pub fn render_raster(
         })?
     } else {
         let t1 = Instant::now();
-        let r = crate::render::lines::render_lines(lines, size[0], size[1], &job.line_style(&lines.domain));
+        let (paint, range) = line_paint(job, lines, &job_field)?;
+        let style = job.line_style(&lines.domain);
+        let r = crate::render::lines::render_lines_painted(lines, size[0], size[1], &style, &paint);
         report.render_s = t1.elapsed().as_secs_f64();
+        if let Some(range) = range {
+            // The ink is coloured already: no gray times colormap below.
+            report.color = Some(job.color);
+            report.colormap = Some(ColorSpec::new(job.color, job.colormap, job.color_range).map.name());
+            report.color_range = Some(range);
+        }
         (r, Encoding::Display)
     };
     if options.stats.is_some() {
@@ -309,7 +351,7 @@ pub fn render_raster(
     if job.contrast != crate::render::post::Contrast::None || options.stats.is_some() {
         report.contrast = Some(contrast);
     }
-    if job.color != crate::render::color::ColorBy::None {
+    if job.color != crate::render::color::ColorBy::None && job.method != crate::render::Method::Lines {
         let field = job_field.get().map_err(|_| Error::Input("--color needs a [field]".into()))?;
         let spec = crate::render::color::ColorSpec::new(job.color, job.colormap, job.color_range);
         let (colored, range) = crate::render::color::colorize_with_range(&raster, field, &spec);
@@ -585,7 +627,8 @@ pub fn write_streamlines_with(
     });
     if matches!(ext.as_str(), "svg" | "pdf") {
         let size = resolve_size(job.size, &lines.domain);
-        crate::render::vector::write_vector(out, &lines, size, &job.line_style(&lines.domain))?;
+        let (paint, _) = line_paint(job, &lines, &job_field)?;
+        crate::render::vector::write_vector(out, &lines, size, &job.line_style(&lines.domain), &paint)?;
         let r = if report { Some(placement_report_in(job, &lines, &job_field)?) } else { None };
         return Ok((lines.lines.len(), times, r));
     }

@@ -238,6 +238,7 @@ fn msh_to_srgb(m: f64, s: f64, h: f64) -> [f32; 3] {
 
 /// A colormap tabulated at 1024 points, linearly interpolated: an image's
 /// pixels do not each pay for the map's spline (or coolwarm's Lab trip).
+#[derive(Clone, Debug)]
 pub struct Lut(Vec<[f32; 3]>);
 
 impl Lut {
@@ -247,8 +248,12 @@ impl Lut {
         Lut((0..Self::N).map(|k| map.eval(k as f64 / (Self::N - 1) as f64)).collect())
     }
 
+    /// The colour at t (NaN: black, an undefined attribute).
     pub fn eval(&self, t: f64) -> [f32; 3] {
-        let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+        if t.is_nan() {
+            return [0.0; 3];
+        }
+        let t = t.clamp(0.0, 1.0);
         let x = t * (Self::N - 1) as f64;
         let k = (x as usize).min(Self::N - 2);
         let f = (x - k as f64) as f32;
@@ -310,36 +315,103 @@ pub fn check_range(r: [f64; 2]) -> Result<[f64; 2], String> {
     }
 }
 
+/// The attribute at `p` (NaN where the field is undefined); vorticity by
+/// central differences `h` wide (one-sided where a neighbour is outside or
+/// undefined).
+pub fn attribute_at(field: &dyn VectorField, p: DVec2, h: DVec2, by: ColorBy) -> f64 {
+    let at = |p: DVec2| field.sample(p).filter(|v| v.is_finite());
+    match by {
+        ColorBy::Speed => at(p).map_or(f64::NAN, |v| v.length()),
+        ColorBy::None => f64::NAN,
+        ColorBy::Vorticity => {
+            let (dx, dy) = (DVec2::new(0.5 * h.x, 0.0), DVec2::new(0.0, 0.5 * h.y));
+            let diff = |a: DVec2, step: f64, pick: fn(DVec2) -> f64| match (at(p + a), at(p - a)) {
+                (Some(x), Some(y)) => Some((pick(x) - pick(y)) / step),
+                _ => at(p).and_then(|c| {
+                    at(p + a).or(at(p - a).map(|y| 2.0 * c - y)).map(|x| (pick(x) - pick(c)) / (0.5 * step))
+                }),
+            };
+            match (diff(dx, h.x, |v| v.y), diff(dy, h.y, |v| v.x)) {
+                (Some(a), Some(b)) => a - b,
+                _ => f64::NAN,
+            }
+        }
+    }
+}
+
 /// The attribute at every pixel centre (row 0 at the top); NaN where the
 /// field is undefined.
 fn attribute(field: &dyn VectorField, w: u32, h: u32, by: ColorBy) -> Vec<f64> {
     let d = field.domain();
     let (px, py) = (d.width() / w as f64, d.height() / h as f64);
-    let at = |p: DVec2| field.sample(p).filter(|v| v.is_finite());
     (0..h)
         .flat_map(|j| (0..w).map(move |i| (i, j)))
         .map(|(i, j)| {
             let p = DVec2::new(d.xmin + (i as f64 + 0.5) * px, d.ymax - (j as f64 + 0.5) * py);
-            match by {
-                ColorBy::Speed => at(p).map_or(f64::NAN, |v| v.length()),
-                _ => {
-                    // Central differences a pixel wide (one-sided where a
-                    // neighbour is outside or undefined).
-                    let (dx, dy) = (DVec2::new(0.5 * px, 0.0), DVec2::new(0.0, 0.5 * py));
-                    let diff = |a: DVec2, b: DVec2, step: f64, pick: fn(DVec2) -> f64| match (at(p + a), at(p - a)) {
-                        (Some(x), Some(y)) => Some((pick(x) - pick(y)) / step),
-                        _ => at(p).and_then(|c| at(p + b).map(|x| (pick(x) - pick(c)) / (0.5 * step))),
-                    };
-                    let dvdx = diff(dx, dx, px, |v| v.y);
-                    let dudy = diff(dy, dy, py, |v| v.x);
-                    match (dvdx, dudy) {
-                        (Some(a), Some(b)) => a - b,
-                        _ => f64::NAN,
-                    }
-                }
-            }
+            attribute_at(field, p, DVec2::new(px, py), by)
         })
         .collect()
+}
+
+/// The ink of the lines method coloured and sized by attributes along the
+/// lines (`--color` on `lines`, `line_width_by`): per line, per point.
+#[derive(Clone, Debug, Default)]
+pub struct LinePaint {
+    /// The colour attribute along each line, as the colormap's t in [0, 1]
+    /// (NaN where undefined: black), and the colormap; `None`: black.
+    pub value: Option<Vec<Vec<f64>>>,
+    pub lut: Option<Lut>,
+    /// The width's factor, in [0.2, 1]; `None`: 1.
+    pub width: Option<Vec<Vec<f64>>>,
+}
+
+/// Paint for `lines`: colours from `color` (its range given, or from the
+/// attribute over all line points: speed [0, s], vorticity [−s, s], s the
+/// 99th percentile of |value|), widths w·(0.2 + 0.8·|a|/s) from `width_by`.
+/// Returns the paint and the colour range used.
+pub fn paint_lines(
+    lines: &crate::streamlines::Streamlines,
+    field: &dyn VectorField,
+    color: Option<&ColorSpec>,
+    width_by: ColorBy,
+) -> (LinePaint, Option<[f64; 2]>) {
+    let h = DVec2::splat(field.domain().width() / 1000.0);
+    let values = |by: ColorBy| -> Vec<Vec<f64>> {
+        lines.lines.iter().map(|l| l.points.iter().map(|p| attribute_at(field, *p, h, by)).collect()).collect()
+    };
+    let mut paint = LinePaint::default();
+    let mut range = None;
+    if let Some(spec) = color.filter(|c| c.by != ColorBy::None) {
+        let v = values(spec.by);
+        let r = spec.range.unwrap_or_else(|| {
+            let s = scale(&v.concat());
+            if spec.by == ColorBy::Vorticity { [-s, s] } else { [0.0, s] }
+        });
+        // NaN (undefined) stays NaN: black ink.
+        let t = |a: &f64| ((a - r[0]) / (r[1] - r[0])).clamp(0.0, 1.0);
+        paint.value = Some(v.iter().map(|l| l.iter().map(t).collect()).collect());
+        paint.lut = Some(Lut::new(spec.map));
+        range = Some(r);
+    }
+    if width_by != ColorBy::None {
+        let v = values(width_by);
+        let s = scale(&v.concat());
+        paint.width = Some(
+            v.iter()
+                .map(|l| {
+                    l.iter().map(|a| if a.is_finite() { 0.2 + 0.8 * (a.abs() / s).min(1.0) } else { 0.2 }).collect()
+                })
+                .collect(),
+        );
+    }
+    (paint, range)
+}
+
+/// The range the colormap's ends stand for when none is given, over a
+/// w × h image of `field`: speed [0, s], vorticity [−s, s].
+pub fn default_range(field: &dyn VectorField, w: u32, h: u32, by: ColorBy) -> [f64; 2] {
+    let s = scale(&attribute(field, w, h, by));
+    if by == ColorBy::Vorticity { [-s, s] } else { [0.0, s] }
 }
 
 /// The 99th percentile of |values| (finite ones).

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::field::Domain;
 use crate::raster::Raster;
+use crate::render::color::LinePaint;
 use crate::streamlines::{Streamline, Streamlines};
 
 /// How a faded end is drawn (`[render] line_ends`, `--line-ends`).
@@ -106,23 +107,32 @@ pub struct InkLine {
     pub strength: Vec<f64>,
 }
 
-/// The line as drawn in `view` under `style`; `None` where it has no ink.
-pub fn ink_line(line: &Streamline, view: &View, style: &LineStyle) -> Option<InkLine> {
+/// The line as drawn in `view` under `style`, its width times `width` at
+/// each point where given; `None` where it has no ink.
+pub fn ink_line(line: &Streamline, view: &View, style: &LineStyle, width: Option<&[f64]>) -> Option<InkLine> {
     if line.points.len() < 2 || line.fade.iter().all(|f| *f <= 0.0) {
         return None;
     }
     let points: Vec<DVec2> = line.points.iter().map(|p| view.to_px(*p)).collect();
     let half = style.width_px / 2.0;
-    let (half_width, strength) = match style.ends {
+    let (mut half_width, strength) = match style.ends {
         LineEnds::Fade => (vec![half; points.len()], line.fade.clone()),
         LineEnds::Taper => (line.fade.iter().map(|f| half * f.clamp(0.0, 1.0)).collect(), vec![1.0; points.len()]),
     };
+    if let Some(w) = width {
+        half_width.iter_mut().zip(w).for_each(|(h, f)| *h *= f);
+    }
     Some(InkLine { points, half_width, strength })
 }
 
 /// The arrowheads of a line in pixel coordinates: tip, left and right base
 /// corner (see the module doc).
 pub fn arrowheads(line: &Streamline, view: &View, style: &LineStyle) -> Vec<[DVec2; 3]> {
+    arrowheads_at(line, view, style).into_iter().map(|(t, _)| t).collect()
+}
+
+/// [`arrowheads`], each with the index of the line point nearest its centre.
+pub fn arrowheads_at(line: &Streamline, view: &View, style: &LineStyle) -> Vec<([DVec2; 3], usize)> {
     if !style.arrows || line.points.len() < 2 {
         return Vec::new();
     }
@@ -139,19 +149,23 @@ pub fn arrowheads(line: &Streamline, view: &View, style: &LineStyle) -> Vec<[DVe
         return Vec::new();
     }
     // Point and fade at arc length s.
-    let at = |s: f64| -> (DVec2, f64) {
+    let at = |s: f64| -> (DVec2, f64, usize) {
         let s = s.clamp(0.0, total);
         let k = arc.partition_point(|&a| a < s).clamp(1, pts.len() - 1);
         let seg = arc[k] - arc[k - 1];
         let t = if seg > 0.0 { (s - arc[k - 1]) / seg } else { 0.0 };
-        (pts[k - 1].lerp(pts[k], t), line.fade[k - 1] + (line.fade[k] - line.fade[k - 1]) * t)
+        (
+            pts[k - 1].lerp(pts[k], t),
+            line.fade[k - 1] + (line.fade[k] - line.fade[k - 1]) * t,
+            if t < 0.5 { k - 1 } else { k },
+        )
     };
     let n = (total / spacing).floor().max(1.0) as usize;
     let first = (total - (n - 1) as f64 * spacing) / 2.0;
     let mut out = Vec::new();
     for k in 0..n {
         let s = first + k as f64 * spacing;
-        let (p, f) = at(s);
+        let (p, f, nearest) = at(s);
         if f < 0.5 {
             continue;
         }
@@ -163,7 +177,7 @@ pub fn arrowheads(line: &Streamline, view: &View, style: &LineStyle) -> Vec<[DVe
         let d = dir.normalize();
         let n = DVec2::new(-d.y, d.x);
         let (tip, base) = (p + d * (l / 2.0), p - d * (l / 2.0));
-        out.push([tip, base + n * (0.3 * l), base - n * (0.3 * l)]);
+        out.push(([tip, base + n * (0.3 * l), base - n * (0.3 * l)], nearest));
     }
     out
 }
@@ -187,12 +201,37 @@ fn triangle_distance(t: &[DVec2; 3], c: DVec2) -> f64 {
 
 /// Renders `lines` into a gray raster (1 = white background, 0 = full ink).
 pub fn render_lines(lines: &Streamlines, width: u32, height: u32, style: &LineStyle) -> Raster {
+    render_lines_painted(lines, width, height, style, &LinePaint::default())
+}
+
+/// [`render_lines`] with the ink coloured and sized by `paint`: an RGB
+/// raster where it has colours (each pixel the colour of the segment that
+/// covers it most, over white).
+pub fn render_lines_painted(
+    lines: &Streamlines,
+    width: u32,
+    height: u32,
+    style: &LineStyle,
+    paint: &LinePaint,
+) -> Raster {
     let view = View::new(lines.domain, width, height);
-    let mut ink = vec![0.0f32; width as usize * height as usize];
-    let mut put = |x: i64, y: i64, v: f32| {
-        let px = &mut ink[y as usize * width as usize + x as usize];
-        if v > *px {
-            *px = v;
+    let n = width as usize * height as usize;
+    let mut ink = vec![0.0f32; n];
+    let lut = paint.lut.as_ref().filter(|_| paint.value.is_some());
+    let mut rgb = if lut.is_some() { vec![[0.0f32; 3]; n] } else { Vec::new() };
+    // The nearest ink's distance per pixel: of two segments covering a
+    // pixel fully, the colour is the nearer's (the one whose closest point
+    // is the pixel's own place along the line, not an end cap's).
+    let mut near = if lut.is_some() { vec![f64::INFINITY; n] } else { Vec::new() };
+    let mut put = |x: i64, y: i64, v: f32, c: [f32; 3], dist: f64| {
+        let k = y as usize * width as usize + x as usize;
+        let nearer = near.get(k).is_some_and(|d| dist < *d);
+        if v > ink[k] || (v == ink[k] && nearer) {
+            ink[k] = v;
+            if let Some(px) = rgb.get_mut(k) {
+                *px = c;
+                near[k] = dist;
+            }
         }
     };
     let bounds = |lo: DVec2, hi: DVec2| {
@@ -203,8 +242,16 @@ pub fn render_lines(lines: &Streamlines, width: u32, height: u32, style: &LineSt
             (hi.y.ceil() as i64).min(height as i64 - 1),
         )
     };
-    for line in &lines.lines {
-        let Some(l) = ink_line(line, &view, style) else { continue };
+    for (i, line) in lines.lines.iter().enumerate() {
+        let widths = paint.width.as_ref().map(|w| w[i].as_slice());
+        let values = paint.value.as_ref().map(|c| c[i].as_slice());
+        let Some(l) = ink_line(line, &view, style, widths) else { continue };
+        // The attribute is interpolated along a segment, then mapped: equal
+        // values, equal colours, however the points fall.
+        let colour = |k: usize, t: f64| match (values, lut) {
+            (Some(v), Some(lut)) => lut.eval(v[k] + (v[(k + 1).min(v.len() - 1)] - v[k]) * t),
+            _ => [0.0; 3],
+        };
         for k in 0..l.points.len() - 1 {
             let (a, b) = (l.points[k], l.points[k + 1]);
             let (fa, fb) = (l.strength[k], l.strength[k + 1]);
@@ -225,11 +272,12 @@ pub fn render_lines(lines: &Streamlines, width: u32, height: u32, style: &LineSt
                     if cover <= 0.0 {
                         continue;
                     }
-                    put(x, y, (cover * (fa + (fb - fa) * t)) as f32);
+                    put(x, y, (cover * (fa + (fb - fa) * t)) as f32, colour(k, t), dist);
                 }
             }
         }
-        for tri in arrowheads(line, &view, style) {
+        for (tri, at) in arrowheads_at(line, &view, style) {
+            let c = colour(at, 0.0);
             let lo = tri[0].min(tri[1]).min(tri[2]) - DVec2::splat(1.0);
             let hi = tri[0].max(tri[1]).max(tri[2]) + DVec2::splat(1.0);
             let (x0, y0, x1, y1) = bounds(lo, hi);
@@ -238,13 +286,17 @@ pub fn render_lines(lines: &Streamlines, width: u32, height: u32, style: &LineSt
                     let sd = triangle_distance(&tri, DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
                     let cover = (0.5 - sd).clamp(0.0, 1.0);
                     if cover > 0.0 {
-                        put(x, y, cover as f32);
+                        put(x, y, cover as f32, c, sd.max(0.0));
                     }
                 }
             }
         }
     }
-    Raster { width, height, channels: 1, data: ink.into_iter().map(|v| 1.0 - v).collect() }
+    if rgb.is_empty() {
+        return Raster { width, height, channels: 1, data: ink.into_iter().map(|v| 1.0 - v).collect() };
+    }
+    let data = ink.iter().zip(&rgb).flat_map(|(v, c)| c.map(|c| 1.0 - v + v * c)).collect();
+    Raster { width, height, channels: 3, data }
 }
 
 #[cfg(test)]
@@ -370,5 +422,33 @@ mod tests {
         assert!((triangle_distance(&t, DVec2::new(-2.0, 1.0)) - 2.0).abs() < 1e-12);
         let r = [t[0], t[2], t[1]];
         assert_eq!(triangle_distance(&r, DVec2::new(1.0, 1.0)), triangle_distance(&t, DVec2::new(1.0, 1.0)));
+    }
+
+    #[test]
+    fn paint_colours_the_ink_along_the_line_and_scales_its_width() {
+        // Red at the left end to blue at the right, width falling to 0.2.
+        let n = 100;
+        let points: Vec<DVec2> = (0..=n).map(|k| DVec2::new(k as f64 / n as f64, 0.5)).collect();
+        let lines = one(points, vec![1.0; n + 1]);
+        let value: Vec<f64> = (0..=n).map(|k| k as f64 / n as f64).collect();
+        let width: Vec<f64> = (0..=n).map(|k| 1.0 - 0.8 * k as f64 / n as f64).collect();
+        let rdbu: crate::render::color::Colormap = "rdbu".parse().unwrap();
+        let lut = crate::render::color::Lut::new(rdbu);
+        let paint = LinePaint { value: Some(vec![value]), lut: Some(lut), width: Some(vec![width]) };
+        let r = render_lines_painted(&lines, 64, 64, &LineStyle::plain(6.0), &paint);
+        assert_eq!(r.channels, 3);
+        let px = |x: u32, y: u32| [0, 1, 2].map(|c| r.at(x, y, c));
+        assert_eq!(px(8, 8), [1.0; 3], "white away from the line");
+        // The most inked pixel of a column (the thin end covers none whole).
+        let darkest = |x: u32| (0..64).map(|y| px(x, y)).min_by(|a, b| a[1].total_cmp(&b[1])).unwrap();
+        let (left, right) = (darkest(6), darkest(58));
+        // RdBu: dark red at 0, dark blue at 1.
+        assert!(left[0] > 0.4 && left[0] > 3.0 * left[2], "red at the left: {left:?}");
+        assert!(right[2] > 0.3 && right[2] > 2.0 * right[0], "blue at the right: {right:?}");
+        // Width: 6 px at the left, about 1.5 px at the right.
+        let inked = |x: u32| (0..64).filter(|&y| px(x, y)[1] < 0.5).count();
+        assert!(inked(4) >= 5 && inked(60) <= 3, "{} vs {}", inked(4), inked(60));
+        // Unpainted: one gray channel, as before.
+        assert_eq!(render_lines_painted(&lines, 64, 64, &LineStyle::plain(6.0), &LinePaint::default()).channels, 1);
     }
 }

@@ -8,7 +8,12 @@
 //! width cannot vary along it in SVG or PDF, and cutting a line into
 //! pieces of their own opacity (matplotlib's streamplot) leaves seams and
 //! gaps at every joint; an outline has none, and its ink per unit length is
-//! the faded raster's. Arrowheads are one path each, in their own group.
+//! the faded raster's. A line coloured by an attribute (`--color`) is cut
+//! into pieces of one colour (64 levels of the map), each overlapping the
+//! next by a segment: the fills are opaque, so the overlap darkens nothing
+//! and leaves no anti-aliasing seam. Outlines are simplified
+//! (Douglas–Peucker, 0.05 px). Arrowheads are one path each, in their own
+//! group.
 //! Coordinates are the domain's (y up), so the files overlay other plots of
 //! the same data: the SVG's viewBox is the domain (a y-flip in its group),
 //! the PDF page is the image size in points with the domain mapped onto it
@@ -21,7 +26,8 @@
 use glam::DVec2;
 
 use crate::raster::Raster;
-use crate::render::lines::{LineStyle, View, arrowheads, ink_line};
+use crate::render::color::LinePaint;
+use crate::render::lines::{LineStyle, View, arrowheads_at, ink_line};
 use crate::streamlines::Streamlines;
 
 /// One filled shape in pixel coordinates, and whose it is.
@@ -29,13 +35,54 @@ pub struct Shape {
     pub points: Vec<DVec2>,
     /// The streamline's index in the set.
     pub line: usize,
+    /// Its fill (display-encoded RGB).
+    pub rgb: [f32; 3],
 }
+
+/// Levels of the colour attribute a coloured line is cut at: pieces of
+/// one colour, 1/64 of the colormap apart.
+const LEVELS: f32 = 64.0;
 
 /// What a vector file holds: every line's outline and every arrowhead.
 pub struct Drawing {
     pub view: View,
     pub lines: Vec<Shape>,
     pub arrows: Vec<Shape>,
+}
+
+/// How far (pixels) a simplified outline may leave the exact one: far
+/// below what shows at print size, and it drops most of the vertices of a
+/// line's straight stretches (the files shrink to a third or less).
+const SIMPLIFY_PX: f64 = 0.05;
+
+/// Douglas–Peucker: the vertices of the chain `pts` (its ends kept) without
+/// those within `tol` of the chain through the kept ones.
+pub fn simplify(pts: &[DVec2], tol: f64) -> Vec<DVec2> {
+    if pts.len() < 3 {
+        return pts.to_vec();
+    }
+    let mut keep = vec![false; pts.len()];
+    keep[0] = true;
+    keep[pts.len() - 1] = true;
+    let mut stack = vec![(0usize, pts.len() - 1)];
+    while let Some((a, b)) = stack.pop() {
+        let (p, q) = (pts[a], pts[b]);
+        let e = q - p;
+        let l2 = e.length_squared();
+        let dist = |r: DVec2| {
+            let t = if l2 > 0.0 { ((r - p).dot(e) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            (p + e * t - r).length()
+        };
+        let far = (a + 1..b).map(|k| (k, dist(pts[k]))).max_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((k, d)) = far
+            && d > tol
+        {
+            keep[k] = true;
+            stack.push((a, k));
+            stack.push((k, b));
+        }
+    }
+    pts.iter().zip(&keep).filter(|(_, k)| **k).map(|(p, _)| *p).collect()
 }
 
 /// The outline of a polyline with a half-width at each point: left side
@@ -57,21 +104,56 @@ pub fn outline(points: &[DVec2], half: &[f64]) -> Vec<DVec2> {
     if out.len() > 1 && (out[0] - out[out.len() - 1]).length_squared() < 1e-18 {
         out.pop();
     }
-    out
+    simplify(&out, SIMPLIFY_PX)
 }
 
 /// The drawing of `lines` at `width` × `height` pixels under `style` (its
-/// fade drawn as a taper, see the module doc).
+/// fade drawn as a taper, see the module doc), black.
 pub fn drawing(lines: &Streamlines, width: u32, height: u32, style: &LineStyle) -> Drawing {
+    drawing_painted(lines, width, height, style, &LinePaint::default())
+}
+
+/// [`drawing`] with `paint`'s widths and colours. A line whose colour
+/// varies is cut into pieces of one colour (64 levels a channel), each
+/// overlapping the next by a segment: fills are opaque, so the overlap
+/// hides the joint instead of darkening it.
+pub fn drawing_painted(lines: &Streamlines, width: u32, height: u32, style: &LineStyle, paint: &LinePaint) -> Drawing {
     let view = View::new(lines.domain, width, height);
     let taper = LineStyle { ends: crate::render::lines::LineEnds::Taper, ..*style };
     let mut out = Drawing { view, lines: Vec::new(), arrows: Vec::new() };
     for (i, line) in lines.lines.iter().enumerate() {
-        if let Some(ink) = ink_line(line, &view, &taper) {
-            out.lines.push(Shape { points: outline(&ink.points, &ink.half_width), line: i });
+        let widths = paint.width.as_ref().map(|w| w[i].as_slice());
+        let values = paint.value.as_ref().map(|c| c[i].as_slice()).zip(paint.lut.as_ref());
+        if let Some(ink) = ink_line(line, &view, &taper, widths) {
+            match values {
+                None => out.lines.push(Shape { points: outline(&ink.points, &ink.half_width), line: i, rgb: [0.0; 3] }),
+                Some((c, lut)) => {
+                    let level = |k: usize| if c[k].is_nan() { -1 } else { (c[k] * LEVELS as f64).round() as i32 };
+                    let last = ink.points.len() - 1;
+                    // Runs of segments whose first point has one level:
+                    // segments a..b, drawn with one more as the overlap.
+                    let mut a = 0;
+                    while a < last {
+                        let mut b = a + 1;
+                        while b < last && level(b) == level(a) {
+                            b += 1;
+                        }
+                        let end = (b + 1).min(last);
+                        // The run's colour: the map at its mean value.
+                        let run = &c[a..=b];
+                        let rgb = lut.eval(run.iter().sum::<f64>() / run.len() as f64);
+                        let pts = outline(&ink.points[a..=end], &ink.half_width[a..=end]);
+                        if pts.len() >= 3 {
+                            out.lines.push(Shape { points: pts, line: i, rgb });
+                        }
+                        a = b;
+                    }
+                }
+            }
         }
-        for t in arrowheads(line, &view, style) {
-            out.arrows.push(Shape { points: t.to_vec(), line: i });
+        for (t, at) in arrowheads_at(line, &view, style) {
+            let rgb = values.map_or([0.0; 3], |(c, lut)| lut.eval(c[at]));
+            out.arrows.push(Shape { points: t.to_vec(), line: i, rgb });
         }
     }
     out
@@ -143,8 +225,14 @@ pub fn svg(drawing: &Drawing, title: &str) -> String {
         }
         s.push_str(&format!("<g id=\"{group}\">\n"));
         for shape in shapes.iter() {
+            let fill = if shape.rgb == [0.0; 3] {
+                String::new()
+            } else {
+                let c = shape.rgb.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8);
+                format!(" fill=\"#{:02x}{:02x}{:02x}\"", c[0], c[1], c[2])
+            };
             s.push_str(&format!(
-                "<path data-line=\"{}\" d=\"{}\"/>\n",
+                "<path data-line=\"{}\"{fill} d=\"{}\"/>\n",
                 shape.line,
                 path_data(view, &shape.points, dec)
             ));
@@ -168,9 +256,13 @@ pub fn pdf(drawing: &Drawing, title: &str) -> Vec<u8> {
     content.set_fill_rgb(1.0, 1.0, 1.0);
     content.rect(0.0, 0.0, w, h);
     content.fill_nonzero();
-    content.set_fill_rgb(0.0, 0.0, 0.0);
     // Pixels are y-down, the page y-up.
+    let mut fill = None;
     for shape in drawing.lines.iter().chain(&drawing.arrows) {
+        if fill != Some(shape.rgb) {
+            content.set_fill_rgb(shape.rgb[0], shape.rgb[1], shape.rgb[2]);
+            fill = Some(shape.rgb);
+        }
         for (k, p) in shape.points.iter().enumerate() {
             let (x, y) = (p.x as f32, h - p.y as f32);
             if k == 0 {
@@ -224,12 +316,13 @@ pub fn write_vector(
     lines: &Streamlines,
     size: [u32; 2],
     style: &LineStyle,
+    paint: &LinePaint,
 ) -> Result<Drawing, crate::output::OutputError> {
     let format = vector_format(path).ok_or_else(|| crate::output::OutputError::UnknownFormat {
         path: path.to_owned(),
         ext: path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default(),
     })?;
-    let d = drawing(lines, size[0], size[1], style);
+    let d = drawing_painted(lines, size[0], size[1], style, paint);
     let title = format!("flowmc: {} streamlines", d.lines.len());
     let bytes = match format {
         VectorFormat::Svg => svg(&d, &title).into_bytes(),
@@ -314,6 +407,26 @@ mod tests {
             Streamline { points, fade, g_left: 0.0, g_right: 1.0, height: 0.0, kind: LineKind::Streamline }
         };
         Streamlines { domain: Domain::new(0.0, 0.0, 2.0, 1.0), lines: vec![line(0.3, 300), line(0.7, 200)] }
+    }
+
+    #[test]
+    fn simplification_stays_within_its_tolerance() {
+        let pts: Vec<DVec2> =
+            (0..=1000).map(|k| k as f64 / 10.0).map(|x| DVec2::new(x, (x / 7.0).sin() * 3.0)).collect();
+        let s = simplify(&pts, 0.05);
+        assert!(s.len() < pts.len() / 4, "{} of {} kept", s.len(), pts.len());
+        assert_eq!((s[0], *s.last().unwrap()), (pts[0], pts[1000]));
+        let to_chain = |r: DVec2| {
+            s.windows(2)
+                .map(|w| {
+                    let e = w[1] - w[0];
+                    let t = ((r - w[0]).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+                    (w[0] + e * t - r).length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let worst = pts.iter().map(|p| to_chain(*p)).fold(0.0, f64::max);
+        assert!(worst <= 0.05 + 1e-12, "{worst}");
     }
 
     #[test]

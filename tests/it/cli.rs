@@ -1028,7 +1028,17 @@ fn a_colour_range_is_shared_and_a_colour_bar_is_drawn() {
         let out = s.with_extension("png");
         let stats = s.with_extension("json");
         let args = ["render", s.to_str().unwrap(), "-o", out.to_str().unwrap(), "--size", size, "--color", "speed"];
-        let st = ["--stats", stats.to_str().unwrap(), "--quiet", "--d-sep", "0.2", "--line-width", "0.5"];
+        let st = [
+            "--stats",
+            stats.to_str().unwrap(),
+            "--quiet",
+            "--d-sep",
+            "0.2",
+            "--line-width",
+            "3",
+            "--line-ends",
+            "taper",
+        ];
         let o = flowmc(&[&args[..], &st[..], extra].concat(), &[]);
         assert!(o.status.success(), "{}", stderr(&o));
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
@@ -1040,32 +1050,24 @@ fn a_colour_range_is_shared_and_a_colour_bar_is_drawn() {
     assert_eq!(va["color_range"], serde_json::json!([0.0, 4.0]));
     assert_eq!(va["colormap"], "magma");
     assert_eq!(vb["color_range"], va["color_range"]);
-    // The lines differ between the two sets; the white between them is the
-    // colormap itself: compare pixels unlit in both.
+    // The lines method colours its ink: the lines run across the whole
+    // domain (u = x + 1 > 0), so every ink pixel of a column has that
+    // column's speed; 3 px wide, each column's most inked pixel is fully
+    // covered, its colour the colormap's exactly.
     let rgb = |img: &flowmc::raster::Raster, x: u32, y: u32| [0, 1, 2].map(|k| img.at(x, y, k));
     let lum = |c: [f32; 3]| c[0] + c[1] + c[2];
-    let (mut worst, mut count) = (0.0f32, 0);
-    for x in 0..32 {
-        for y in 0..32 {
-            let (p, q) = (rgb(&ia, x, y), rgb(&ib, x, y));
-            // Both background: the brighter of the pixels in its column.
-            let top = |img: &flowmc::raster::Raster| (0..32).map(|j| lum(rgb(img, x, j))).fold(0.0, f32::max);
-            if lum(p) >= top(&ia) - 1e-6 && lum(q) >= top(&ib) - 1e-6 {
-                worst = worst.max((0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f32::max));
-                count += 1;
-            }
-        }
-    }
-    assert!(count > 100, "{count} background pixels compared");
-    assert!(worst == 0.0, "equal speeds, colours differ by {worst}");
+    let inked = |img: &flowmc::raster::Raster, x: u32| {
+        (0..32).map(|j| rgb(img, x, j)).min_by(|a, b| lum(*a).total_cmp(&lum(*b))).unwrap()
+    };
+    let worst = (1..31)
+        .map(|x| (0..3).map(|k| (inked(&ia, x)[k] - inked(&ib, x)[k]).abs()).fold(0.0, f32::max))
+        .fold(0.0, f32::max);
+    assert!(worst < 1.5 / 255.0, "equal speeds, ink colours differ by {worst}");
+    assert!((0..32).all(|x| lum(rgb(&ia, x, 0)) == 3.0 || lum(rgb(&ia, x, 1)) == 3.0), "white between the lines");
     // Each image's own range: the same speeds differ.
     let (ia, _) = render(&a, "32x32", &[]);
     let (ib, _) = render(&b, "64x32", &[]);
-    let brightest = |img: &flowmc::raster::Raster, x: u32| {
-        (0..32).map(|j| rgb(img, x, j)).max_by(|a, b| lum(*a).total_cmp(&lum(*b))).unwrap()
-    };
-    let differ =
-        (0..32).filter(|&x| (0..3).any(|k| (brightest(&ia, x)[k] - brightest(&ib, x)[k]).abs() > 0.05)).count();
+    let differ = (1..31).filter(|&x| (0..3).any(|k| (inked(&ia, x)[k] - inked(&ib, x)[k]).abs() > 0.05)).count();
     assert!(differ > 16, "own percentiles should differ ({differ} columns)");
     // --colorbar append: the image grows by the strip, whose ends are magma's.
     let (img, v) = render(&a, "128x128", &[&range[..], &["--colorbar", "append"]].concat());

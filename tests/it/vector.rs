@@ -99,11 +99,22 @@ fn svg_and_pdf_draw_the_lines_file_where_the_raster_inks() {
         };
         let worst = verts.iter().map(|q| to_line(*q)).fold(0.0, f64::max);
         assert!(worst <= half * 1.01 + 1e-4, "line {i}: a vertex {worst} from the line (half width {half})");
-        // It follows the whole line: its ends and middle are near vertices.
-        for q in [line[0], line[line.len() / 2], line[line.len() - 1]] {
-            let near = verts.iter().map(|v| (*v - q).length()).fold(f64::INFINITY, f64::min);
-            assert!(near <= half * 1.01 + 1e-4, "line {i}: point {q} {near} from the outline");
-        }
+        assert!(verts.len() < 2 * line.len(), "line {i}: simplified ({} vertices, {} points)", verts.len(), line.len());
+        // It follows the whole line: every line point is within half a
+        // width of the outline's edges (a simplified outline keeps few
+        // vertices on straight stretches).
+        let to_outline = |q: DVec2| {
+            (0..verts.len())
+                .map(|k| {
+                    let (a, b) = (verts[k], verts[(k + 1) % verts.len()]);
+                    let e = b - a;
+                    let t = ((q - a).dot(e) / e.length_squared().max(1e-300)).clamp(0.0, 1.0);
+                    (a + e * t - q).length()
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let far = line.iter().map(|q| to_outline(*q)).fold(0.0, f64::max);
+        assert!(far <= half * 1.01 + 0.05 * px + 1e-4, "line {i}: a point {far} from its outline");
     }
 
     // resvg draws the SVG where the tapered raster inks.
@@ -144,6 +155,38 @@ fn svg_and_pdf_draw_the_lines_file_where_the_raster_inks() {
 }
 
 #[test]
+fn coloured_lines_are_pieces_without_seams_in_the_rasters_colours() {
+    // Speed in colour and width: resvg's drawing of the SVG against the
+    // tapered raster, channel by channel; the pieces overlap, so no joint
+    // leaves a gap of white.
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene(dir.path());
+    let common = ["--method", "lines", "--size", "160x160", "--color", "speed", "--colormap", "plasma"];
+    let common = [&common[..], &["--line-width-by", "speed", "--line-width", "3", "--quiet"]].concat();
+    let (svg, png, stats) = (dir.path().join("c.svg"), dir.path().join("c.png"), dir.path().join("c.json"));
+    let run = |out: &Path, extra: &[&str]| {
+        ok(&flowmc(&[&["render", s.to_str().unwrap(), "-o", out.to_str().unwrap()][..], &common, extra].concat()))
+    };
+    run(&svg, &["--stats", stats.to_str().unwrap()]);
+    run(&png, &["--line-ends", "taper"]);
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!(v["colormap"], "plasma");
+    assert!(v["vector"]["paths"].as_u64().unwrap() > 2 * v["lines"].as_u64().unwrap(), "lines in pieces: {v}");
+    let raster = flowmc::output::read_image(&png).unwrap();
+    assert_eq!(raster.channels, 3);
+    let text = std::fs::read_to_string(&svg).unwrap();
+    let tree = resvg::usvg::Tree::from_data(text.as_bytes(), &resvg::usvg::Options::default()).unwrap();
+    let mut pixmap = resvg::tiny_skia::Pixmap::new(160, 160).unwrap();
+    resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
+    for c in 0..3 {
+        let drawn: Vec<f32> = pixmap.data().chunks(4).map(|p| p[c] as f32 / 255.0).collect();
+        let want: Vec<f32> = raster.data.chunks(3).map(|p| p[c]).collect();
+        let (a, b, mad) = compare(&drawn, &want);
+        assert!((a - b).abs() < 0.08 * b && mad < 0.35, "channel {c}: ink {a:.0} vs {b:.0}, differences {mad:.3}");
+    }
+}
+
+#[test]
 fn streamlines_write_a_drawing_and_pixels_methods_refuse_vector_output() {
     let dir = tempfile::tempdir().unwrap();
     let s = scene(dir.path());
@@ -156,7 +199,7 @@ fn streamlines_write_a_drawing_and_pixels_methods_refuse_vector_output() {
     assert!(doc.descendants().filter(|n| n.has_tag_name("path")).count() > 20);
     for (args, needle) in [
         (vec!["--method", "wos"], "vector output draws the lines method; wos renders pixels"),
-        (vec!["--method", "lines", "--color", "speed"], "--color (the gray image times a colormap) applies to pixels"),
+        (vec!["--method", "lines", "--color", "speed", "--colorbar", "append"], "--colorbar append applies to pixels"),
         (vec!["--method", "lines", "--contrast", "clahe"], "--contrast applies to pixels"),
     ] {
         let out = dir.path().join("x.svg");
