@@ -167,6 +167,7 @@ struct LicParams {
 };
 const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
 const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude
+const uint LIC_FLAG_RAMP = 4u;    // oriented: upstream samples only, weight (k + 1) / (L + 1)
 
 // One segment of a strip (paper eq. 9–11) for the bvh backend's strip
 // queries (gpu::shared::StripPrism): the vertical extrusion, 0 <= z <= height,

@@ -4,7 +4,8 @@
 // Per pixel: a streamline of the normalized field from the pixel centre in
 // both directions, one sample a pixel of arc length (two midpoint sub-steps
 // of half a pixel each), each sample a bilinear lookup of the white-noise
-// texture, weighted by the kernel (box or Hann over 2L + 1 samples). A
+// texture, weighted by the kernel (box or Hann over 2L + 1 samples; the
+// oriented ramp over the L + 1 upstream ones, src/render/lic.rs). A
 // streamline stops at the image border, where the field is undefined (NaN)
 // and where its speed falls below min_speed (a critical point); the kernel
 // is renormalized over the samples taken.
@@ -67,6 +68,7 @@ vec2 direction(vec2 q, float sign) {
 }
 
 float weight(int k) {
+    if ((params.flags & LIC_FLAG_RAMP) != 0u) return float(k + 1) / float(params.half_length + 1u);
     if ((params.flags & LIC_FLAG_HANN) == 0u) return 1.0;
     return 0.5 * (1.0 + cos(3.14159265358979 * float(k) / float(params.half_length + 1u)));
 }
@@ -77,7 +79,9 @@ void main() {
     uint pixel = px.y * params.width + px.x;
     vec2 c = vec2(px) + 0.5;
     float sum = weight(0) * noise_at(c), wsum = weight(0);
-    for (int side = 0; side < 2; ++side) {
+    // The ramp kernel looks upstream only.
+    int first = (params.flags & LIC_FLAG_RAMP) != 0u ? 1 : 0;
+    for (int side = first; side < 2; ++side) {
         float sign = side == 0 ? 1.0 : -1.0;
         vec2 q = c;
         for (int k = 1; k <= int(params.half_length); ++k) {

@@ -16,7 +16,7 @@ flowmc=target/release/flowmc
 "$flowmc" compare scenes/karman_cfd_co.toml -o docs/img/karman_compare.png --panel-size 512x0 --letters --spp 64
 "$flowmc" batch examples/colour_series/series.toml --force -q --summary "${TMPDIR:-/tmp}/flowmc-series.summary.json"
 cp examples/colour_series/out/gyre_t0.png examples/colour_series/out/gyre_t2_5.png \
-  examples/colour_series/out/gyre_t5.png examples/colour_series/out/gyre_t0.colorbar.png docs/img/
+  examples/colour_series/out/gyre_t7_5.png examples/colour_series/out/gyre_t0.colorbar.png docs/img/
 lines=(--method lines --arrows --color speed --colormap viridis --line-width-by speed --line-width 2.5 --size 384x384 -q)
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" -o docs/img/spiral_foci.arrows.svg
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" --line-ends taper -o docs/img/spiral_foci.arrows.png

@@ -377,6 +377,8 @@ mod tests {
             ("lic.length", &lic, Box::new(|j| j.lic.length += 1)),
             ("lic.kernel", &lic, Box::new(|j| j.lic.kernel = Kernel::Hann)),
             ("lic.speed", &lic, Box::new(|j| j.lic.speed ^= true)),
+            ("lic.noise", &lic, Box::new(|j| j.lic.noise = crate::render::lic::Noise::Sparse)),
+            ("lic.density", &lic, Box::new(|j| j.lic.density *= 0.5)),
             ("grid.levels", &grid, Box::new(|j| j.grid.levels += 1)),
             ("grid.supersample", &grid, Box::new(|j| j.grid.supersample += 1)),
             ("grid.tolerance", &grid, Box::new(|j| j.grid.tolerance *= 0.5)),

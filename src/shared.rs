@@ -382,7 +382,7 @@ gpu_struct! {
         pub rows: u32,
         /// Kernel half-length L (2L + 1 samples one pixel apart).
         pub half_length: u32,
-        /// [`LIC_FLAG_HANN`] | [`LIC_FLAG_SPEED`].
+        /// [`LIC_FLAG_HANN`] | [`LIC_FLAG_SPEED`] | [`LIC_FLAG_RAMP`].
         pub flags: u32,
         pub min_speed: f32,
         pub max_speed: f32,
@@ -397,6 +397,8 @@ gpu_struct! {
 pub const LIC_FLAG_HANN: u32 = 1;
 /// `LicParams::flags`: modulate by the velocity magnitude.
 pub const LIC_FLAG_SPEED: u32 = 2;
+/// `LicParams::flags`: the oriented ramp kernel (upstream samples only).
+pub const LIC_FLAG_RAMP: u32 = 4;
 
 gpu_struct! {
     /// query_strips.comp: a batch of rays.

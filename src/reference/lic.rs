@@ -34,7 +34,10 @@ pub fn render(input: &LicInput, settings: &LicSettings) -> Vec<f64> {
     let weight = |k: i64| match settings.kernel {
         Kernel::Box => 1.0,
         Kernel::Hann => 0.5 * (1.0 + (std::f64::consts::PI * k as f64 / (settings.length + 1) as f64).cos()),
+        Kernel::Ramp => (k + 1) as f64 / (settings.length + 1) as f64,
     };
+    // The ramp looks upstream only.
+    let sides: &[f64] = if settings.kernel == Kernel::Ramp { &[-1.0] } else { &[1.0, -1.0] };
     let half_step = |q: [f64; 2], sign: f64| -> Option<[f64; 2]> {
         let d1 = dir(q, sign)?;
         let d2 = dir([q[0] + 0.25 * d1[0], q[1] + 0.25 * d1[1]], sign)?;
@@ -45,7 +48,7 @@ pub fn render(input: &LicInput, settings: &LicSettings) -> Vec<f64> {
         for i in 0..w {
             let c = [i as f64 + 0.5, j as f64 + 0.5];
             let (mut sum, mut wsum) = (weight(0) * noise(c), weight(0));
-            for sign in [1.0, -1.0] {
+            for &sign in sides {
                 let mut q = c;
                 for k in 1..=settings.length as i64 {
                     let Some(next) = half_step(q, sign).and_then(|q1| half_step(q1, sign)) else { break };

@@ -14,6 +14,14 @@
 //! (seed, pixel) in a block of its own ([`noise_value`]): a pure function
 //! that this crate owns, so a seed means the same picture in every version
 //! (`rand`'s `StdRng`, used before, promises no stable stream).
+//!
+//! Direction (`kernel = "ramp"`, `noise = "sparse"`): oriented LIC
+//! (Wegenkittl, Gröller & Purgathofer 1997). The kernel takes upstream
+//! samples only, weighted (k + 1)/(L + 1) at k pixels upstream, over sparse
+//! droplets (a pixel is 1 with probability `density`, else 0): each droplet
+//! smears into a streak L pixels downstream of it that brightens toward its
+//! head and ends there, so the streaks point the way the flow goes. On
+//! white noise the ramp only blurs; the droplets are what shows it.
 
 use std::sync::Arc;
 
@@ -22,7 +30,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::field::VectorField;
-use crate::gpu::shared::{LIC_FLAG_HANN, LIC_FLAG_SPEED, LicParams};
+use crate::gpu::shared::{LIC_FLAG_HANN, LIC_FLAG_RAMP, LIC_FLAG_SPEED, LicParams};
 use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
@@ -35,6 +43,20 @@ use crate::render::runner::{Batch, Pass, RunReport};
 pub enum Kernel {
     Box,
     Hann,
+    /// Oriented LIC: upstream samples only, rising toward the pixel's
+    /// farthest (see the module doc).
+    Ramp,
+}
+
+/// The LIC input texture.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Noise {
+    /// Uniform white noise in [0, 1) per pixel.
+    #[default]
+    White,
+    /// Droplets: 1 with probability `density`, else 0 (oriented LIC).
+    Sparse,
 }
 
 /// The `[lic]` settings: the scene section itself, with its defaults and
@@ -47,11 +69,14 @@ pub struct LicSettings {
     pub kernel: Kernel,
     /// Scale each pixel by its speed over the largest speed in the image.
     pub speed: bool,
+    pub noise: Noise,
+    /// The share of droplet pixels of sparse noise.
+    pub density: f64,
 }
 
 impl Default for LicSettings {
     fn default() -> Self {
-        LicSettings { length: 20, kernel: Kernel::Box, speed: false }
+        LicSettings { length: 20, kernel: Kernel::Box, speed: false, noise: Noise::White, density: 0.03 }
     }
 }
 
@@ -59,6 +84,9 @@ impl LicSettings {
     pub fn check(&self) -> Result<(), String> {
         if !(1..=1000).contains(&self.length) {
             return Err(format!("[lic] length = {}: must be in [1, 1000] pixels", self.length));
+        }
+        if !(self.density.is_finite() && self.density > 0.0 && self.density <= 0.5) {
+            return Err(format!("[lic] density = {}: must be in (0, 0.5]", self.density));
         }
         Ok(())
     }
@@ -124,10 +152,21 @@ impl LicInput {
         }
     }
 
+    /// The input with `settings`' noise: white as drawn, or its droplets.
+    pub fn with_noise(mut self, settings: &LicSettings) -> LicInput {
+        if settings.noise == Noise::Sparse {
+            let p = settings.density as f32;
+            self.noise.iter_mut().for_each(|n| *n = if *n < p { 1.0 } else { 0.0 });
+        }
+        self
+    }
+
     fn params(&self, settings: &LicSettings) -> LicParams {
         let mut flags = 0;
-        if settings.kernel == Kernel::Hann {
-            flags |= LIC_FLAG_HANN;
+        match settings.kernel {
+            Kernel::Hann => flags |= LIC_FLAG_HANN,
+            Kernel::Ramp => flags |= LIC_FLAG_RAMP,
+            Kernel::Box => {}
         }
         if settings.speed {
             flags |= LIC_FLAG_SPEED;

@@ -119,7 +119,7 @@ pub fn make_pass(ctx: &Arc<Context>, method: Method, input: &PassInputs<'_>) -> 
             let field = input
                 .field
                 .ok_or_else(|| crate::Error::Input("lic needs a [field] (a lines file has no vectors)".into()))?;
-            Box::new(LicPass::new(ctx, &LicInput::new(field, input.size, input.seed), s.lic)?)
+            Box::new(LicPass::new(ctx, &LicInput::new(field, input.size, input.seed).with_noise(s.lic), s.lic)?)
         }
         Method::Lines => {
             return Err(crate::Error::Internal("lines runs on the CPU: it has no GPU pass".into()));

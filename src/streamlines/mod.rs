@@ -123,7 +123,9 @@ impl StreamlineParams {
         PlacementParams {
             d_sep,
             d_test: self.d_test * d_sep,
-            step: self.step * d_sep,
+            // d_sep / (1 / step): the default 0.2 gives d_sep / 5 to the bit,
+            // the step the placement had before it was a key.
+            step: d_sep / (1.0 / self.step),
             min_length: d_sep,
             max_length: 50.0 * (d.width() + d.height()),
             gap_fill: self.gap_fill,
@@ -141,7 +143,7 @@ impl StreamlineParams {
     /// total length (area / d_sep) over the step.
     pub(crate) fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
         let d_sep = self.d_sep * domain.width();
-        domain.width() * domain.height() / (d_sep * d_sep * self.step)
+        domain.width() * domain.height() / (d_sep * d_sep / (1.0 / self.step))
     }
 
     /// Refuses a placement of more than [`MAX_PLACEMENT_STEPS`] (a very

@@ -288,3 +288,31 @@ fn a_manifest_target_error_without_spp_goes_on_to_the_target() {
     assert!(spp(0) > 64, "a target error alone stopped at {} spp: {}", spp(0), s["jobs"][0]);
     assert_eq!(spp(1), 8, "an explicit spp caps the target: {}", s["jobs"][1]);
 }
+
+#[test]
+fn the_colour_series_example_shares_one_scale_and_draws_its_bar() {
+    // examples/colour_series: three double-gyre frames, one vorticity scale.
+    let dir = tempfile::tempdir().unwrap();
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/colour_series");
+    for f in ["series.toml", "gyre_t0.toml", "gyre_t2_5.toml", "gyre_t7_5.toml"] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    let m = dir.path().join("series.toml");
+    let o = flowmc(&["batch", m.to_str().unwrap(), "-q"], &[]);
+    assert!(o.status.success(), "{}", err(&o));
+    let out = dir.path().join("out");
+    let mut own = Vec::new();
+    for frame in ["gyre_t0", "gyre_t2_5", "gyre_t7_5"] {
+        let stats: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join(format!("{frame}.png.stats.json"))).unwrap()).unwrap();
+        assert_eq!(stats["color_range"], serde_json::json!([-2.7, 2.7]), "{frame}");
+        assert_eq!(stats["colormap"], "coolwarm");
+        let img = flowmc::output::read_image(&out.join(format!("{frame}.png"))).unwrap();
+        assert_eq!((img.width, img.height, img.channels), (384, 192, 3));
+        own.push(stats);
+    }
+    let bar = flowmc::output::read_image(&out.join("gyre_t0.colorbar.png")).unwrap();
+    assert_eq!(bar.width, 384);
+    assert_eq!(own[0]["colorbar"]["range"], serde_json::json!([-2.7, 2.7]));
+    assert!(own[1].get("colorbar").is_none(), "one bar for the series");
+}

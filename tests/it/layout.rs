@@ -253,6 +253,7 @@ fn constants_shared_with_the_shaders_agree() {
         ("WOS_FLAG_INDEPENDENT", flowmc::gpu::shared::WOS_FLAG_INDEPENDENT),
         ("LIC_FLAG_HANN", flowmc::gpu::shared::LIC_FLAG_HANN),
         ("LIC_FLAG_SPEED", flowmc::gpu::shared::LIC_FLAG_SPEED),
+        ("LIC_FLAG_RAMP", flowmc::gpu::shared::LIC_FLAG_RAMP),
         ("PT_MATERIAL_PLASTIC", flowmc::gpu::shared::PT_MATERIAL_PLASTIC),
         ("PT_MATERIAL_CONDUCTOR", flowmc::gpu::shared::PT_MATERIAL_CONDUCTOR),
         ("PT_MATERIAL_DIFFUSE", flowmc::gpu::shared::PT_MATERIAL_DIFFUSE),

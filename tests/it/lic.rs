@@ -9,7 +9,7 @@ use common::Gpu;
 use flowmc::field::{Analytic, Domain, Expr, VectorField};
 use flowmc::gpu::BackendRequest;
 use flowmc::render::accumulate::Accumulator;
-use flowmc::render::lic::{Kernel, LicInput, LicPass, LicSettings};
+use flowmc::render::lic::{Kernel, LicInput, LicPass, LicSettings, Noise};
 use flowmc::render::runner::{RunOptions, StopRules, run};
 
 fn gpu_lic(gpu: &Gpu, input: &LicInput, settings: &LicSettings) -> Vec<f64> {
@@ -67,8 +67,9 @@ fn gpu_lic_matches_the_cpu_reference() {
     for (name, field) in &fields {
         let input = LicInput::new(field.as_ref(), [48, 40], 3);
         for settings in [
-            LicSettings { length: 10, kernel: Kernel::Box, speed: false },
-            LicSettings { length: 7, kernel: Kernel::Hann, speed: true },
+            LicSettings { length: 10, kernel: Kernel::Box, speed: false, ..Default::default() },
+            LicSettings { length: 7, kernel: Kernel::Hann, speed: true, ..Default::default() },
+            LicSettings { length: 9, kernel: Kernel::Ramp, speed: false, ..Default::default() },
         ] {
             let cpu = flowmc::reference::lic::render(&input, &settings);
             let got = gpu_lic(&gpu, &input, &settings);
@@ -82,7 +83,7 @@ fn gpu_lic_matches_the_cpu_reference() {
             assert!(got.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "{name}: values in [0, 1]");
         }
         // The comparison notices a wrong kernel.
-        let box_ = LicSettings { length: 10, kernel: Kernel::Box, speed: false };
+        let box_ = LicSettings { length: 10, kernel: Kernel::Box, speed: false, ..Default::default() };
         let hann = flowmc::reference::lic::render(&input, &LicSettings { kernel: Kernel::Hann, ..box_ });
         let got = gpu_lic(&gpu, &input, &box_);
         let close = got.iter().zip(&hann).filter(|(a, b)| (*a - *b).abs() < 1e-4).count();
@@ -161,7 +162,8 @@ fn borders_critical_points_and_undefined_regions_stay_finite() {
             assert!(n >= 32 * 16, "sqrt(x) is undefined on half the image: {n} stopped pixels");
         }
         for speed in [false, true] {
-            let img = gpu_lic(&gpu, &input, &LicSettings { length: 12, kernel: Kernel::Hann, speed });
+            let img =
+                gpu_lic(&gpu, &input, &LicSettings { length: 12, kernel: Kernel::Hann, speed, ..Default::default() });
             assert!(img.iter().all(|v| v.is_finite() && (0.0..=1.0).contains(v)), "({u}, {v}) speed {speed}: {img:?}");
             for p in (0..img.len()).filter(|&p| stopped[p]) {
                 let want = if !speed {
@@ -181,4 +183,44 @@ fn borders_critical_points_and_undefined_regions_stay_finite() {
             }
         }
     }
+}
+
+#[test]
+fn oriented_lic_streaks_brighten_downstream_and_end_at_their_heads() {
+    // One droplet in a uniform flow: the ramp smears it L pixels
+    // downstream, rising to its head, nothing upstream; the flow reversed,
+    // the streak mirrors. Sparse noise has the density asked for.
+    let gpu = Gpu::new(BackendRequest::Bvh);
+    let settings = LicSettings { length: 8, kernel: Kernel::Ramp, ..Default::default() };
+    for (u, dir) in [("1", 1i64), ("-1", -1)] {
+        let field = Expr::new(u, "0", square()).unwrap();
+        let mut input = LicInput::new(&field, [32, 8], 1);
+        input.noise = vec![0.0; 32 * 8];
+        input.noise[4 * 32 + 16] = 1.0;
+        let img = gpu_lic(&gpu, &input, &settings);
+        let cpu = flowmc::reference::lic::render(&input, &settings);
+        let row: Vec<f64> = (0..32).map(|x| img[4 * 32 + x]).collect();
+        for (a, b) in img.iter().zip(&cpu) {
+            assert!((a - b).abs() < 1e-4, "GPU and CPU ramp differ: {a} {b}");
+        }
+        let at = |d: i64| row[(16 + dir * d) as usize];
+        for d in 0..8 {
+            assert!(at(d + 1) > at(d), "u = {u}: rising downstream at {d}: {row:?}");
+        }
+        assert!(at(-1) < 1e-6 && at(10) < 1e-6, "u = {u}: nothing upstream or past the head: {row:?}");
+    }
+    // The box kernel is symmetric: no direction.
+    let field = Expr::new("1", "0", square()).unwrap();
+    let mut input = LicInput::new(&field, [32, 8], 1);
+    input.noise = vec![0.0; 32 * 8];
+    input.noise[4 * 32 + 16] = 1.0;
+    let boxed = gpu_lic(&gpu, &input, &LicSettings { length: 8, ..Default::default() });
+    assert!((boxed[4 * 32 + 12] - boxed[4 * 32 + 20]).abs() < 1e-6);
+    let sparse = LicInput::new(&field, [64, 64], 2).with_noise(&LicSettings {
+        noise: Noise::Sparse,
+        density: 0.05,
+        ..Default::default()
+    });
+    let ones = sparse.noise.iter().filter(|n| **n == 1.0).count() as f64 / 4096.0;
+    assert!(sparse.noise.iter().all(|n| *n == 0.0 || *n == 1.0) && (0.035..0.065).contains(&ones), "{ones}");
 }
