@@ -182,7 +182,7 @@ impl WosBench {
         s += "backend  build s  render s   GPU s  Mwalks/s  steps/walk  limited  lanes busy  Msteps/s  query Mq/s  query share\n";
         for r in &self.results {
             s += &format!(
-                "{:<8} {:>7.2} {:>9.2} {:>7.2} {:>9.3} {:>11.2} {:>8.5} {:>11.3} {:>9.2} {:>11} {:>12}\n",
+                "{:<8} {:>7.2} {:>9.2} {:>7.2} {:>9.3} {:>11.2} {:>8.5} {:>11} {:>9.2} {:>11} {:>12}\n",
                 r.backend.to_string(),
                 r.build_s,
                 r.render_s,
@@ -190,7 +190,7 @@ impl WosBench {
                 r.walks_per_s / 1e6,
                 r.wos.mean_steps,
                 r.wos.step_limit_fraction,
-                r.wos.lane_utilization,
+                f(r.wos.lane_utilization, 3),
                 r.steps_per_s / 1e6,
                 f(r.query_mqps, 2),
                 f(r.query_share, 2),

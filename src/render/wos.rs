@@ -173,8 +173,10 @@ pub struct WosFigures {
     pub mean_steps: f64,
     pub step_limit_fraction: f64,
     /// Steps taken over the steps the subgroups' lanes could have taken
-    /// (1 = no lane ever idles waiting for others).
-    pub lane_utilization: f64,
+    /// (1 = no lane ever idles waiting for others); absent where the pass
+    /// does not count lane slots (the cached estimator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lane_utilization: Option<f64>,
     /// ε in domain units.
     pub epsilon: f64,
     /// R in domain units.
@@ -262,7 +264,7 @@ impl WosPass {
             f.step_limit_fraction = self.limited as f64 / self.walks as f64;
         }
         if self.slots > 0 {
-            f.lane_utilization = self.steps as f64 / self.slots as f64;
+            f.lane_utilization = Some(self.steps as f64 / self.slots as f64);
         }
         f
     }

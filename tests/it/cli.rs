@@ -536,6 +536,8 @@ fn cached_wos_stops_on_time_and_on_target_error_and_reports_its_lending() {
         assert_eq!((w["cache"].as_str(), w["strata"].as_u64()), (Some("mean-value"), Some(4)), "{v}");
         // At 16² a ball is mostly smaller than a pixel: few lends, but some.
         assert!(w["lends_per_walk"].as_f64().unwrap() > 0.0, "{v}");
+        // The cached pass counts no lane slots: no utilization (was a false 0.0).
+        assert!(w.get("lane_utilization").is_none(), "{v}");
         let spp = v["spp"].as_u64().unwrap();
         assert_eq!(w["walks"].as_u64(), Some(spp * 4 * 16 * 16), "{v}");
         if want == "target_error" {

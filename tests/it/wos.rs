@@ -419,7 +419,7 @@ fn opaque_curves_and_the_step_limit_are_counted() {
     assert_eq!(f.walks, 256);
     assert_eq!(f.mean_steps, 1.0);
     assert!(f.step_limit_fraction > 0.9, "{f:?}");
-    assert!(f.lane_utilization > 0.0 && f.lane_utilization <= 1.0, "{f:?}");
+    assert!(f.lane_utilization.is_some_and(|u| u > 0.0 && u <= 1.0), "{f:?}");
 }
 
 #[test]
