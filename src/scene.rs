@@ -346,9 +346,18 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
             let file = t["file"].as_str().ok_or_else(|| e("file: expected a path string".into()))?;
             let mut slice = None;
             let mut time = 0usize;
+            let mut vectors = None;
             for (k, v) in rest {
                 match k.as_str() {
                     "slice" => slice = Some(parse_slice(path, v)?),
+                    "vectors" => {
+                        vectors = Some(
+                            v.as_str()
+                                .filter(|s| !s.is_empty())
+                                .ok_or_else(|| e("vectors: expected the name of an array in the file".into()))?
+                                .to_owned(),
+                        );
+                    }
                     "time" => {
                         time = v
                             .as_integer()
@@ -357,11 +366,13 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
                             as usize;
                     }
                     other => {
-                        return Err(e(format!("unknown key '{other}' for a file field (file, domain, slice, time)")));
+                        return Err(e(format!(
+                            "unknown key '{other}' for a file field (file, domain, slice, time, vectors)"
+                        )));
                     }
                 }
             }
-            Ok(FieldSpec::File { path: base.join(file), slice, time, domain })
+            Ok(FieldSpec::File { path: base.join(file), slice, time, domain, vectors })
         }
     }
 }
@@ -550,7 +561,7 @@ fn parse_seeds(path: &Path, base: &Path, v: &toml::Value) -> Result<Vec<[f64; 2]
 pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
     let job = RenderJob {
         source: path.to_owned(),
-        field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None }),
+        field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None, vectors: None }),
         ..RenderJob::default()
     };
     apply(job, overrides, MethodDefaults::default())

@@ -115,6 +115,64 @@ impl RawGrid {
     }
 }
 
+/// A 2D rectilinear slice: x nodes, y nodes, vectors (x fastest).
+pub type Slice2 = (Vec<f64>, Vec<f64>, Vec<DVec2>);
+
+/// A loaded rectilinear lattice: `grid` holds the samples (its `bbox` the
+/// axes' ends), `axes` the node coordinates along x, y, z, increasing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawRect {
+    pub grid: RawGrid,
+    pub axes: [Vec<f64>; 3],
+}
+
+impl RawRect {
+    /// The 2D slice as in [`RawGrid::slice`] (the node nearest `at` of the
+    /// axis' extent), with its in-plane node coordinates and vectors.
+    pub fn slice(
+        &self,
+        path: &std::path::Path,
+        axis: Option<(SliceAxis, f64)>,
+        time: usize,
+    ) -> Result<Slice2, FieldError> {
+        let index_at = |a: usize, at: f64| {
+            let c = &self.axes[a];
+            if c.len() < 2 || !(0.0..=1.0).contains(&at) {
+                return at;
+            }
+            let target = c[0] + at * (c[c.len() - 1] - c[0]);
+            let k = (0..c.len()).min_by(|&i, &j| (c[i] - target).abs().total_cmp(&(c[j] - target).abs())).unwrap();
+            k as f64 / (c.len() - 1) as f64
+        };
+        let axis = axis.map(|(ax, at)| {
+            let a = match ax {
+                SliceAxis::X => 0,
+                SliceAxis::Y => 1,
+                SliceAxis::Z => 2,
+            };
+            (ax, index_at(a, at))
+        });
+        let g = self.grid.slice(path, axis, time)?;
+        let (a0, a1) = match axis.map(|a| a.0).unwrap_or(SliceAxis::Z) {
+            SliceAxis::Z => (0, 1),
+            SliceAxis::X => (1, 2),
+            SliceAxis::Y => (0, 2),
+        };
+        Ok((self.axes[a0].clone(), self.axes[a1].clone(), g.data))
+    }
+
+    /// The 2D field of the slice.
+    pub fn field(
+        &self,
+        path: &std::path::Path,
+        axis: Option<(SliceAxis, f64)>,
+        time: usize,
+    ) -> Result<Box<dyn VectorField>, FieldError> {
+        let (xs, ys, data) = self.slice(path, axis, time)?;
+        Rectilinear::build(xs, ys, data).map_err(|m| FieldError::file(path, m))
+    }
+}
+
 /// A 2D node-centred grid field with bilinear interpolation.
 #[derive(Clone, Debug)]
 pub struct Grid {
@@ -186,6 +244,83 @@ impl VectorField for Grid {
 
     fn resolution(&self) -> Option<[usize; 2]> {
         Some([self.nx, self.ny])
+    }
+}
+
+/// A 2D node-centred grid with its own node coordinates along each axis
+/// (a stretched, rectilinear grid: VTK's RectilinearGrid), bilinear in each
+/// cell. Coordinates are strictly increasing; the cell holding a point is
+/// found by binary search per axis.
+#[derive(Clone, Debug)]
+pub struct Rectilinear {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    /// x fastest; row 0 at ys[0].
+    data: Vec<DVec2>,
+}
+
+impl Rectilinear {
+    /// Checks the axes (at least 2 nodes, finite, strictly increasing) and
+    /// the values as [`Grid::new`] does. Axes that are uniform (to 1e-9 of
+    /// a step) give a plain [`Grid`] instead, which samples faster.
+    pub fn build(xs: Vec<f64>, ys: Vec<f64>, data: Vec<DVec2>) -> Result<Box<dyn VectorField>, String> {
+        for (name, a) in [("x", &xs), ("y", &ys)] {
+            if a.len() < 2 {
+                return Err(format!("{} nodes along {name}: at least 2 needed", a.len()));
+            }
+            if let Some(v) = a.iter().find(|v| !v.is_finite()) {
+                return Err(format!("{name} coordinate {v} is not finite"));
+            }
+            if let Some(k) = a.windows(2).position(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater)) {
+                return Err(format!(
+                    "{name} coordinates are not strictly increasing ({} then {} at node {})",
+                    a[k],
+                    a[k + 1],
+                    k + 1
+                ));
+            }
+        }
+        let domain = Domain::new(xs[0], ys[0], *xs.last().unwrap(), *ys.last().unwrap());
+        let uniform = |a: &[f64]| {
+            let step = (a[a.len() - 1] - a[0]) / (a.len() - 1) as f64;
+            a.iter().enumerate().all(|(k, v)| (v - (a[0] + step * k as f64)).abs() <= 1e-9 * step)
+        };
+        let grid = Grid::new(xs.len(), ys.len(), domain, data)?;
+        if uniform(&xs) && uniform(&ys) {
+            return Ok(Box::new(grid));
+        }
+        Ok(Box::new(Rectilinear { xs, ys, data: grid.data }))
+    }
+
+    fn node(&self, i: usize, j: usize) -> DVec2 {
+        self.data[j * self.xs.len() + i]
+    }
+}
+
+/// The cell `i` with `a[i] <= v <= a[i + 1]` and the fraction across it (`v` inside).
+fn locate(a: &[f64], v: f64) -> (usize, f64) {
+    let i = a.partition_point(|&x| x <= v).saturating_sub(1).min(a.len() - 2);
+    (i, (v - a[i]) / (a[i + 1] - a[i]))
+}
+
+impl VectorField for Rectilinear {
+    fn domain(&self) -> Domain {
+        Domain::new(self.xs[0], self.ys[0], self.xs[self.xs.len() - 1], self.ys[self.ys.len() - 1])
+    }
+
+    fn sample(&self, p: DVec2) -> Option<DVec2> {
+        if !self.domain().contains(p) {
+            return None;
+        }
+        let (i, tx) = locate(&self.xs, p.x);
+        let (j, ty) = locate(&self.ys, p.y);
+        let a = self.node(i, j).lerp(self.node(i + 1, j), tx);
+        let b = self.node(i, j + 1).lerp(self.node(i + 1, j + 1), tx);
+        Some(a.lerp(b, ty))
+    }
+
+    fn resolution(&self) -> Option<[usize; 2]> {
+        Some([self.xs.len(), self.ys.len()])
     }
 }
 
@@ -263,5 +398,30 @@ mod tests {
         assert!(e.starts_with("data/f.am: value NaN at node (1, 0"), "{e}");
         let short = RawGrid { data: vec![1.0; 7], ..raw };
         assert!(short.check(Path::new("f.npy")).unwrap_err().to_string().contains("expected 8 values"));
+    }
+
+    #[test]
+    fn rectilinear_grids_interpolate_per_cell() {
+        let xs = vec![-1.0, 0.0, 0.5, 3.0];
+        let ys = vec![0.0, 0.1, 2.0];
+        let f = |p: DVec2| DVec2::new(2.0 * p.x - p.y + 0.5, p.x + 3.0 * p.y);
+        let data: Vec<DVec2> = ys.iter().flat_map(|&y| xs.iter().map(move |&x| f(DVec2::new(x, y)))).collect();
+        let r = Rectilinear::build(xs, ys, data).unwrap();
+        assert_eq!(r.domain(), Domain::new(-1.0, 0.0, 3.0, 2.0));
+        assert_eq!(r.resolution(), Some([4, 3]));
+        for p in [DVec2::new(-1.0, 0.0), DVec2::new(3.0, 2.0), DVec2::new(0.25, 0.05), DVec2::new(2.9, 1.9)] {
+            assert!((r.sample(p).unwrap() - f(p)).length() < 1e-12, "{p}");
+        }
+        // A value at a node of a stretched axis is that node's.
+        let g = |i: usize, j: usize| DVec2::new(i as f64, 10.0 * j as f64);
+        let xs = vec![0.0, 1.0, 1.1];
+        let ys = vec![0.0, 5.0];
+        let data: Vec<DVec2> = (0..2).flat_map(|j| (0..3).map(move |i| g(i, j))).collect();
+        let r = Rectilinear::build(xs, ys, data).unwrap();
+        assert_eq!(r.sample(DVec2::new(1.0, 5.0)).unwrap(), g(1, 1));
+        assert!((r.sample(DVec2::new(1.05, 0.0)).unwrap().x - 1.5).abs() < 1e-12);
+        assert_eq!(r.sample(DVec2::new(1.2, 0.0)), None);
+        let e = Rectilinear::build(vec![0.0, 1.0, 1.0], vec![0.0, 1.0], vec![DVec2::X; 6]).err().unwrap();
+        assert!(e.contains("x coordinates are not strictly increasing"), "{e}");
     }
 }

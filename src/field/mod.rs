@@ -1,17 +1,20 @@
 //! Vector fields over a rectangular domain: the model every later stage
 //! samples ([`VectorField`]), analytic fields by name, user expressions, and
-//! grids loaded from files (VTK, AmiraMesh, NumPy, NRRD), sliced from 3D.
+//! grids loaded from files (VTK, AmiraMesh, NumPy, NRRD), sliced from 3D,
+//! and meshes (VTK unstructured, structured and rectilinear data, multiblock).
 
 pub mod analytic;
 pub mod field3d;
 pub mod grid;
 pub mod loaders;
+pub mod mesh;
 pub mod spec;
 
 use glam::DVec2;
 
 pub use analytic::{Analytic, Expr};
-pub use grid::{Grid, RawGrid, SliceAxis};
+pub use grid::{Grid, RawGrid, Rectilinear, SliceAxis};
+pub use mesh::{Mesh, RawMesh};
 pub use spec::{FieldSpec, Subtract, Subtracted};
 
 /// An axis-aligned rectangle `[xmin, xmax] × [ymin, ymax]`.

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use glam::DVec2;
 
-use super::{Analytic, Domain, Expr, FieldError, Grid, SliceAxis, VectorField, loaders};
+use super::{Analytic, Domain, Expr, FieldError, Grid, Mesh, SliceAxis, VectorField, loaders};
 
 /// Where the field comes from.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -32,6 +32,8 @@ pub enum FieldSpec {
         slice: Option<(SliceAxis, f64)>,
         time: usize,
         domain: Option<Domain>,
+        /// `[field] vectors`: the array to read, by name.
+        vectors: Option<String>,
     },
 }
 
@@ -69,15 +71,42 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
         }
         FieldSpec::Analytic { name, params, domain, .. } => Box::new(Analytic::new(name, params, *domain)?),
         FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain)?),
-        FieldSpec::File { path, slice, time, domain } => {
-            let raw = loaders::load(path)?;
-            let grid = raw.slice(path, *slice, *time)?;
-            match domain {
-                Some(d) => {
-                    let [nx, ny] = grid.resolution().expect("grids have a resolution");
-                    Box::new(Grid::new(nx, ny, *d, grid.nodes().to_vec()).map_err(|m| FieldError::file(path, m))?)
+        FieldSpec::File { path, slice, time, domain, vectors } => {
+            let opts = loaders::Options { vectors: vectors.clone(), slice: *slice, time: *time };
+            match loaders::load_any(path, &opts)? {
+                loaders::Loaded::Grid(raw) => {
+                    let grid = raw.slice(path, *slice, *time)?;
+                    match domain {
+                        Some(d) => {
+                            let [nx, ny] = grid.resolution().expect("grids have a resolution");
+                            Box::new(
+                                Grid::new(nx, ny, *d, grid.nodes().to_vec()).map_err(|m| FieldError::file(path, m))?,
+                            )
+                        }
+                        None => Box::new(grid),
+                    }
                 }
-                None => Box::new(grid),
+                other => {
+                    if domain.is_some() {
+                        return Err(FieldError::file(
+                            path,
+                            "[field] domain: only for uniform grids (this file carries its own node coordinates)",
+                        ));
+                    }
+                    match other {
+                        loaders::Loaded::Rect(r) => r.field(path, *slice, *time)?,
+                        loaders::Loaded::Mesh(m) => {
+                            if *time > 0 {
+                                return Err(FieldError::file(
+                                    path,
+                                    format!("time step {time} out of range: a mesh file holds one time step"),
+                                ));
+                            }
+                            Box::new(Mesh::new(path, m)?)
+                        }
+                        loaders::Loaded::Grid(_) => unreachable!("handled above"),
+                    }
+                }
             }
         }
     })

@@ -15,6 +15,7 @@ mod grid;
 mod layout;
 mod lic;
 mod loaders;
+mod mesh;
 mod mitsuba;
 mod placement;
 mod pt;

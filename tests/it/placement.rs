@@ -31,6 +31,7 @@ fn cfd(file: &str) -> Box<dyn VectorField> {
         slice: None,
         time: 0,
         domain: Some(flowmc::field::Domain::new(0.0, 0.0, 20.0, 8.0)),
+        vectors: None,
     };
     flowmc::field::spec::build(&spec).unwrap()
 }

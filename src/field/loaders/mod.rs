@@ -1,6 +1,8 @@
-//! Grid file loaders: [`load`] picks the format by the file's extension and
-//! returns a checked [`RawGrid`](super::RawGrid) (node-centred, x fastest,
-//! components interleaved). One module per format, so each parser can follow
+//! Field file loaders: [`load_any`] picks the format by the file's extension
+//! and returns what the file holds: a checked [`RawGrid`](super::RawGrid)
+//! (uniform, node-centred, x fastest, components interleaved), a
+//! rectilinear grid ([`RawRect`]) or a mesh ([`RawMesh`]); [`load`] is the
+//! uniform grids alone. One module per format, so each parser can follow
 //! its own specification closely: VTK legacy (`.vtk`), VTK XML ImageData
 //! (`.vti`), AmiraMesh (`.am`, the format of the public flow-data archives of
 //! Günther et al.), NumPy (`.npy`) and NRRD (`.nrrd`, `.nhdr`). Every loader
@@ -9,18 +11,85 @@
 //! could hold (see `common`).
 
 mod amira;
+mod cells;
 mod common;
 pub mod npy;
 mod nrrd;
 mod vti;
 mod vtk;
+mod vtkxml;
 
 use std::path::Path;
 
-use super::{FieldError, RawGrid};
+use glam::DVec2;
+
+use super::grid::RawRect;
+use super::{FieldError, RawGrid, RawMesh, SliceAxis};
 
 /// The extensions [`load`] understands, as listed in errors.
 pub(crate) const SUPPORTED: &str = ".vtk, .vti, .am, .npy, .nrrd, .nhdr";
+
+/// The extensions [`load_any`] understands.
+pub(crate) const SUPPORTED_ANY: &str = ".vtk, .vti, .vtr, .vts, .vtu, .vtp, .vtm, .am, .npy, .nrrd, .nhdr";
+
+/// What a `[field] file` table asks of the loader besides the path.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Options {
+    /// `[field] vectors`: the array to read, by name.
+    pub vectors: Option<String>,
+    /// `[field] slice`, for 3D structured data read as a mesh.
+    pub slice: Option<(SliceAxis, f64)>,
+    /// `[field] time`.
+    pub time: usize,
+}
+
+/// What a field file holds.
+#[derive(Clone, Debug)]
+pub enum Loaded {
+    Grid(RawGrid),
+    Rect(RawRect),
+    Mesh(RawMesh),
+}
+
+/// Loads any field file, the format chosen by its extension.
+pub fn load_any(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("vti" | "vtr" | "vts" | "vtu" | "vtp" | "vtm") => vtkxml::load(path, opts),
+        Some("vtk" | "am" | "npy" | "nrrd" | "nhdr") if opts.vectors.is_some() && ext.as_deref() != Some("vtk") => Err(
+            FieldError::file(path, "[field] vectors: this format holds one unnamed array (vectors is for VTK files)"),
+        ),
+        Some("vtk") => vtk::load_any(path, opts),
+        Some(_) | None => load(path).map(Loaded::Grid).map_err(|e| match e {
+            FieldError::File { path, message } => {
+                FieldError::File { path, message: message.replace(SUPPORTED, SUPPORTED_ANY) }
+            }
+            e => e,
+        }),
+    }
+}
+
+/// Makes a loaded block a mesh (multiblock files join their blocks so): a
+/// grid's 2D slice as quads.
+pub(super) fn as_mesh(path: &Path, block: Loaded, opts: &Options) -> Result<RawMesh, FieldError> {
+    let (xs, ys, nodes): (Vec<f64>, Vec<f64>, Vec<DVec2>) = match block {
+        Loaded::Mesh(m) => return Ok(m),
+        Loaded::Grid(g) => {
+            let g = g.slice(path, opts.slice, opts.time)?;
+            let d = super::VectorField::domain(&g);
+            let [nx, ny] = super::VectorField::resolution(&g).expect("grids have a resolution");
+            let xs = (0..nx).map(|i| d.xmin + d.width() * i as f64 / (nx - 1) as f64).collect();
+            let ys = (0..ny).map(|j| d.ymin + d.height() * j as f64 / (ny - 1) as f64).collect();
+            (xs, ys, g.nodes().to_vec())
+        }
+        Loaded::Rect(r) => r.slice(path, opts.slice, opts.time)?,
+    };
+    let (nx, ny) = (xs.len(), ys.len());
+    let (_, polys) = cells::lattice([nx, ny, 1], None).map_err(|m| FieldError::file(path, m))?;
+    let points = ys.iter().flat_map(|&y| xs.iter().map(move |&x| [x, y, 0.0])).collect();
+    let vectors = nodes.iter().map(|v| [v.x, v.y, 0.0]).collect();
+    Ok(cells::mesh(points, polys, vectors, false, 2, ""))
+}
 
 /// Loads a grid file, the format chosen by its extension (case-insensitive).
 pub fn load(path: &Path) -> Result<RawGrid, FieldError> {

@@ -51,6 +51,14 @@ struct Geometry {
     coords: [Option<(f64, f64)>; 3],
 }
 
+/// Loads a legacy file of any dataset type.
+pub(super) fn load_any(path: &Path, opts: &super::Options) -> Result<super::Loaded, FieldError> {
+    if opts.vectors.is_some() {
+        return Err(FieldError::file(path, "[field] vectors: not yet read from legacy .vtk files"));
+    }
+    load(path).map(super::Loaded::Grid)
+}
+
 pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
     let buf = common::read_file(path)?;
     Reader { path, cur: Cursor::new(&buf), binary: false }.read()
