@@ -17,6 +17,8 @@ flowmc=target/release/flowmc
 "$flowmc" batch examples/colour_series/series.toml --force -q --summary "${TMPDIR:-/tmp}/flowmc-series.summary.json"
 cp examples/colour_series/out/gyre_t0.png examples/colour_series/out/gyre_t2_5.png \
   examples/colour_series/out/gyre_t7_5.png examples/colour_series/out/gyre_t0.colorbar.png docs/img/
+# A finite-element mesh as read (issue 21): scikit-fem's flow past a cylinder.
+"$flowmc" compare scenes/cylinder_fem.toml -o docs/img/cylinder_fem_compare.png --panel-size 1100x0 --letters --spp 64
 lines=(--method lines --arrows --color speed --colormap viridis --line-width-by speed --line-width 2.5 --size 384x384 -q)
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" -o docs/img/spiral_foci.arrows.svg
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" --line-ends taper -o docs/img/spiral_foci.arrows.png

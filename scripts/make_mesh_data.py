@@ -86,6 +86,9 @@ def meshio_files():
     # Cell data only: a constant.
     cd = meshio.Mesh(pts, [("quad", quads)], cell_data={"U": [np.tile([1.0, -2.0, 0.0], (len(quads), 1))]})
     meshio.write(os.path.join(OUT, "meshio_quad_cell_data.vtu"), cd, binary=False)
+    # Legacy .vtk from meshio (format 5.1, OFFSETS/CONNECTIVITY), ascii and binary.
+    meshio.write(os.path.join(OUT, "meshio_tri_legacy_ascii.vtk"), tri, binary=False)
+    meshio.write(os.path.join(OUT, "meshio_mixed_legacy_binary.vtk"), mixed, binary=True)
     # A mesh with a hole: the quads of the middle cell left out.
     keep = [k for k in range(len(quads)) if k != 3 * 8 + 4]
     hole = meshio.Mesh(pts, [("quad", quads[keep])], point_data={"U": U})
@@ -120,6 +123,18 @@ def write_xml(writer, data, name, mode, compress=False, header64=False):
     assert writer.Write() == 1, name
 
 
+def legacy(writer, data, name, binary, version=None):
+    writer.SetFileName(os.path.join(OUT, name))
+    writer.SetInputData(data)
+    if binary:
+        writer.SetFileTypeToBinary()
+    else:
+        writer.SetFileTypeToASCII()
+    if version is not None:
+        writer.SetFileVersion(version)
+    assert writer.Write() == 1, name
+
+
 def vtk_files():
     pts, quads = lattice(9, 7)
     ug = vtk.vtkUnstructuredGrid()
@@ -137,6 +152,9 @@ def vtk_files():
         ("appended", True, False, "vtk_quad_appended_zlib.vtu"),
     ]:
         write_xml(vtk.vtkXMLUnstructuredGridWriter(), ug, name, mode, comp, h64)
+    # Legacy writers: classic CELLS (4.2) and OFFSETS/CONNECTIVITY (5.1).
+    legacy(vtk.vtkUnstructuredGridWriter(), ug, "vtk_quad_legacy42_binary.vtk", True, 42)
+    legacy(vtk.vtkUnstructuredGridWriter(), ug, "vtk_quad_legacy51_ascii.vtk", False)
     # A stretched rectilinear grid (geometric spacing, as near a wall).
     xs = -1.0 + 3.0 * (1.15 ** np.arange(12) - 1) / (1.15 ** 11 - 1)
     ys = np.array([0.5, 0.55, 0.65, 0.9, 1.4, 2.5])
@@ -149,6 +167,7 @@ def vtk_files():
     rp = np.stack([X.ravel(), Y.ravel(), 0 * X.ravel()], axis=1)
     rg.GetPointData().AddArray(vtk_array("U", field(rp)))
     write_xml(vtk.vtkXMLRectilinearGridWriter(), rg, "vtk_stretched.vtr", "appended", True)
+    legacy(vtk.vtkRectilinearGridWriter(), rg, "vtk_stretched_legacy.vtk", True)
     # A curvilinear (polar) grid: an annulus sector.
     nr, nt = 6, 14
     r = np.linspace(1.0, 2.0, nr)
@@ -160,6 +179,7 @@ def vtk_files():
     sg.SetPoints(vtk_points(cp))
     sg.GetPointData().AddArray(vtk_array("U", field(cp)))
     write_xml(vtk.vtkXMLStructuredGridWriter(), sg, "vtk_annulus.vts", "binary", False)
+    legacy(vtk.vtkStructuredGridWriter(), sg, "vtk_annulus_legacy.vtk", False, 42)
     # Multiblock: the left and right halves of the quad mesh as two blocks.
     mb = vtk.vtkMultiBlockDataSet()
     for b, sel in enumerate([quads[:, 0] % 9 < 4, quads[:, 0] % 9 >= 4]):
@@ -187,6 +207,7 @@ def vtk_files():
     w = vtk.vtkXMLPolyDataWriter()
     w.SetByteOrderToBigEndian()
     write_xml(w, pd, "vtk_polys_bigendian.vtp", "appended", False)
+    legacy(vtk.vtkPolyDataWriter(), pd, "vtk_polys_legacy.vtk", True)
     # One cell thick: hexahedra between z = 0 and z = 0.1 (OpenFOAM's 2D cases).
     hp = np.concatenate([pts, pts + [0, 0, 0.1]])
     hx = vtk.vtkUnstructuredGrid()

@@ -23,6 +23,7 @@ use crate::gpu::shared::Segment;
 use crate::gpu::{Backend, BackendRequest, Context, ContextOptions, GpuResult};
 
 pub mod diffusion;
+pub mod mesh;
 
 /// Runs `pass` to `spp` samples a pixel at `size`: each pixel's mean and
 /// standard error (the benches that measure errors against a reference).

@@ -411,6 +411,26 @@ enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// Placement on meshes against a uniform grid of the same resolution:
+    /// the scene's field on a uniform grid, on jittered quads and on
+    /// jittered triangles; with --file, a mesh file loaded and placed too.
+    Mesh {
+        /// The scene (default: scenes/vortex_street.toml).
+        #[arg(long, value_name = "SCENE.toml")]
+        scene: Option<PathBuf>,
+        /// Nodes along x (along y from the domain's aspect).
+        #[arg(long, default_value_t = 512, value_parser = clap::value_parser!(u32).range(3..=8192))]
+        nodes: u32,
+        /// A mesh file (.vtu, .vts, .vtm, ...) to load and place with the scene's streamline settings.
+        #[arg(long, value_name = "FILE")]
+        file: Option<PathBuf>,
+        /// Runs of each placement; the fastest is reported.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=100))]
+        repeat: u32,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 impl GpuArgs {
@@ -680,6 +700,16 @@ fn run(cli: Cli) -> Result<ExitCode, Error> {
                 only,
             };
             let report = flowmc::bench::wos::run(&options, &o)?;
+            print_report(&report, json, |r| r.to_text())
+        }
+        Command::Bench { what: BenchWhat::Mesh { scene, nodes, file, repeat, json } } => {
+            let o = flowmc::bench::mesh::MeshBenchOptions {
+                scene: scene.unwrap_or_else(|| PathBuf::from("scenes/vortex_street.toml")),
+                nodes: nodes as usize,
+                repeat: repeat as usize,
+                file,
+            };
+            let report = flowmc::bench::mesh::run(&o)?;
             print_report(&report, json, |r| r.to_text())
         }
         Command::Bench { what: BenchWhat::Queries { segments, scene, strips, queries, repeat, json } } => {

@@ -229,12 +229,38 @@ pub fn critical_points(field: &dyn VectorField) -> Vec<CriticalPoint> {
     };
     let h = cells.size * JACOBIAN_STEP;
     let [cx, cy] = cells.n;
-    let row = |j: usize| (0..=cx).map(|i| field.sample(cells.node(i, j))).collect::<Vec<_>>();
+    // Rows of nodes, sampled a band of rows at a time (sample_lattice).
+    let xs: Vec<f64> = (0..=cx).map(|i| cells.node(i, 0).x).collect();
+    let ys: Vec<f64> = (0..=cy).map(|j| cells.node(0, j).y).collect();
+    let mut band: (usize, usize, Vec<Option<DVec2>>) = (0, 0, Vec::new());
+    let mut row = |j: usize| {
+        if j >= band.0 + band.1 {
+            let n = 64.min(cy + 1 - j);
+            band = (j, n, field.sample_lattice(&xs, &ys[j..j + n]));
+        }
+        band.2[(j - band.0) * (cx + 1)..(j - band.0 + 1) * (cx + 1)].to_vec()
+    };
     let mut found: Vec<(DVec2, f64)> = Vec::new();
     // The steepest gradient the lattice sees, for "J ≈ 0" (see DEGENERATE_TOLERANCE).
     let mut gradient_scale = 0.0_f64;
-    let mut below = row(0);
-    for j in 0..cy {
+    // Fields on cells of their own (meshes) say where their zeros may be.
+    let own = field.zero_candidates(DVec2::ZERO);
+    if let Some((candidates, g)) = &own {
+        gradient_scale = *g;
+        for c in candidates {
+            let size = c.size.max(DVec2::splat(1e-300));
+            found.extend(refine(
+                field,
+                &cells.domain,
+                c.origin,
+                size,
+                (c.guess - c.origin) / size,
+                size * JACOBIAN_STEP,
+            ));
+        }
+    }
+    let mut below = if own.is_none() { row(0) } else { Vec::new() };
+    for j in 0..if own.is_none() { cy } else { 0 } {
         let above = row(j + 1);
         for i in 0..cx {
             let (Some(f00), Some(f10), Some(f01), Some(f11)) = (below[i], below[i + 1], above[i], above[i + 1]) else {

@@ -19,7 +19,7 @@
 
 use glam::DVec2;
 
-use super::{Domain, FieldError, VectorField};
+use super::{Domain, FieldError, VectorField, ZeroCandidate};
 
 /// A loaded mesh before it is made 2D: `points` in 3D, `polygons` as
 /// corner lists into `points` (`offsets[k]..offsets[k + 1]` in `corners`),
@@ -93,15 +93,28 @@ impl RawMesh {
 struct Tri {
     a: DVec2,
     inv: [f64; 4],
-    idx: [u32; 3],
+    /// The corners' vectors, kept inline: one record per test, no indirection.
+    val: [DVec2; 3],
 }
 
 /// A convex quadrilateral, corners counter-clockwise.
 #[derive(Clone, Copy, Debug)]
 struct Quad {
     p: [DVec2; 4],
-    idx: [u32; 4],
+    val: [DVec2; 4],
 }
+
+/// A bin entry: the cell's box (rounded outwards to f32, a test that
+/// touches only the bin's own list) and its id.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    lo: [f32; 2],
+    hi: [f32; 2],
+    id: u32,
+}
+
+/// The most bin entries a cell may have on average.
+const MAX_ENTRIES_PER_CELL: u64 = 256;
 
 /// Bin entries with this bit set are quads.
 const QUAD_BIT: u32 = 1 << 31;
@@ -110,14 +123,15 @@ const QUAD_BIT: u32 = 1 << 31;
 #[derive(Clone, Debug)]
 pub struct Mesh {
     domain: Domain,
-    values: Vec<DVec2>,
+    /// Tells this mesh's entry in the per-thread last-cell hint from another's.
+    id: u64,
     tris: Vec<Tri>,
     quads: Vec<Quad>,
     /// Bin grid: `nb` bins, bin (i, j) lists `cells[start[j * nb.0 + i]..start[.. + 1]]`.
     nb: [usize; 2],
     bin: DVec2,
     start: Vec<u32>,
-    cells: Vec<u32>,
+    cells: Vec<Entry>,
     /// Cells dropped for having no area.
     pub degenerate: usize,
     /// Cells as read (triangles + quads after fanning polygons).
@@ -126,8 +140,29 @@ pub struct Mesh {
     pub plane: String,
 }
 
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
+thread_local! {
+    /// The cell that answered this thread's last query, and its mesh:
+    /// streamline steps and image rows ask about nearby points one after
+    /// another, so the last cell usually holds the next point too.
+    static HINT: std::cell::Cell<(u64, u32)> = const { std::cell::Cell::new((0, 0)) };
+}
+
+/// Bins per cell of the point location: 1, about 5 entries a bin on a
+/// jittered lattice (4, bins of half a cell side with 3 to 4 entries, placed
+/// 10 to 20 % slower: a query's cost is its cache misses, not its tests).
+const BINS_PER_CELL: f64 = 1.0;
+
 /// Relative tolerance of the inside tests (points on an edge belong to both cells).
 const EPS: f64 = 1e-9;
+
+/// `v` as f32, moved at least one ulp in the direction `sign` (box bounds
+/// that still hold the f64 box).
+fn outward(v: f64, sign: f32) -> f32 {
+    let f = v as f32;
+    f + sign * (f.abs() * f32::EPSILON + f32::MIN_POSITIVE)
+}
 
 fn cross(a: DVec2, b: DVec2) -> f64 {
     a.x * b.y - a.y * b.x
@@ -214,7 +249,7 @@ impl Mesh {
         let mut tris = Vec::new();
         let mut quads = Vec::new();
         let mut degenerate = 0;
-        let tri = |i: [u32; 3], tris: &mut Vec<Tri>, degenerate: &mut usize| {
+        let tri = |i: [u32; 3], tris: &mut Vec<(Tri, (DVec2, DVec2))>, degenerate: &mut usize| {
             let (a, b, c) = (pts[i[0] as usize], pts[i[1] as usize], pts[i[2] as usize]);
             let (e, f) = (b - a, c - a);
             let det = cross(e, f);
@@ -222,7 +257,9 @@ impl Mesh {
                 *degenerate += 1;
                 return;
             }
-            tris.push(Tri { a, inv: [f.y / det, -f.x / det, -e.y / det, e.x / det], idx: i });
+            let val = i.map(|k| values[k as usize]);
+            let bbox = (a.min(b).min(c), a.max(b).max(c));
+            tris.push((Tri { a, inv: [f.y / det, -f.x / det, -e.y / det, e.x / det], val }, bbox));
         };
         for k in 0..raw.polygons() {
             let poly = &raw.corners[raw.offsets[k]..raw.offsets[k + 1]];
@@ -239,7 +276,7 @@ impl Mesh {
                             idx.swap(1, 3);
                             p.swap(1, 3);
                         }
-                        quads.push(Quad { p, idx });
+                        quads.push(Quad { p, val: idx.map(|k| values[k as usize]) });
                     } else {
                         // Not strictly convex: split along the diagonal that lies inside.
                         let (d0, d1) = (turns[0] * turns[2], turns[1] * turns[3]);
@@ -259,6 +296,7 @@ impl Mesh {
                 }
             }
         }
+        let (tris, tri_box): (Vec<Tri>, Vec<(DVec2, DVec2)>) = tris.into_iter().unzip();
         let cell_count = tris.len() + quads.len();
         if cell_count == 0 {
             return Err(err(format!("all {degenerate} cells of the mesh have zero area")));
@@ -266,9 +304,9 @@ impl Mesh {
         if cell_count >= QUAD_BIT as usize {
             return Err(err(format!("{cell_count} cells: at most 2^31 are supported")));
         }
-        // Bins of about the mean cell area, at most 4 per cell.
+        // Bins of about the mean cell area.
         let area = domain.width() * domain.height();
-        let want = (cell_count as f64).clamp(1.0, 16e6);
+        let want = (BINS_PER_CELL * cell_count as f64).clamp(1.0, 16e6);
         let side = (area / want).sqrt();
         let nb = [
             ((domain.width() / side).ceil() as usize).clamp(1, 8192),
@@ -284,49 +322,95 @@ impl Mesh {
                 f(hi.y, domain.ymin, bin.y, nb[1]),
             ]
         };
-        let boxes: Vec<(u32, [usize; 4])> = tris
+        // Cells in Morton order of their box centres, so that neighbours in
+        // space are neighbours in memory (a query's cost is its cache misses).
+        let morton = |lo: DVec2, hi: DVec2| {
+            let c = (lo + hi) * 0.5 - domain.min();
+            let q = |v: f64, s: f64| ((v / s).clamp(0.0, 1.0) * 65535.0) as u32;
+            let spread = |mut x: u32| {
+                x = (x | (x << 8)) & 0x00ff_00ff;
+                x = (x | (x << 4)) & 0x0f0f_0f0f;
+                x = (x | (x << 2)) & 0x3333_3333;
+                (x | (x << 1)) & 0x5555_5555
+            };
+            spread(q(c.x, domain.width())) | (spread(q(c.y, domain.height())) << 1)
+        };
+        let mut order: Vec<(u32, usize)> = tri_box.iter().map(|b| morton(b.0, b.1)).zip(0..).collect();
+        order.sort_unstable();
+        let tris: Vec<Tri> = order.iter().map(|&(_, k)| tris[k]).collect();
+        let tri_box: Vec<(DVec2, DVec2)> = order.iter().map(|&(_, k)| tri_box[k]).collect();
+        let quad_box =
+            |q: &Quad| (q.p[0].min(q.p[1]).min(q.p[2]).min(q.p[3]), q.p[0].max(q.p[1]).max(q.p[2]).max(q.p[3]));
+        let mut order: Vec<(u32, usize)> = quads
+            .iter()
+            .map(|q| {
+                let b = quad_box(q);
+                morton(b.0, b.1)
+            })
+            .zip(0..)
+            .collect();
+        order.sort_unstable();
+        let quads: Vec<Quad> = order.iter().map(|&(_, k)| quads[k]).collect();
+        let pad = DVec2::splat(EPS * scale);
+        let boxes: Vec<(u32, (DVec2, DVec2))> = tri_box
             .iter()
             .enumerate()
-            .map(|(k, t)| {
-                let c = t.idx.map(|i| pts[i as usize]);
-                let pad = DVec2::splat(EPS * scale);
-                (k as u32, range(c[0].min(c[1]).min(c[2]) - pad, c[0].max(c[1]).max(c[2]) + pad))
-            })
+            .map(|(k, t)| (k as u32, (t.0 - pad, t.1 + pad)))
             .chain(quads.iter().enumerate().map(|(k, q)| {
-                let pad = DVec2::splat(EPS * scale);
-                let (lo, hi) = (q.p[0].min(q.p[1]).min(q.p[2]).min(q.p[3]), q.p[0].max(q.p[1]).max(q.p[2]).max(q.p[3]));
-                (k as u32 | QUAD_BIT, range(lo - pad, hi + pad))
+                let (lo, hi) = quad_box(q);
+                (k as u32 | QUAD_BIT, (lo - pad, hi + pad))
             }))
             .collect();
+        // Entries: at most MAX_ENTRIES_PER_CELL a cell on average (a mesh of
+        // cells that each cover much of the domain is refused, not indexed
+        // in quadratic time and memory).
+        let total: u64 = boxes
+            .iter()
+            .map(|(_, (lo, hi))| {
+                let r = range(*lo, *hi);
+                ((r[2] - r[0] + 1) * (r[3] - r[1] + 1)) as u64
+            })
+            .sum();
+        if total > MAX_ENTRIES_PER_CELL * cell_count as u64 {
+            return Err(err(format!(
+                "the mesh's cells overlap too much to index: {total} bin entries for {cell_count} cells \
+                 (cells much larger than the mean, or overlapping)"
+            )));
+        }
         let mut count = vec![0u32; nb[0] * nb[1] + 1];
-        for (_, r) in &boxes {
+        for (_, (lo, hi)) in &boxes {
+            let r = range(*lo, *hi);
             for j in r[1]..=r[3] {
                 for i in r[0]..=r[2] {
                     count[j * nb[0] + i + 1] += 1;
                 }
             }
         }
-        let mut total: u64 = 0;
+        let mut run = 0u32;
         for c in count.iter_mut() {
-            total += *c as u64;
-            if total > u32::MAX as u64 {
-                return Err(err("the mesh's cells overlap too much to index (over 4e9 bin entries)".into()));
-            }
-            *c = total as u32;
+            run += *c;
+            *c = run;
         }
         let start = count;
         let mut fill = start.clone();
-        let mut cells = vec![0u32; total as usize];
-        for (id, r) in &boxes {
+        let mut cells = vec![Entry { lo: [0.0; 2], hi: [0.0; 2], id: 0 }; total as usize];
+        for (id, (lo, hi)) in &boxes {
+            let r = range(*lo, *hi);
+            let e = Entry {
+                lo: [outward(lo.x, -1.0), outward(lo.y, -1.0)],
+                hi: [outward(hi.x, 1.0), outward(hi.y, 1.0)],
+                id: *id,
+            };
             for j in r[1]..=r[3] {
                 for i in r[0]..=r[2] {
                     let b = j * nb[0] + i;
-                    cells[fill[b] as usize] = *id;
+                    cells[fill[b] as usize] = e;
                     fill[b] += 1;
                 }
             }
         }
-        Ok(Mesh { domain, values, tris, quads, nb, bin, start, cells, degenerate, cell_count, plane })
+        let id = NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(Mesh { domain, id, tris, quads, nb, bin, start, cells, degenerate, cell_count, plane })
     }
 
     /// The value at `p` if triangle `t` holds it.
@@ -338,8 +422,7 @@ impl Mesh {
         if l0 < -EPS || l1 < -EPS || l2 < -EPS {
             return None;
         }
-        let v = |k: usize| self.values[t.idx[k] as usize];
-        Some(v(0) * l0 + v(1) * l1 + v(2) * l2)
+        Some(t.val[0] * l0 + t.val[1] * l1 + t.val[2] * l2)
     }
 
     /// The value at `p` if quad `q` holds it: the inverse of the bilinear map.
@@ -354,8 +437,17 @@ impl Mesh {
         }
         let (u, v) = inverse_bilinear(a, b, c, d, p);
         let (u, v) = (u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
-        let val = |k: usize| self.values[q.idx[k] as usize];
-        Some(val(0) * ((1.0 - u) * (1.0 - v)) + val(1) * (u * (1.0 - v)) + val(2) * (u * v) + val(3) * ((1.0 - u) * v))
+        let w = q.val;
+        Some(w[0] * ((1.0 - u) * (1.0 - v)) + w[1] * (u * (1.0 - v)) + w[2] * (u * v) + w[3] * ((1.0 - u) * v))
+    }
+
+    /// The value at `p` if cell `id` (a bin entry) holds it.
+    fn in_cell(&self, id: u32, p: DVec2) -> Option<DVec2> {
+        if id & QUAD_BIT != 0 {
+            self.in_quad(&self.quads[(id & !QUAD_BIT) as usize], p)
+        } else {
+            self.in_tri(&self.tris[id as usize], p)
+        }
     }
 
     /// Triangles and quadrilaterals, for reports.
@@ -417,21 +509,136 @@ impl VectorField for Mesh {
         if !self.domain.contains(p) {
             return None;
         }
+        let (mesh, last) = HINT.get();
+        if mesh == self.id
+            && let Some(v) = self.in_cell(last, p)
+        {
+            return Some(v);
+        }
         let d = &self.domain;
         let i = (((p.x - d.xmin) / self.bin.x) as usize).min(self.nb[0] - 1);
         let j = (((p.y - d.ymin) / self.bin.y) as usize).min(self.nb[1] - 1);
         let b = j * self.nb[0] + i;
-        for &id in &self.cells[self.start[b] as usize..self.start[b + 1] as usize] {
-            let v = if id & QUAD_BIT != 0 {
-                self.in_quad(&self.quads[(id & !QUAD_BIT) as usize], p)
-            } else {
-                self.in_tri(&self.tris[id as usize], p)
-            };
-            if v.is_some() {
-                return v;
+        let (x, y) = (p.x as f32, p.y as f32);
+        for e in &self.cells[self.start[b] as usize..self.start[b + 1] as usize] {
+            if x < e.lo[0] || x > e.hi[0] || y < e.lo[1] || y > e.hi[1] {
+                continue;
+            }
+            if let Some(v) = self.in_cell(e.id, p) {
+                HINT.set((self.id, e.id));
+                return Some(v);
             }
         }
         None
+    }
+
+    /// Cell by cell: each bin's nodes are tested against the bin's own
+    /// entries only, so every (node, cell) pair is tested at most once; the
+    /// first cell that holds a node gives its value, as in `sample`.
+    fn sample_lattice(&self, xs: &[f64], ys: &[f64]) -> Vec<Option<DVec2>> {
+        let mut out = vec![None; xs.len() * ys.len()];
+        let d = &self.domain;
+        // Runs of nodes per bin column / row: (bin, first node, end).
+        let runs = |a: &[f64], lo: f64, hi: f64, step: f64, n: usize| {
+            let mut r: Vec<(usize, usize, usize)> = Vec::new();
+            for (k, &v) in a.iter().enumerate() {
+                if !(v >= lo && v <= hi) {
+                    continue;
+                }
+                let b = (((v - lo) / step) as usize).min(n - 1);
+                match r.last_mut() {
+                    Some(last) if last.0 == b && last.2 == k => last.2 = k + 1,
+                    _ => r.push((b, k, k + 1)),
+                }
+            }
+            r
+        };
+        let cols = runs(xs, d.xmin, d.xmax, self.bin.x, self.nb[0]);
+        let rows = runs(ys, d.ymin, d.ymax, self.bin.y, self.nb[1]);
+        for &(bj, j0, j1) in &rows {
+            for &(bi, i0, i1) in &cols {
+                let b = bj * self.nb[0] + bi;
+                for e in &self.cells[self.start[b] as usize..self.start[b + 1] as usize] {
+                    let (lo, hi) = ((e.lo[0] as f64, e.lo[1] as f64), (e.hi[0] as f64, e.hi[1] as f64));
+                    let i_lo = i0 + xs[i0..i1].partition_point(|&x| x < lo.0);
+                    let i_hi = i0 + xs[i0..i1].partition_point(|&x| x <= hi.0);
+                    let j_lo = j0 + ys[j0..j1].partition_point(|&y| y < lo.1);
+                    let j_hi = j0 + ys[j0..j1].partition_point(|&y| y <= hi.1);
+                    for j in j_lo..j_hi {
+                        for i in i_lo..i_hi {
+                            let o = &mut out[j * xs.len() + i];
+                            if o.is_none() {
+                                *o = self.in_cell(e.id, DVec2::new(xs[i], ys[j]));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Per cell: a triangle's linear zero when it lies inside (with a
+    /// margin); a quad's from its two triangles, or its centre when its
+    /// corner values change sign without either triangle holding a zero.
+    fn zero_candidates(&self, offset: DVec2) -> Option<(Vec<ZeroCandidate>, f64)> {
+        let mut out = Vec::new();
+        let mut grad = 0.0f64;
+        let signs = |w: &[DVec2]| {
+            let strict = |f: fn(&DVec2) -> f64| w.iter().all(|v| f(v) > 0.0) || w.iter().all(|v| f(v) < 0.0);
+            !(strict(|v| v.x) || strict(|v| v.y))
+        };
+        // The zero of the linear interpolant on corners c, values w (barycentric margin 1e-6).
+        let linear = |c: [DVec2; 3], w: [DVec2; 3]| -> Option<DVec2> {
+            let (a, b) = (w[1] - w[0], w[2] - w[0]);
+            let det = cross(a, b);
+            if det == 0.0 || !det.is_finite() {
+                return None;
+            }
+            let l1 = cross(-w[0], b) / det;
+            let l2 = cross(a, -w[0]) / det;
+            let m = 1e-6;
+            (l1 >= -m && l2 >= -m && l1 + l2 <= 1.0 + m).then(|| c[0] + (c[1] - c[0]) * l1 + (c[2] - c[0]) * l2)
+        };
+        let boxed = |c: &[DVec2], guess: DVec2| {
+            let lo = c.iter().copied().reduce(DVec2::min).unwrap();
+            let hi = c.iter().copied().reduce(DVec2::max).unwrap();
+            ZeroCandidate { guess, origin: lo, size: hi - lo }
+        };
+        for t in &self.tris {
+            let d = 1.0 / (t.inv[0] * t.inv[3] - t.inv[1] * t.inv[2]);
+            let e = DVec2::new(t.inv[3], -t.inv[2]) * d;
+            let f = DVec2::new(-t.inv[1], t.inv[0]) * d;
+            let c = [t.a, t.a + e, t.a + f];
+            let w = t.val.map(|v| v - offset);
+            grad = grad.max((w[1] - w[0]).length() / e.length()).max((w[2] - w[0]).length() / f.length());
+            if signs(&w)
+                && let Some(g) = linear(c, w)
+            {
+                out.push(boxed(&c, g));
+            }
+        }
+        for q in &self.quads {
+            let w = q.val.map(|v| v - offset);
+            for k in 0..4 {
+                let l = (q.p[(k + 1) % 4] - q.p[k]).length();
+                grad = grad.max((w[(k + 1) % 4] - w[k]).length() / l);
+            }
+            if !signs(&w) {
+                continue;
+            }
+            let mut any = false;
+            for (i, j, k) in [(0, 1, 2), (0, 2, 3)] {
+                if let Some(g) = linear([q.p[i], q.p[j], q.p[k]], [w[i], w[j], w[k]]) {
+                    out.push(boxed(&q.p, g));
+                    any = true;
+                }
+            }
+            if !any {
+                out.push(boxed(&q.p, (q.p[0] + q.p[1] + q.p[2] + q.p[3]) * 0.25));
+            }
+        }
+        Some((out, grad))
     }
 
     /// About as many search cells as the mesh has cells, shaped like the domain.
@@ -581,6 +788,30 @@ mod tests {
             array: String::new(),
         };
         assert!(Mesh::new(p, m).unwrap_err().to_string().contains("zero area"));
+    }
+
+    #[test]
+    fn lattice_sampling_equals_point_sampling() {
+        let mut m = lattice(13, 9, false, 0.35);
+        // A hole, so that some nodes are outside every cell.
+        m.offsets.truncate(60);
+        let mesh = Mesh::new(Path::new("l.vtu"), m).unwrap();
+        let xs: Vec<f64> = (0..57).map(|i| -0.1 + 3.2 * i as f64 / 56.0).collect();
+        let ys: Vec<f64> = (0..41).map(|j| -0.05 + 2.1 * j as f64 / 40.0).collect();
+        let grid = mesh.sample_lattice(&xs, &ys);
+        let mut holes = 0;
+        for (j, &y) in ys.iter().enumerate() {
+            for (i, &x) in xs.iter().enumerate() {
+                let (a, b) = (grid[j * xs.len() + i], mesh.sample(DVec2::new(x, y)));
+                assert_eq!(a.is_some(), b.is_some(), "({x}, {y})");
+                if let (Some(a), Some(b)) = (a, b) {
+                    // A node on a shared edge may take either cell: the same value to rounding.
+                    assert!((a - b).length() < 1e-9, "({x}, {y}): {a} vs {b}");
+                }
+                holes += a.is_none() as usize;
+            }
+        }
+        assert!(holes > 100, "{holes}");
     }
 
     #[test]

@@ -62,12 +62,37 @@ impl Domain {
     }
 }
 
+/// A first guess of a zero of the field and the box of the cell it is in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ZeroCandidate {
+    pub guess: DVec2,
+    pub origin: DVec2,
+    pub size: DVec2,
+}
+
 /// A steady 2D vector field.
 pub trait VectorField: Send + Sync {
     /// The rectangle the field is defined over.
     fn domain(&self) -> Domain;
     /// The vector at `p`; `None` outside the domain or where undefined.
     fn sample(&self, p: DVec2) -> Option<DVec2>;
+    /// The field at every node `(xs[i], ys[j])` of a lattice, x fastest
+    /// (`xs`, `ys` ascending): what topology, LIC and colouring sample. The
+    /// same values as [`VectorField::sample`] node by node; meshes answer
+    /// it cell by cell, which touches each cell once instead of searching
+    /// for every node.
+    fn sample_lattice(&self, xs: &[f64], ys: &[f64]) -> Vec<Option<DVec2>> {
+        ys.iter().flat_map(|&y| xs.iter().map(move |&x| self.sample(DVec2::new(x, y)))).collect()
+    }
+    /// Where the field minus `offset` may vanish, for the critical-point
+    /// search of fields interpolated on cells of their own (meshes): for
+    /// every cell whose values can vanish inside it, a first guess of the
+    /// zero and the cell's bounding box; and the steepest gradient over the
+    /// cells. `None` (the default): search a lattice of `topology_cells()`.
+    fn zero_candidates(&self, offset: DVec2) -> Option<(Vec<ZeroCandidate>, f64)> {
+        let _ = offset;
+        None
+    }
     /// Grid resolution (nodes in x, y) for grid fields.
     fn resolution(&self) -> Option<[usize; 2]> {
         None

@@ -164,6 +164,12 @@ impl VectorField for Subtracted {
     fn sample(&self, p: DVec2) -> Option<DVec2> {
         self.inner.sample(p).map(|v| v - self.v0)
     }
+    fn sample_lattice(&self, xs: &[f64], ys: &[f64]) -> Vec<Option<DVec2>> {
+        self.inner.sample_lattice(xs, ys).into_iter().map(|v| v.map(|v| v - self.v0)).collect()
+    }
+    fn zero_candidates(&self, offset: DVec2) -> Option<(Vec<super::ZeroCandidate>, f64)> {
+        self.inner.zero_candidates(offset + self.v0)
+    }
     fn resolution(&self) -> Option<[usize; 2]> {
         self.inner.resolution()
     }

@@ -26,7 +26,6 @@
 use std::sync::Arc;
 
 use ash::vk;
-use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::field::VectorField;
@@ -126,10 +125,13 @@ impl LicInput {
         let (w, h) = (size[0] as usize, size[1] as usize);
         let (sx, sy) = (w as f64 / d.width(), h as f64 / d.height());
         let mut out = Vec::with_capacity(w * h);
+        let xs: Vec<f64> = (0..w).map(|i| d.xmin + (i as f64 + 0.5) / sx).collect();
+        // Pixel rows run down from ymax; the lattice's rows run up.
+        let ys: Vec<f64> = (0..h).rev().map(|j| d.ymax - (j as f64 + 0.5) / sy).collect();
+        let lattice = field.sample_lattice(&xs, &ys);
         for j in 0..h {
-            for i in 0..w {
-                let p = DVec2::new(d.xmin + (i as f64 + 0.5) / sx, d.ymax - (j as f64 + 0.5) / sy);
-                match field.sample(p).filter(|v| v.is_finite()) {
+            for v in &lattice[(h - 1 - j) * w..(h - j) * w] {
+                match v.filter(|v| v.is_finite()) {
                     Some(v) => out.push([(v.x * sx) as f32, (-v.y * sy) as f32]),
                     None => out.push([f32::NAN; 2]),
                 }

@@ -319,7 +319,7 @@ fn vtk_cell_data_becomes_nodes_at_cell_centres() {
 }
 
 #[test]
-fn vtk_uniform_rectilinear_grid_loads_and_nonuniform_is_refused() {
+fn vtk_uniform_rectilinear_grid_loads_and_nonuniform_is_rectilinear() {
     let dir = tempfile::tempdir().unwrap();
     for binary in [false, true] {
         let v = Vtk { binary, rectilinear: true, ..Vtk::new(lat3()) };
@@ -330,7 +330,14 @@ fn vtk_uniform_rectilinear_grid_loads_and_nonuniform_is_refused() {
     let bytes =
         replace(&v.write(None), "X_COORDINATES 5 float\n-1.5 -1 -0.5", "X_COORDINATES 5 float\n-1.5 -1.25 -0.5");
     let p = write(dir.path(), "nonuniform.vtk", &bytes);
-    load_err(&p, "X_COORDINATES are not uniform");
+    load_err(&p, "the DATASET is not a uniform grid");
+    match flowmc::field::loaders::load_any(&p, &Default::default()).unwrap() {
+        flowmc::field::loaders::Loaded::Rect(r) => {
+            assert_eq!(r.axes[0], vec![-1.5, -1.25, -0.5, 0.0, 0.5]);
+            assert_eq!(r.grid.dims, [5, 4, 1, 1]);
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 #[test]
@@ -346,7 +353,9 @@ fn vtk_malformed_files_are_refused_with_the_reason() {
     let p = write(d, "pd.vtk", &replace(&ascii, "POINT_DATA 20", "POINT_DATA 21"));
     load_err(&p, "POINT_DATA 21 does not match DIMENSIONS 5 4 1 (20 points)");
     let p = write(d, "ds.vtk", &replace(&ascii, "STRUCTURED_POINTS", "UNSTRUCTURED_GRID"));
-    load_err(&p, "DATASET UNSTRUCTURED_GRID is not supported");
+    load_err(&p, "unexpected 'DIMENSIONS 5 4 1' in the DATASET header");
+    let p = write(d, "ds2.vtk", &replace(&ascii, "STRUCTURED_POINTS", "FIELD_DATA"));
+    load_err(&p, "DATASET FIELD_DATA is not supported");
     let p = write(d, "word.vtk", &replace(&ascii, "VECTORS velocity float\n-1", "VECTORS velocity float\nabc"));
     load_err(&p, "expected a number, got 'abc'");
     let p = write(d, "int.vtk", &replace(&ascii, "VECTORS velocity float", "VECTORS velocity int"));

@@ -57,6 +57,11 @@ fn meshio_and_vtk_files_read_exactly_in_every_encoding() {
         "vtk_hex_one_layer.vtu",
         "vtk_blocks.vtm",
         "vtk_stretched.vtr",
+        "meshio_tri_legacy_ascii.vtk",
+        "vtk_quad_legacy42_binary.vtk",
+        "vtk_quad_legacy51_ascii.vtk",
+        "vtk_polys_legacy.vtk",
+        "vtk_stretched_legacy.vtk",
     ] {
         let f = build(name);
         let d = f.domain();
@@ -69,8 +74,10 @@ fn meshio_and_vtk_files_read_exactly_in_every_encoding() {
 
 #[test]
 fn stretched_rectilinear_grids_keep_their_nodes() {
+    for name in ["vtk_stretched.vtr", "vtk_stretched_legacy.vtk"] {
+        assert_eq!(build(name).resolution(), Some([12, 6]), "{name}");
+    }
     let f = build("vtk_stretched.vtr");
-    assert_eq!(f.resolution(), Some([12, 6]));
     // The stretched y nodes: a value at a node is the node's.
     let p = DVec2::new(0.3, 0.9);
     assert!((f.sample(p).unwrap() - u(p)).length() < 1e-5);
@@ -78,19 +85,21 @@ fn stretched_rectilinear_grids_keep_their_nodes() {
 
 #[test]
 fn curvilinear_grids_read_on_their_own_cells() {
-    let f = build("vtk_annulus.vts");
-    let d = f.domain();
-    assert!(d.xmax <= 2.0 && d.ymax <= 2.0 && d.xmin < -1.5, "{d:?}");
-    // Inside the annulus sector r in [1, 2], t in [0.1, 2.6] (the chords of
-    // the outer arc cut it at r ~ 1.99).
-    let pts = (0..300).map(|k| {
-        let r = 1.0 + 0.98 * (k as f64 * 0.618034).fract();
-        let t = 0.1 + 2.5 * (k as f64 * 0.754877).fract();
-        DVec2::new(r * t.cos(), r * t.sin())
-    });
-    assert_linear("vtk_annulus.vts", f.as_ref(), pts);
-    // The centre of the annulus is not in the mesh.
-    assert_eq!(f.sample(DVec2::new(0.0, 0.5)), None);
+    for name in ["vtk_annulus.vts", "vtk_annulus_legacy.vtk"] {
+        let f = build(name);
+        let d = f.domain();
+        assert!(d.xmax <= 2.0 && d.ymax <= 2.0 && d.xmin < -1.5, "{d:?}");
+        // Inside the annulus sector r in [1, 2], t in [0.1, 2.6] (the chords of
+        // the outer arc cut it at r ~ 1.99).
+        let pts = (0..300).map(|k| {
+            let r = 1.001 + 0.978 * (k as f64 * 0.618034).fract();
+            let t = 0.101 + 2.498 * (k as f64 * 0.754877).fract();
+            DVec2::new(r * t.cos(), r * t.sin())
+        });
+        assert_linear(name, f.as_ref(), pts);
+        // The centre of the annulus is not in the mesh.
+        assert_eq!(f.sample(DVec2::new(0.0, 0.5)), None);
+    }
 }
 
 #[test]
@@ -115,6 +124,12 @@ fn cell_data_holes_and_named_arrays() {
     assert!(e.contains("[field] vectors"), "{e}");
     let f = flowmc::field::spec::build(&spec("meshio_mixed_two_arrays.vtu", Some("U"))).unwrap();
     assert_linear("mixed U", f.as_ref(), probes());
+    // The same from meshio's legacy writer (binary): VECTORS-less FIELD arrays.
+    let f = flowmc::field::spec::build(&spec("meshio_mixed_legacy_binary.vtk", Some("U"))).unwrap();
+    assert_linear("legacy mixed U", f.as_ref(), probes());
+    let w = flowmc::field::spec::build(&spec("meshio_mixed_legacy_binary.vtk", Some("W"))).unwrap();
+    let p = DVec2::new(0.25, 1.25);
+    assert!((w.sample(p).unwrap() - DVec2::new(p.y, -p.x)).length() < 1e-6);
     let w = flowmc::field::spec::build(&spec("meshio_mixed_two_arrays.vtu", Some("W"))).unwrap();
     let p = DVec2::new(0.25, 1.25);
     assert!((w.sample(p).unwrap() - DVec2::new(p.y, -p.x)).length() < 1e-6);
@@ -153,4 +168,88 @@ fn a_mesh_renders_from_the_command_line() {
     let img = image::open(&out).unwrap().to_luma8();
     assert_eq!(img.dimensions(), (96, 64));
     assert!(img.pixels().any(|p| p.0[0] < 128), "no ink");
+}
+
+/// An analytic field on a jittered lattice of nx × nx nodes over its domain,
+/// as quads or as triangles (alternating diagonals).
+fn jittered_mesh(name: &str, nx: usize, triangles: bool) -> flowmc::field::Mesh {
+    use flowmc::field::{Analytic, RawMesh};
+    let f = Analytic::new(name, &Default::default(), None).unwrap();
+    let d = f.domain();
+    let h = DVec2::new(d.width(), d.height()) / (nx - 1) as f64;
+    let mut m = RawMesh { components: 2, offsets: vec![0], ..Default::default() };
+    for j in 0..nx {
+        for i in 0..nx {
+            let interior = i > 0 && j > 0 && i + 1 < nx && j + 1 < nx;
+            let s = if interior { 0.3 } else { 0.0 };
+            let jit = DVec2::new(((i * 7 + j * 3) % 11) as f64 / 10.0 - 0.5, ((i * 5 + j * 13) % 7) as f64 / 6.0 - 0.5);
+            let p = d.min() + h * DVec2::new(i as f64, j as f64) + h * jit * s;
+            let v = f.sample(p).unwrap();
+            m.points.push([p.x, p.y, 0.0]);
+            m.vectors.push([v.x, v.y, 0.0]);
+        }
+    }
+    let id = |i: usize, j: usize| (j * nx + i) as u32;
+    for j in 0..nx - 1 {
+        for i in 0..nx - 1 {
+            let q = [id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)];
+            let polys: Vec<Vec<u32>> = if !triangles {
+                vec![q.to_vec()]
+            } else if (i + j) % 2 == 0 {
+                vec![vec![q[0], q[1], q[2]], vec![q[0], q[2], q[3]]]
+            } else {
+                vec![vec![q[0], q[1], q[3]], vec![q[1], q[2], q[3]]]
+            };
+            for p in polys {
+                m.corners.extend(p);
+                m.offsets.push(m.corners.len());
+            }
+        }
+    }
+    flowmc::field::Mesh::new(Path::new("jittered.vtu"), m).unwrap()
+}
+
+#[test]
+fn critical_points_on_a_mesh_are_those_of_the_field() {
+    use flowmc::topology::critical_points;
+    // Spiral sources and sinks with saddles between them, and a center with a saddle.
+    for name in ["spiral_foci", "center_saddle"] {
+        let exact = critical_points(&flowmc::field::Analytic::new(name, &Default::default(), None).unwrap());
+        assert!(exact.len() >= 2, "{name}");
+        for triangles in [false, true] {
+            let mesh = jittered_mesh(name, 97, triangles);
+            assert!(mesh.zero_candidates(DVec2::ZERO).is_some());
+            let found = critical_points(&mesh);
+            // Every critical point of the field, of the same kind, within a cell.
+            for c in &exact {
+                let near = found.iter().filter(|f| (f.pos - c.pos).length() < 2.0 / 96.0).collect::<Vec<_>>();
+                assert_eq!(near.len(), 1, "{name} (triangles {triangles}): {:?} found {near:?}", c.pos);
+                let same = near[0].kind == c.kind
+                    || matches!(
+                        (near[0].kind, c.kind),
+                        (
+                            flowmc::topology::CriticalKind::Center,
+                            flowmc::topology::CriticalKind::SpiralSource | flowmc::topology::CriticalKind::SpiralSink
+                        ) | (
+                            flowmc::topology::CriticalKind::SpiralSource | flowmc::topology::CriticalKind::SpiralSink,
+                            flowmc::topology::CriticalKind::Center
+                        )
+                    );
+                assert!(same, "{name}: {:?} at {} is {:?} on the mesh", c.kind, c.pos, near[0].kind);
+            }
+            assert_eq!(found.len(), exact.len(), "{name} (triangles {triangles}): {found:?}");
+        }
+    }
+    // A co-moving frame moves the zeros: u = y - 0.1, v = x² - a² - 0.05.
+    let how = flowmc::field::Subtract::Velocity([0.1, 0.05]);
+    let a = flowmc::field::Analytic::new("center_saddle", &Default::default(), None).unwrap();
+    let exact = critical_points(&flowmc::field::Subtracted::new(Box::new(a), how).unwrap());
+    let moved = critical_points(
+        &flowmc::field::Subtracted::new(Box::new(jittered_mesh("center_saddle", 97, true)), how).unwrap(),
+    );
+    assert_eq!(exact.len(), 2);
+    assert_eq!(moved.len(), 2, "{moved:?}");
+    for (e, m) in exact.iter().zip(&moved) {
+        assert!((e.pos - m.pos).length() < 2.0 / 96.0 && e.kind == m.kind, "{e:?} vs {m:?}");
+    }
 }

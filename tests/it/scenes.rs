@@ -24,7 +24,10 @@ fn every_example_scene_renders() {
             output: Some(out.path().join(format!("{name}.png"))),
             ..Default::default()
         };
-        let job = load_scene(&scene, &o).unwrap_or_else(|e| panic!("{e}"));
+        let mut job = load_scene(&scene, &o).unwrap_or_else(|e| panic!("{e}"));
+        // Lines at least 2 pixels apart at 96 px (the channel of
+        // cylinder_fem.toml, 5.4 : 1, is drawn at d_sep 0.004 of its width).
+        job.streamlines.d_sep = job.streamlines.d_sep.max(2.0 / 96.0);
         let options = flowmc::job::RenderOptions {
             gpu: flowmc::gpu::ContextOptions { validation: true, ..Default::default() },
             quiet: true,

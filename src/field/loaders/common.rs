@@ -158,6 +158,22 @@ pub(super) fn orient(path: &Path, raw: &mut RawGrid) -> Result<(), FieldError> {
     Ok(())
 }
 
+/// Values that must be indices (whole, non-negative, below `max`): the
+/// first that is not is an error, "`label` entry K is V, not an index below MAX".
+pub(super) fn indices(path: &Path, values: Vec<f64>, max: u64, label: &str) -> Result<Vec<u64>, FieldError> {
+    values
+        .into_iter()
+        .enumerate()
+        .map(|(k, v)| {
+            if v >= 0.0 && v.fract() == 0.0 && v < max as f64 {
+                Ok(v as u64)
+            } else {
+                Err(FieldError::file(path, format!("{label} entry {k} is {v}, not an index below {max}")))
+            }
+        })
+        .collect()
+}
+
 /// Decodes packed floats to f64 (for coordinates, where f32 would round).
 pub(super) fn decode_f64(bytes: &[u8], scalar: Scalar, endian: Endian) -> Vec<f64> {
     match scalar {

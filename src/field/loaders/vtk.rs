@@ -1,12 +1,18 @@
 //! VTK legacy files (`.vtk`), read by hand after the "VTK File Formats"
 //! document (legacy part): `DATASET STRUCTURED_POINTS` (DIMENSIONS, ORIGIN,
-//! SPACING or ASPECT_RATIO) and `DATASET RECTILINEAR_GRID` when its
-//! coordinates are uniform; `ASCII` or `BINARY` (big-endian, as the legacy
-//! format prescribes). The vector field is, in order of preference: the first
-//! point-data `VECTORS`, else the first point-data `SCALARS` or `FIELD` array
-//! of 2 or 3 float/double components; cell data is used only when there is
-//! no point data of that kind, as samples at the cell centres (the bounding
-//! box shrunk by half a cell). Every other attribute (lookup tables, tensors,
+//! SPACING or ASPECT_RATIO), `RECTILINEAR_GRID` (a uniform grid when its
+//! coordinates are evenly spaced, else a rectilinear one), and the meshes
+//! `STRUCTURED_GRID` (POINTS), `UNSTRUCTURED_GRID` (POINTS, CELLS,
+//! CELL_TYPES) and `POLYDATA` (POINTS, POLYGONS, TRIANGLE_STRIPS; VERTICES
+//! and LINES are stepped over), with CELLS in both the classic form (a count
+//! before each cell's points) and the OFFSETS/CONNECTIVITY form of format
+//! 5.1; `ASCII` or `BINARY` (big-endian, as the legacy format prescribes).
+//! The vector field is the array `[field] vectors` names, else, in order of
+//! preference: the first point-data `VECTORS`, else the first point-data
+//! `SCALARS` or `FIELD` array of 2 or 3 float/double components; cell data
+//! is used only when there is no point data of that kind, as samples at the
+//! cell centres on grids (the bounding box shrunk by half a cell), averaged
+//! to the points on meshes. Every other attribute (lookup tables, tensors,
 //! colour scalars, METADATA blocks) is stepped over. Hand-written because the
 //! only crate, vtkio, has been a release candidate (0.7.0-rc) for years, and
 //! it parses whole files into its own model when we need one array with
@@ -14,8 +20,11 @@
 
 use std::path::Path;
 
+use super::cells::{self, Cells};
 use super::common::{self, Cursor, Endian, Scalar, ascii_values, count, number, show, starts_with_word, words};
 use super::uniform_bbox;
+use super::{Loaded, Options};
+use crate::field::grid::RawRect;
 use crate::field::{FieldError, RawGrid};
 
 /// Where an array's data sits in the file, to be decoded once chosen.
@@ -35,6 +44,8 @@ enum Kind {
 struct Candidate {
     cell: bool,
     kind: Kind,
+    /// The array's own name.
+    name: String,
     label: String,
     components: usize,
     ty: String,
@@ -47,21 +58,46 @@ struct Geometry {
     dims: Option<[usize; 3]>,
     origin: [f64; 3],
     spacing: [f64; 3],
-    /// RECTILINEAR_GRID coordinates, checked uniform, as (first, step).
-    coords: [Option<(f64, f64)>; 3],
+    /// RECTILINEAR_GRID coordinates.
+    coords: [Option<Vec<f64>>; 3],
+    /// POINTS of a mesh (STRUCTURED_GRID, UNSTRUCTURED_GRID, POLYDATA).
+    points: Option<(usize, Vec<f64>)>,
+    /// Cells of a mesh: (VTK cell type or None for CELLS, the cells).
+    cells: Vec<(Option<u8>, CellList)>,
+    types: Option<Vec<u64>>,
+}
+
+/// A CELLS / POLYGONS / ... section, decoded: per-cell end offsets and connectivity.
+struct CellList {
+    ends: Vec<usize>,
+    conn: Vec<u32>,
+}
+
+/// The legacy dataset types.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Dataset {
+    Points,
+    Rectilinear,
+    Structured,
+    Unstructured,
+    Poly,
 }
 
 /// Loads a legacy file of any dataset type.
-pub(super) fn load_any(path: &Path, opts: &super::Options) -> Result<super::Loaded, FieldError> {
-    if opts.vectors.is_some() {
-        return Err(FieldError::file(path, "[field] vectors: not yet read from legacy .vtk files"));
-    }
-    load(path).map(super::Loaded::Grid)
+pub(super) fn load_any(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
+    let buf = common::read_file(path)?;
+    Reader { path, cur: Cursor::new(&buf), binary: false }.read(opts)
 }
 
+/// Loads a legacy file that holds a uniform grid.
 pub(super) fn load(path: &Path) -> Result<RawGrid, FieldError> {
-    let buf = common::read_file(path)?;
-    Reader { path, cur: Cursor::new(&buf), binary: false }.read()
+    match load_any(path, &Options::default())? {
+        Loaded::Grid(g) => Ok(g),
+        _ => Err(FieldError::file(
+            path,
+            "the DATASET is not a uniform grid (STRUCTURED_POINTS or a uniform RECTILINEAR_GRID needed)",
+        )),
+    }
 }
 
 struct Reader<'a, 'p> {
@@ -75,7 +111,7 @@ impl Reader<'_, '_> {
         FieldError::file(self.path, m)
     }
 
-    fn read(mut self) -> Result<RawGrid, FieldError> {
+    fn read(mut self, opts: &Options) -> Result<Loaded, FieldError> {
         let first = self.cur.line().unwrap_or_default();
         if first.len() < 14 || !first[..14].eq_ignore_ascii_case(b"# vtk DataFile") {
             return Err(self.err(format!(
@@ -98,17 +134,30 @@ impl Reader<'_, '_> {
         if w.len() != 2 || !w[0].eq_ignore_ascii_case("DATASET") {
             return Err(self.err(format!("line {n}: expected 'DATASET STRUCTURED_POINTS', got '{}'", show(ds))));
         }
-        let rectilinear = match w[1].to_ascii_uppercase().as_str() {
-            "STRUCTURED_POINTS" => false,
-            "RECTILINEAR_GRID" => true,
+        let dataset = match w[1].to_ascii_uppercase().as_str() {
+            "STRUCTURED_POINTS" => Dataset::Points,
+            "RECTILINEAR_GRID" => Dataset::Rectilinear,
+            "STRUCTURED_GRID" => Dataset::Structured,
+            "UNSTRUCTURED_GRID" => Dataset::Unstructured,
+            "POLYDATA" => Dataset::Poly,
             other => {
                 return Err(self.err(format!(
-                    "line {n}: DATASET {} is not supported (STRUCTURED_POINTS or a uniform RECTILINEAR_GRID needed)",
+                    "line {n}: DATASET {} is not supported (STRUCTURED_POINTS, RECTILINEAR_GRID, STRUCTURED_GRID, \
+                     UNSTRUCTURED_GRID or POLYDATA)",
                     show(other.as_bytes())
                 )));
             }
         };
-        let mut geo = Geometry { dims: None, origin: [0.0; 3], spacing: [1.0; 3], coords: [None; 3] };
+        let rectilinear = dataset == Dataset::Rectilinear;
+        let mut geo = Geometry {
+            dims: None,
+            origin: [0.0; 3],
+            spacing: [1.0; 3],
+            coords: [None, None, None],
+            points: None,
+            cells: Vec::new(),
+            types: None,
+        };
         let mut candidates = Vec::new();
         // None before the first POINT_DATA / CELL_DATA.
         let mut section: Option<(bool, usize)> = None;
@@ -118,25 +167,19 @@ impl Reader<'_, '_> {
             match (key.as_str(), section) {
                 ("POINT_DATA" | "CELL_DATA", _) => {
                     let cell = key == "CELL_DATA";
-                    let [nx, ny, nz] =
-                        geo.dims.ok_or_else(|| self.err(format!("line {n}: {key} before DIMENSIONS")))?;
-                    if rectilinear && geo.coords.iter().any(Option::is_none) {
-                        return Err(self.err(format!("line {n}: {key} before X_, Y_ and Z_COORDINATES")));
-                    }
-                    let want = if cell {
-                        common::product(
-                            self.path,
-                            &[nx.saturating_sub(1).max(1), ny.saturating_sub(1).max(1), nz.saturating_sub(1).max(1)],
-                        )?
-                    } else {
-                        common::product(self.path, &[nx, ny, nz])?
-                    };
+                    let want = self.counts(&geo, dataset, cell, n, &key)?;
                     let got = self.arg_count(&w, 1, n, "the number of values")?;
                     if got != want {
                         let what = if cell { "cells" } else { "points" };
-                        return Err(self.err(format!(
-                            "line {n}: {key} {got} does not match DIMENSIONS {nx} {ny} {nz} ({want} {what})"
-                        )));
+                        let of = match geo.dims {
+                            Some([nx, ny, nz])
+                                if matches!(dataset, Dataset::Points | Dataset::Rectilinear | Dataset::Structured) =>
+                            {
+                                format!("DIMENSIONS {nx} {ny} {nz}")
+                            }
+                            _ => "the geometry".to_string(),
+                        };
+                        return Err(self.err(format!("line {n}: {key} {got} does not match {of} ({want} {what})")));
                     }
                     section = Some((cell, want));
                 }
@@ -169,6 +212,7 @@ impl Reader<'_, '_> {
                             candidates.push(Candidate {
                                 cell,
                                 kind: Kind::Other,
+                                name: a[0].clone(),
                                 label: format!("FIELD array '{}'", a[0]),
                                 components: comps,
                                 ty: a[3].to_ascii_lowercase(),
@@ -179,7 +223,7 @@ impl Reader<'_, '_> {
                         self.skip_metadata_if_next();
                     }
                 }
-                ("DIMENSIONS", None) => {
+                ("DIMENSIONS", None) if dataset != Dataset::Unstructured && dataset != Dataset::Poly => {
                     if w.len() != 4 {
                         return Err(self.err(format!("line {n}: expected 'DIMENSIONS nx ny nz', got '{}'", show(l))));
                     }
@@ -192,7 +236,7 @@ impl Reader<'_, '_> {
                     }
                     geo.dims = Some(d);
                 }
-                ("ORIGIN" | "SPACING" | "ASPECT_RATIO", None) if !rectilinear => {
+                ("ORIGIN" | "SPACING" | "ASPECT_RATIO", None) if dataset == Dataset::Points => {
                     let v = self.three(&w, n, l)?;
                     if key == "ORIGIN" {
                         geo.origin = v;
@@ -212,7 +256,37 @@ impl Reader<'_, '_> {
                     }
                     let block = self.block(len, &w[2], n, &format!(" ({key})"))?;
                     let c = self.decode_f64(block, &w[2], n, &key)?;
-                    geo.coords[a] = Some(uniform(self.path, &key, &c)?);
+                    if let Some((i, x)) = c.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                        return Err(self.err(format!("line {n}: {key} value {x} at index {i} is not finite")));
+                    }
+                    geo.coords[a] = Some(c);
+                }
+                ("POINTS", None) if matches!(dataset, Dataset::Structured | Dataset::Unstructured | Dataset::Poly) => {
+                    if w.len() != 3 {
+                        return Err(self.err(format!("line {n}: expected 'POINTS n type', got '{}'", show(l))));
+                    }
+                    let np = self.arg_count(&w, 1, n, "a point count")?;
+                    let block = self.block(common::mul(self.path, np, 3)?, &w[2], n, " (POINTS)")?;
+                    geo.points = Some((np, self.decode_f64(block, &w[2], n, "POINTS")?));
+                }
+                ("CELLS" | "POLYGONS" | "TRIANGLE_STRIPS" | "VERTICES" | "LINES", None)
+                    if (key == "CELLS") == (dataset == Dataset::Unstructured)
+                        && matches!(dataset, Dataset::Unstructured | Dataset::Poly) =>
+                {
+                    let list = self.cell_list(&w, n, l, &key)?;
+                    let ty = match key.as_str() {
+                        "CELLS" => None,
+                        "POLYGONS" => Some(7),
+                        "TRIANGLE_STRIPS" => Some(6),
+                        "VERTICES" => Some(2),
+                        _ => Some(4),
+                    };
+                    geo.cells.push((ty, list));
+                }
+                ("CELL_TYPES", None) if dataset == Dataset::Unstructured => {
+                    let nc = self.arg_count(&w, 1, n, "a cell count")?;
+                    let block = self.block(nc, "int", n, " (CELL_TYPES)")?;
+                    geo.types = Some(self.decode_ints(block, "int", n, "CELL_TYPES", 256)?);
                 }
                 _ => {
                     let Some((cell, points)) = section else {
@@ -222,22 +296,157 @@ impl Reader<'_, '_> {
                 }
             }
         }
-        let dims = geo.dims.ok_or_else(|| self.err("no DIMENSIONS line".into()))?;
         if section.is_none() {
             return Err(self.err("no POINT_DATA: the file holds no field".into()));
         }
-        // VECTORS first, then the others; point data before cell data.
-        let best = candidates.iter().enumerate().min_by_key(|(i, c)| (c.cell, c.kind, *i)).map(|(_, c)| c).ok_or_else(
-            || self.err("no vector data: no VECTORS, nor a SCALARS or FIELD array of 2 or 3 components".into()),
-        )?;
+        let best = match &opts.vectors {
+            Some(name) => candidates.iter().filter(|c| c.name == *name).min_by_key(|c| c.cell).ok_or_else(|| {
+                let names: Vec<String> = candidates.iter().map(|c| format!("'{}'", c.name)).collect();
+                self.err(format!(
+                    "no array named '{name}' (arrays of 2 or 3 components: {})",
+                    if names.is_empty() { "none".to_string() } else { names.join(", ") }
+                ))
+            })?,
+            // VECTORS first, then the others; point data before cell data.
+            None => {
+                candidates.iter().enumerate().min_by_key(|(i, c)| (c.cell, c.kind, *i)).map(|(_, c)| c).ok_or_else(
+                    || self.err("no vector data: no VECTORS, nor a SCALARS or FIELD array of 2 or 3 components".into()),
+                )?
+            }
+        };
         let data = self.decode(best.block, &best.ty, best.line, &best.label)?;
-        let (mut origin, mut spacing) = (geo.origin, geo.spacing);
-        if rectilinear {
-            for a in 0..3 {
-                if let Some((o, s)) = geo.coords[a] {
-                    origin[a] = o;
-                    spacing[a] = s;
+        match dataset {
+            Dataset::Points | Dataset::Rectilinear => self.grid(geo, best, data),
+            Dataset::Structured | Dataset::Unstructured | Dataset::Poly => self.mesh(geo, dataset, best, data, opts),
+        }
+    }
+
+    /// The points (or cells) a POINT_DATA (CELL_DATA) section must cover.
+    fn counts(&self, geo: &Geometry, dataset: Dataset, cell: bool, n: usize, key: &str) -> Result<usize, FieldError> {
+        match dataset {
+            Dataset::Points | Dataset::Rectilinear | Dataset::Structured => {
+                let [nx, ny, nz] = geo.dims.ok_or_else(|| self.err(format!("line {n}: {key} before DIMENSIONS")))?;
+                if dataset == Dataset::Rectilinear && geo.coords.iter().any(Option::is_none) {
+                    return Err(self.err(format!("line {n}: {key} before X_, Y_ and Z_COORDINATES")));
                 }
+                if dataset == Dataset::Structured && geo.points.is_none() {
+                    return Err(self.err(format!("line {n}: {key} before POINTS")));
+                }
+                if cell {
+                    common::product(
+                        self.path,
+                        &[nx.saturating_sub(1).max(1), ny.saturating_sub(1).max(1), nz.saturating_sub(1).max(1)],
+                    )
+                } else {
+                    common::product(self.path, &[nx, ny, nz])
+                }
+            }
+            Dataset::Unstructured | Dataset::Poly => {
+                let (np, _) = geo.points.as_ref().ok_or_else(|| self.err(format!("line {n}: {key} before POINTS")))?;
+                Ok(if cell { geo.cells.iter().map(|(_, c)| c.ends.len()).sum() } else { *np })
+            }
+        }
+    }
+
+    /// A CELLS-like section: `KEY n size` then either n lists `k i1 .. ik`
+    /// (the classic form), or OFFSETS and CONNECTIVITY arrays (format 5.1).
+    fn cell_list(&mut self, w: &[String], n: usize, l: &[u8], key: &str) -> Result<CellList, FieldError> {
+        if w.len() != 3 {
+            return Err(self.err(format!("line {n}: expected '{key} n size', got '{}'", show(l))));
+        }
+        let a = self.arg_count(w, 1, n, "a cell count")?;
+        let size = self.arg_count(w, 2, n, "a size")?;
+        if self.cur.peek_content_line().is_some_and(|l| starts_with_word(l, "OFFSETS")) {
+            let mut arr = |name: &str, count: usize| -> Result<Vec<u64>, FieldError> {
+                let (m, l) = self.cur.content_line().ok_or_else(|| self.err(format!("file ends before {name}")))?;
+                let w = words(l);
+                if w.len() != 2 || !w[0].eq_ignore_ascii_case(name) {
+                    return Err(self.err(format!("line {m}: expected '{name} type', got '{}'", show(l))));
+                }
+                let block = self.block(count, &w[1], m, &format!(" ({key} {name})"))?;
+                self.decode_ints(block, &w[1], m, name, u32::MAX as u64)
+            };
+            let offsets = arr("OFFSETS", a)?;
+            let conn = arr("CONNECTIVITY", size)?;
+            if offsets.first().is_some_and(|&o| o != 0) || offsets.windows(2).any(|p| p[1] < p[0]) {
+                return Err(self.err(format!("line {n}: {key} OFFSETS do not start at 0 and increase")));
+            }
+            if offsets.last().is_some_and(|&o| o as usize != conn.len()) {
+                return Err(self.err(format!(
+                    "line {n}: {key} OFFSETS end at {:?}, CONNECTIVITY has {}",
+                    offsets.last(),
+                    conn.len()
+                )));
+            }
+            return Ok(CellList {
+                ends: offsets.iter().skip(1).map(|&o| o as usize).collect(),
+                conn: conn.into_iter().map(|c| c as u32).collect(),
+            });
+        }
+        let block = self.block(size, "int", n, &format!(" ({key})"))?;
+        let v = self.decode_ints(block, "int", n, key, u32::MAX as u64)?;
+        let mut ends = Vec::with_capacity(a.min(v.len()));
+        let mut conn = Vec::with_capacity(v.len());
+        let mut at = 0usize;
+        for k in 0..a {
+            let m =
+                *v.get(at).ok_or_else(|| self.err(format!("line {n}: {key} ends after {k} of {a} cells")))? as usize;
+            let pts =
+                v.get(at + 1..at + 1 + m).ok_or_else(|| self.err(format!("line {n}: {key} cell {k} is cut short")))?;
+            conn.extend(pts.iter().map(|&p| p as u32));
+            ends.push(conn.len());
+            at += 1 + m;
+        }
+        if at != v.len() {
+            return Err(self.err(format!("line {n}: {key} size {size} does not match its {a} cells ({at} values)")));
+        }
+        Ok(CellList { ends, conn })
+    }
+
+    /// Non-negative integers below `max` of a block.
+    fn decode_ints(&self, b: Block, ty: &str, n: usize, label: &str, max: u64) -> Result<Vec<u64>, FieldError> {
+        let t = ty.to_ascii_lowercase();
+        let values: Vec<f64> = if self.binary {
+            let size = type_size(&t)
+                .ok_or_else(|| self.err(format!("line {n}: {label} has type '{}'", show(ty.as_bytes()))))?;
+            let bytes = common::take(self.path, self.cur.buf, b.pos, b.values * size, "")?;
+            let signed = !t.starts_with("unsigned") && t != "vtktypeuint64";
+            bytes
+                .chunks_exact(size)
+                .map(|c| {
+                    let mut v: u64 = 0;
+                    for &x in c {
+                        v = (v << 8) | x as u64;
+                    }
+                    if signed && size < 8 && (v >> (8 * size - 1)) & 1 == 1 {
+                        -1.0
+                    } else if signed && size == 8 {
+                        v as i64 as f64
+                    } else {
+                        v as f64
+                    }
+                })
+                .collect()
+        } else {
+            let mut c = Cursor { buf: self.cur.buf, pos: b.pos, line: b.line };
+            common::ascii_values_f64(self.path, &mut c, b.values, &format!(" ({label})"))?
+        };
+        common::indices(self.path, values, max, &format!("line {n}: {label}"))
+    }
+
+    /// STRUCTURED_POINTS and RECTILINEAR_GRID.
+    fn grid(&self, geo: Geometry, best: &Candidate, data: Vec<f32>) -> Result<Loaded, FieldError> {
+        let dims = geo.dims.ok_or_else(|| self.err("no DIMENSIONS line".into()))?;
+        let (mut origin, mut spacing) = (geo.origin, geo.spacing);
+        let mut axes: [Vec<f64>; 3] = Default::default();
+        let mut stretched = false;
+        for a in 0..3 {
+            if let Some(c) = &geo.coords[a] {
+                match uniform(c) {
+                    Some((o, s)) => (origin[a], spacing[a]) = (o, s),
+                    None => stretched = true,
+                }
+                axes[a] = c.clone();
             }
         }
         let mut nodes = dims;
@@ -246,6 +455,9 @@ impl Reader<'_, '_> {
                 if dims[a] > 1 {
                     nodes[a] = dims[a] - 1;
                     origin[a] += 0.5 * spacing[a];
+                    if !axes[a].is_empty() {
+                        axes[a] = axes[a].windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+                    }
                 }
             }
         }
@@ -255,9 +467,94 @@ impl Reader<'_, '_> {
             components: best.components,
             data,
         };
+        if !stretched {
+            common::orient(self.path, &mut raw)?;
+            raw.check(self.path)?;
+            return Ok(Loaded::Grid(raw));
+        }
+        for (a, c) in axes.iter().enumerate() {
+            if c.windows(2).any(|w| w[1] <= w[0]) && c.windows(2).any(|w| w[1] >= w[0]) {
+                return Err(self.err(format!("{}_COORDINATES are not monotonic", ["X", "Y", "Z"][a])));
+            }
+        }
+        raw.bbox = [
+            axes[0][0],
+            axes[1][0],
+            axes[2][0],
+            *axes[0].last().unwrap(),
+            *axes[1].last().unwrap(),
+            *axes[2].last().unwrap(),
+        ];
         common::orient(self.path, &mut raw)?;
+        for c in axes.iter_mut() {
+            if c.len() > 1 && c[0] > c[c.len() - 1] {
+                c.reverse();
+            }
+        }
         raw.check(self.path)?;
-        Ok(raw)
+        Ok(Loaded::Rect(RawRect { grid: raw, axes }))
+    }
+
+    /// STRUCTURED_GRID, UNSTRUCTURED_GRID and POLYDATA.
+    fn mesh(
+        &self,
+        geo: Geometry,
+        dataset: Dataset,
+        best: &Candidate,
+        data: Vec<f32>,
+        opts: &Options,
+    ) -> Result<Loaded, FieldError> {
+        let (np, coords) = geo.points.ok_or_else(|| self.err("no POINTS".into()))?;
+        let points: Vec<[f64; 3]> = coords.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+        let c = best.components;
+        let vecs: Vec<[f64; 3]> =
+            data.chunks_exact(c).map(|t| [t[0] as f64, t[1] as f64, if c == 3 { t[2] as f64 } else { 0.0 }]).collect();
+        if dataset == Dataset::Structured {
+            let dims = geo.dims.ok_or_else(|| self.err("no DIMENSIONS line".into()))?;
+            if common::product(self.path, &dims)? != np {
+                return Err(self.err(format!("POINTS {np} does not match DIMENSIONS {dims:?}")));
+            }
+            let slice = super::vtkxml::plane(dims, opts.slice);
+            let slice = if dims.iter().all(|&d| d > 1) {
+                Some(slice.ok_or_else(|| self.err(format!("3D grid {dims:?}: give slice = {{ axis, at }}")))?)
+            } else {
+                None
+            };
+            let (used, polys) = cells::lattice(dims, slice).map_err(|m| self.err(m))?;
+            let pts = used.iter().map(|&i| points[i]).collect();
+            if best.cell {
+                let per = super::vtkxml::cell_layer(dims, slice, &vecs);
+                return Ok(Loaded::Mesh(cells::mesh(pts, polys, per, true, c, &best.name)));
+            }
+            let vals = used.iter().map(|&i| vecs[i]).collect();
+            return Ok(Loaded::Mesh(cells::mesh(pts, polys, vals, false, c, &best.name)));
+        }
+        // Cells of all sections, in file order (cell data runs over them so).
+        let mut types: Vec<u8> = Vec::new();
+        let mut conn: Vec<u32> = Vec::new();
+        let mut ends: Vec<usize> = Vec::new();
+        for (ty, list) in &geo.cells {
+            let base = conn.len();
+            conn.extend(&list.conn);
+            ends.extend(list.ends.iter().map(|e| e + base));
+            match ty {
+                Some(t) => types.extend(std::iter::repeat_n(*t, list.ends.len())),
+                None => {
+                    let t = geo.types.as_ref().ok_or_else(|| self.err("CELLS without CELL_TYPES".into()))?;
+                    if t.len() != list.ends.len() {
+                        return Err(self.err(format!(
+                            "CELL_TYPES has {} entries for {} CELLS",
+                            t.len(),
+                            list.ends.len()
+                        )));
+                    }
+                    types.extend(t.iter().map(|&t| t as u8));
+                }
+            }
+        }
+        let polys = cells::polygons(&Cells { types: &types, connectivity: &conn, ends: &ends, faces: None }, &points)
+            .map_err(|m| self.err(m))?;
+        Ok(Loaded::Mesh(cells::mesh(points, polys, vecs, best.cell, c, &best.name)))
     }
 
     /// One attribute of a POINT_DATA / CELL_DATA section.
@@ -282,6 +579,7 @@ impl Reader<'_, '_> {
             c.push(Candidate {
                 cell,
                 kind,
+                name: w[1].clone(),
                 label: format!("{key} '{}'", w[1]),
                 components: comps,
                 ty: ty.to_ascii_lowercase(),
@@ -452,24 +750,14 @@ fn type_size(ty: &str) -> Option<usize> {
 
 /// (first, step) of rectilinear coordinates, if they are evenly spaced
 /// (within 1e-5 of the extent, plus the rounding of float coordinates).
-fn uniform(path: &Path, key: &str, c: &[f64]) -> Result<(f64, f64), FieldError> {
+fn uniform(c: &[f64]) -> Option<(f64, f64)> {
     let first = c.first().copied().unwrap_or(0.0);
     if c.len() < 2 {
-        return Ok((first, 1.0));
+        return Some((first, 1.0));
     }
     let last = c[c.len() - 1];
     let step = (last - first) / (c.len() - 1) as f64;
     let tol = 1e-5 * (last - first).abs() + 2e-7 * first.abs().max(last.abs());
-    for (i, &x) in c.iter().enumerate() {
-        if !x.is_finite() || (x - (first + step * i as f64)).abs() > tol || step == 0.0 {
-            return Err(FieldError::file(
-                path,
-                format!(
-                    "{key} are not uniform (value {x:?} at index {i}, {:?} expected): only uniform RECTILINEAR_GRID is supported",
-                    first + step * i as f64
-                ),
-            ));
-        }
-    }
-    Ok((first, step))
+    let even = step != 0.0 && c.iter().enumerate().all(|(i, &x)| (x - (first + step * i as f64)).abs() <= tol);
+    even.then_some((first, step))
 }

@@ -257,20 +257,8 @@ impl<'a, 'i> Xml<'a, 'i> {
     /// Non-negative integers (connectivity, offsets, types), each below `max`.
     pub fn indices(&self, array: Node, want: Option<usize>, max: u64) -> Result<Vec<u64>, FieldError> {
         let name = array.attribute("Name").unwrap_or("");
-        self.values(array, want)?
-            .into_iter()
-            .enumerate()
-            .map(|(k, v)| {
-                if v >= 0.0 && v.fract() == 0.0 && v < max as f64 {
-                    Ok(v as u64)
-                } else {
-                    Err(self.err(format!(
-                        "line {}: DataArray '{name}' entry {k} is {v}, not an index below {max}",
-                        self.line(array)
-                    )))
-                }
-            })
-            .collect()
+        let label = format!("line {}: DataArray '{name}'", self.line(array));
+        common::indices(self.path, self.values(array, want)?, max, &label)
     }
 
     /// The point coordinates of a piece (`<Points>`, 3 components).
@@ -398,7 +386,7 @@ fn extent(x: &Xml, n: Node, key: &str) -> Result<[usize; 3], FieldError> {
 }
 
 /// The lattice plane a `slice` picks in a structured piece of `dims` nodes.
-fn plane(dims: [usize; 3], slice: Option<(SliceAxis, f64)>) -> Option<(usize, usize)> {
+pub(super) fn plane(dims: [usize; 3], slice: Option<(SliceAxis, f64)>) -> Option<(usize, usize)> {
     slice.map(|(axis, at)| {
         let a = match axis {
             SliceAxis::X => 0,
@@ -432,19 +420,23 @@ fn structured_mesh(
     let (used, polys) = cells::lattice(dims, slice).map_err(|m| x.err(m))?;
     let pts: Vec<[f64; 3]> = used.iter().map(|&i| points[i]).collect();
     if cell {
-        // The cell layer of the chosen plane (its lower side on the sliced axis).
-        let cd = dims.map(|d| d.saturating_sub(1).max(1));
-        let (axis, at) = slice.unwrap_or((dims.iter().rposition(|&d| d == 1).unwrap_or(2), 0));
-        let at = at.min(cd[axis] - 1);
-        let per: Vec<[f64; 3]> = (0..cd[2])
-            .flat_map(|k| (0..cd[1]).flat_map(move |j| (0..cd[0]).map(move |i| [i, j, k])))
-            .filter(|ijk| ijk[axis] == at)
-            .map(|ijk| v[ijk[0] + cd[0] * (ijk[1] + cd[1] * ijk[2])])
-            .collect();
-        return Ok(cells::mesh(pts, polys, per, true, c, &name));
+        return Ok(cells::mesh(pts, polys, cell_layer(dims, slice, &v), true, c, &name));
     }
     let vals: Vec<[f64; 3]> = used.iter().map(|&i| v[i]).collect();
     Ok(cells::mesh(pts, polys, vals, false, c, &name))
+}
+
+/// The cell values of a lattice's plane `slice` (its lower side on the
+/// sliced axis; the only layer of a 2D lattice), x fastest.
+pub(super) fn cell_layer(dims: [usize; 3], slice: Option<(usize, usize)>, v: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let cd = dims.map(|d| d.saturating_sub(1).max(1));
+    let (axis, at) = slice.unwrap_or((dims.iter().rposition(|&d| d == 1).unwrap_or(2), 0));
+    let at = at.min(cd[axis] - 1);
+    (0..cd[2])
+        .flat_map(|k| (0..cd[1]).flat_map(move |j| (0..cd[0]).map(move |i| [i, j, k])))
+        .filter(|ijk| ijk[axis] == at)
+        .map(|ijk| v[ijk[0] + cd[0] * (ijk[1] + cd[1] * ijk[2])])
+        .collect()
 }
 
 /// The `<Piece>`s of a dataset element, at least one.
