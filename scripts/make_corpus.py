@@ -70,6 +70,87 @@ def garble(b, at, n=16):
     return bytes(b)
 
 
+def vtu(points, cells, types, vectors, cell_vectors=None):
+    """An ASCII VTK XML UnstructuredGrid (the format's own layout)."""
+    fmt = lambda v: " ".join(repr(float(x)) if isinstance(x, float) else str(x) for x in v)
+    conn = [i for c in cells for i in c]
+    offs, at = [], 0
+    for c in cells:
+        at += len(c)
+        offs.append(at)
+    pd = f'<PointData><DataArray type="Float64" Name="U" NumberOfComponents="3" format="ascii">{fmt([x for v in vectors for x in v])}</DataArray></PointData>' if vectors else ""
+    cd = f'<CellData><DataArray type="Float64" Name="U" NumberOfComponents="3" format="ascii">{fmt([x for v in cell_vectors for x in v])}</DataArray></CellData>' if cell_vectors else ""
+    return (
+        '<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian">\n'
+        f'<UnstructuredGrid><Piece NumberOfPoints="{len(points)}" NumberOfCells="{len(cells)}">\n'
+        f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{fmt([x for p in points for x in p])}</DataArray></Points>\n'
+        f'<Cells><DataArray type="Int64" Name="connectivity" format="ascii">{fmt(conn)}</DataArray>\n'
+        f'<DataArray type="Int64" Name="offsets" format="ascii">{fmt(offs)}</DataArray>\n'
+        f'<DataArray type="UInt8" Name="types" format="ascii">{fmt(types)}</DataArray></Cells>\n'
+        f'{pd}{cd}\n</Piece></UnstructuredGrid>\n</VTKFile>\n'
+    )
+
+
+def quad_mesh(n=4):
+    """An n x n lattice of unit quads over [0, n]^2, a rotation field."""
+    pts = [(float(i), float(j), 0.0) for j in range(n + 1) for i in range(n + 1)]
+    cells = [[j * (n + 1) + i, j * (n + 1) + i + 1, (j + 1) * (n + 1) + i + 1, (j + 1) * (n + 1) + i]
+             for j in range(n) for i in range(n)]
+    vecs = [(-(p[1] - n / 2), p[0] - n / 2, 0.0) for p in pts]
+    return pts, cells, [9] * len(cells), vecs
+
+
+def mesh_cases():
+    pts, cells, types, vecs = quad_mesh()
+    case("mesh_truncated.vtu", "", text=vtu(pts, cells, types, vecs)[:900])
+    case("mesh_garbled.vtu", "XML", text=vtu(pts, cells, types, vecs).replace("</Points>", "</Pts>"))
+    bad = [c[:] for c in cells]
+    bad[3][2] = 99
+    case("mesh_connectivity_out_of_range.vtu", "not an index below 25", text=vtu(pts, bad, types, vecs))
+    nanp = list(pts)
+    nanp[6] = (float("nan"), 1.0, 0.0)
+    case("mesh_nan_point.vtu", "not finite", text=vtu(nanp, cells, types, vecs).replace("nan", "NaN"))
+    nanv = list(vecs)
+    nanv[7] = (float("nan"), 0.0, 0.0)
+    case("mesh_nan_vector.vtu", "not finite", text=vtu(pts, cells, types, nanv).replace("nan", "NaN"))
+    flat = [(p[0], 0.0, 0.0) for p in pts]
+    case("mesh_zero_area.vtu", "zero area", text=vtu(flat, cells, types, vecs))
+    case("mesh_covers_nothing.vtu", "no 2D cells", text=vtu(pts, [c[:2] for c in cells], [3] * len(cells), vecs))
+    case("mesh_unknown_cell_type.vtu", "VTK cell type 99", text=vtu(pts, cells, [99] + types[1:], vecs))
+    case("mesh_all_zero.vtu", "zero everywhere", text=vtu(pts, cells, types, [(0.0, 0.0, 0.0)] * len(pts)))
+    case("mesh_no_vectors.vtu", "no vector data", text=vtu(pts, cells, types, None))
+    huge = vtu(pts, cells, types, vecs).replace('NumberOfPoints="25"', 'NumberOfPoints="1000000000000"')
+    case("mesh_huge_count.vtu", "", text=huge)
+    # Tetrahedra: a 3D mesh needs a slice.
+    tet_pts = [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 1.0, 1.0)]
+    case("mesh_3d.vtu", "of 3D cells only", text=vtu(tet_pts, [[0, 1, 2, 3], [1, 2, 3, 4]], [10, 10], [(1.0, 0.0, 0.0)] * 5))
+    # The mesh lies in no axis plane.
+    tilt = [(p[0], p[1], 0.1 * p[0]) for p in pts]
+    case("mesh_not_planar.vtu", "not planar", text=vtu(tilt, cells, types, vecs))
+    # Multiblock: a missing block, and an index that names itself (bounded nesting).
+    case("mesh_missing_block.vtm", "cannot read", names="no_such_block.vtu",
+         text='<?xml version="1.0"?>\n<VTKFile type="vtkMultiBlockDataSet" version="1.0">\n<vtkMultiBlockDataSet>\n'
+              '<DataSet index="0" file="no_such_block.vtu"/>\n</vtkMultiBlockDataSet>\n</VTKFile>\n')
+    case("mesh_self.vtm", "nest more than 8 deep",
+         text='<?xml version="1.0"?>\n<VTKFile type="vtkMultiBlockDataSet" version="1.0">\n<vtkMultiBlockDataSet>\n'
+              '<DataSet index="0" file="mesh_self.vtm"/>\n</vtkMultiBlockDataSet>\n</VTKFile>\n')
+    # Rectilinear coordinates that turn back.
+    case("mesh_rectilinear_not_monotonic.vtr", "not strictly increasing",
+         text='<?xml version="1.0"?>\n<VTKFile type="RectilinearGrid" version="1.0">\n<RectilinearGrid WholeExtent="0 2 0 1 0 0">\n'
+              '<Piece Extent="0 2 0 1 0 0"><Coordinates>'
+              '<DataArray type="Float64" format="ascii">0 2 1</DataArray>'
+              '<DataArray type="Float64" format="ascii">0 1</DataArray>'
+              '<DataArray type="Float64" format="ascii">0</DataArray></Coordinates>'
+              '<PointData><DataArray type="Float64" Name="U" NumberOfComponents="2" format="ascii">1 0 1 0 1 0 1 0 1 0 1 0</DataArray></PointData>'
+              '</Piece></RectilinearGrid>\n</VTKFile>\n')
+    # Legacy UNSTRUCTURED_GRID: a cell past the points, and CELL_TYPES missing.
+    leg = ("# vtk DataFile Version 4.2\nbad mesh\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n"
+           "0 0 0 1 0 0 1 1 0 0 1 0\nCELLS 1 5\n4 0 1 2 {last}\nCELL_TYPES 1\n9\n"
+           "POINT_DATA 4\nVECTORS U float\n1 0 0 1 0 0 1 0 0 1 0 0\n")
+    case("mesh_legacy_connectivity.vtk", "past the 4 points", text=leg.format(last=7))
+    case("mesh_legacy_truncated.vtk", "", text=leg.format(last=3)[:110])
+
+
 def main():
     os.makedirs(OUT, exist_ok=True)
     for f in os.listdir(OUT):
@@ -212,6 +293,8 @@ def main():
         side["flowmc_version"] = next(l.split('"')[1] for l in f if l.startswith("version"))
     side["seed"] = 7
     case("checkpoint_other_seed.ckpt.json", "seed 7, this job's seed is 1", text=json.dumps(side), args=ck_args, names="out.png.ckpt.json", note="checkpoint")
+
+    mesh_cases()
 
     # A manifest with bad jobs among good ones: the good job renders.
     case(

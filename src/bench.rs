@@ -169,7 +169,7 @@ pub fn workloads(o: &QueryBenchOptions) -> Result<(SegmentWorkload, StripWorkloa
         return Err(crate::Error::Input(format!("{}: the scene has no streamline segments", path.display())));
     }
     let d = lines.domain;
-    let d_sep = job.streamlines.d_sep * d.width();
+    let d_sep = job.streamlines.d_sep_len(&d);
     let strips = strips_of(&lines, &job.pt, d_sep, path.display().to_string());
     let segs = SegmentWorkload {
         source: path.display().to_string(),

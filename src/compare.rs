@@ -227,8 +227,15 @@ pub fn compare(
     let lines = crate::job::streamlines_for(&job)?;
     let pt = if methods.contains(&Method::Pt) {
         let ratio = Method::Pt.default_d_sep() / Method::Wos.default_d_sep();
-        let o = Overrides { method: Some(Method::Pt), d_sep: Some(job.streamlines.d_sep * ratio), ..overrides.clone() };
-        let pt_job = crate::scene::load_scene(scene, &o).map_err(Error::Input)?;
+        let o = Overrides { method: Some(Method::Pt), ..overrides.clone() };
+        let mut pt_job = crate::scene::load_scene(scene, &o).map_err(Error::Input)?;
+        // The scene's d_sep in its own unit (and its fade, unless given), scaled.
+        let fade_default = pt_job.streamlines.fade == 5.0 * pt_job.streamlines.d_sep;
+        pt_job.streamlines.d_sep = job.streamlines.d_sep * ratio;
+        pt_job.streamlines.unit = job.streamlines.unit;
+        if fade_default {
+            pt_job.streamlines.fade = 5.0 * pt_job.streamlines.d_sep;
+        }
         let pt_lines = crate::job::streamlines_for(&pt_job)?;
         Some((pt_job, pt_lines))
     } else {

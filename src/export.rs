@@ -45,7 +45,7 @@ pub struct ExportReport {
 pub fn export_mitsuba(job: &RenderJob, dir: &Path) -> Result<ExportReport, Error> {
     let lines = crate::job::streamlines_for(job)?;
     let size = resolve_size(job.size, &lines.domain);
-    let d_sep = job.streamlines.d_sep * lines.domain.width();
+    let d_sep = job.streamlines.d_sep_len(&lines.domain);
     let mesh = strip_mesh(&lines, &job.pt, d_sep);
     if mesh.triangles.is_empty() {
         return Err(Error::Input(format!(

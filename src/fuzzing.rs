@@ -36,7 +36,8 @@ fn overrides() -> Overrides {
     Overrides { d_sep: Some(FUZZ_D_SEP), ..Default::default() }
 }
 
-/// A grid file of format `ext` (`vtk`, `vti`, `am`, `npy`, `nrrd`):
+/// A field file of format `ext` (`vtk`, `vti`, `am`, `npy`, `nrrd`, and the
+/// meshes `vtu`, `vts`, `vtr`, `vtp`, `vtm`):
 /// loaded, checked, its topology found and its streamlines placed.
 pub fn grid_file(data: &[u8], ext: &str) {
     let Some(path) = scratch(data, ext) else { return };

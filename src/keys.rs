@@ -277,7 +277,14 @@ mod tests {
         std::fs::write(&data, b"grid bytes").unwrap();
         std::fs::write(dir.join("l.json"), b"lines bytes").unwrap();
         RenderJob {
-            field: Some(FieldSpec::File { path: data, slice: None, time: 0, domain: None, vectors: None }),
+            field: Some(FieldSpec::File {
+                path: data,
+                slice: None,
+                time: 0,
+                domain: None,
+                vectors: None,
+                transpose: false,
+            }),
             ..RenderJob::default()
         }
     }

@@ -46,6 +46,8 @@ struct SceneFile {
 #[serde(deny_unknown_fields)]
 struct StreamlinesSection {
     d_sep: Option<f64>,
+    /// d_sep in domain units.
+    d_sep_length: Option<f64>,
     d_test: Option<f64>,
     fade: Option<f64>,
     separatrices: Option<bool>,
@@ -203,7 +205,7 @@ impl RenderJob {
             ends: self.line_ends,
             arrows: self.arrows,
             arrow_spacing: self.arrow_spacing,
-            d_sep: self.streamlines.d_sep * domain.width(),
+            d_sep: self.streamlines.d_sep_len(domain),
         }
     }
 
@@ -225,6 +227,7 @@ impl RenderJob {
 #[derive(Clone, Copy, Debug, Default)]
 struct MethodDefaults {
     d_sep: Option<f64>,
+    d_sep_length: Option<f64>,
     fade: Option<f64>,
 }
 
@@ -347,8 +350,25 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
             let mut slice = None;
             let mut time = 0usize;
             let mut vectors = None;
+            let mut transpose = false;
             for (k, v) in rest {
                 match k.as_str() {
+                    "layout" => {
+                        transpose = match v.as_str() {
+                            Some("yx") => false,
+                            Some("xy") => true,
+                            _ => {
+                                return Err(e(
+                                    "layout: expected \"yx\" (index [j, i], the default) or \"xy\" (index [i, j])"
+                                        .into(),
+                                ));
+                            }
+                        };
+                        let npy = Path::new(file).extension().is_some_and(|x| x.eq_ignore_ascii_case("npy"));
+                        if !npy {
+                            return Err(e("layout: only for .npy files (the other formats carry their axes)".into()));
+                        }
+                    }
                     "slice" => slice = Some(parse_slice(path, v)?),
                     "vectors" => {
                         vectors = Some(
@@ -367,12 +387,12 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
                     }
                     other => {
                         return Err(e(format!(
-                            "unknown key '{other}' for a file field (file, domain, slice, time, vectors)"
+                            "unknown key '{other}' for a file field (file, domain, slice, time, vectors, layout)"
                         )));
                     }
                 }
             }
-            Ok(FieldSpec::File { path: base.join(file), slice, time, domain, vectors })
+            Ok(FieldSpec::File { path: base.join(file), slice, time, domain, vectors, transpose })
         }
     }
 }
@@ -504,7 +524,10 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
     if let Some(o) = &r.output {
         job.output = base.join(o);
     }
-    let defaults = MethodDefaults { d_sep: s.d_sep, fade: s.fade };
+    if s.d_sep.is_some() && s.d_sep_length.is_some() {
+        return Err(format!("{}: [streamlines] d_sep and d_sep_length: give one", path.display()));
+    }
+    let defaults = MethodDefaults { d_sep: s.d_sep, d_sep_length: s.d_sep_length, fade: s.fade };
     apply(job, overrides, defaults).map_err(|m| format!("{}: {m}", path.display()))
 }
 
@@ -561,7 +584,14 @@ fn parse_seeds(path: &Path, base: &Path, v: &toml::Value) -> Result<Vec<[f64; 2]
 pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
     let job = RenderJob {
         source: path.to_owned(),
-        field: Some(FieldSpec::File { path: path.to_owned(), slice: None, time: 0, domain: None, vectors: None }),
+        field: Some(FieldSpec::File {
+            path: path.to_owned(),
+            slice: None,
+            time: 0,
+            domain: None,
+            vectors: None,
+            transpose: false,
+        }),
         ..RenderJob::default()
     };
     apply(job, overrides, MethodDefaults::default())
@@ -582,7 +612,15 @@ fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<Ren
     if let Some(v) = o.seed {
         job.seed = v;
     }
-    job.streamlines.d_sep = o.d_sep.or(scene.d_sep).unwrap_or(job.method.default_d_sep());
+    // --d-sep and d_sep are fractions of the width; d_sep_length a length;
+    // the default a fraction of the shorter side (as many lines across a
+    // channel's height as across a square's side).
+    use crate::streamlines::Unit;
+    (job.streamlines.d_sep, job.streamlines.unit) = match (o.d_sep.or(scene.d_sep), scene.d_sep_length) {
+        (Some(f), _) => (f, Unit::Width),
+        (None, Some(l)) => (l, Unit::Length),
+        (None, None) => (job.method.default_d_sep(), Unit::ShortSide),
+    };
     job.streamlines.fade = scene.fade.unwrap_or(5.0 * job.streamlines.d_sep);
     if o.time_s.is_some() {
         job.time_s = o.time_s;

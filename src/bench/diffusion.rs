@@ -176,7 +176,7 @@ pub fn run(base: &ContextOptions, o: &DiffusionBenchOptions) -> Result<Diffusion
     let lines = crate::job::streamlines_for(&job)?;
     let streamlines_s = t0.elapsed().as_secs_f64();
     let size = crate::scene::resolve_size(job.size, &lines.domain);
-    let d_sep = job.streamlines.d_sep * lines.domain.width();
+    let d_sep = job.streamlines.d_sep_len(&lines.domain);
     let far = far_mask(&lines, size, 2.0);
     let far_from_ends = mask_from(&lines, size, END_PX, true);
     let quiet: Vec<bool> = far.iter().zip(&far_from_ends).map(|(a, b)| *a && *b).collect();

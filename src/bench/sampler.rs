@@ -91,7 +91,7 @@ pub fn run(base: &ContextOptions, o: &SamplerBenchOptions) -> Result<SamplerBenc
                     lines: &lines,
                     field: None,
                     size,
-                    d_sep: job.streamlines.d_sep * lines.domain.width(),
+                    d_sep: job.streamlines.d_sep_len(&lines.domain),
                     seed: job.seed.wrapping_add(0x5eed_0000).wrapping_add(r),
                     settings: MethodSettings { wos: &wos, pt: &pt, lic: &job.lic },
                 };

@@ -73,7 +73,7 @@ fn run_backend(
     let log = ctx.validation().clone();
     let out = (|| {
         let t = Instant::now();
-        let d_sep = job.streamlines.d_sep * lines.domain.width();
+        let d_sep = job.streamlines.d_sep_len(&lines.domain);
         let mut pass = WosPass::new(&ctx, lines, size, &job.wos, d_sep, job.seed)?;
         let acc = Accumulator::new(&ctx, size[0], size[1])?;
         let build_s = t.elapsed().as_secs_f64();

@@ -35,6 +35,26 @@ impl RawGrid {
         self.dims.iter().product()
     }
 
+    /// The lattice with its x and y axes swapped (node (i, j) becomes node
+    /// (j, i)), for arrays a solver indexed `[ix, iy]`; vector components
+    /// stay as they are (u is still the x velocity).
+    pub fn transposed(&self) -> RawGrid {
+        let [nx, ny, nz, nt] = self.dims;
+        let c = self.components;
+        let mut data = vec![0.0f32; self.data.len()];
+        for o in 0..nz * nt {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let from = ((o * ny + j) * nx + i) * c;
+                    let to = ((o * nx + i) * ny + j) * c;
+                    data[to..to + c].copy_from_slice(&self.data[from..from + c]);
+                }
+            }
+        }
+        let b = self.bbox;
+        RawGrid { dims: [ny, nx, nz, nt], bbox: [b[1], b[0], b[2], b[4], b[3], b[5]], components: c, data }
+    }
+
     /// Checks sizes and values: the data length, at least 2 nodes along x and
     /// y, finite bounds, and finite values (`path` names the file in errors).
     pub fn check(&self, path: &std::path::Path) -> Result<(), FieldError> {

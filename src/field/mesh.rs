@@ -233,6 +233,12 @@ impl Mesh {
         };
         let plane = format!("{} = {}", ["x", "y", "z"][normal], lo[normal]);
         let domain = Domain::new(lo[axes[0]], lo[axes[1]], hi[axes[0]], hi[axes[1]]);
+        if !(domain.width() > 0.0 && domain.height() > 0.0) {
+            return Err(err(format!(
+                "the mesh has zero area: its points span {}..{} by {}..{} in its plane",
+                domain.xmin, domain.xmax, domain.ymin, domain.ymax
+            )));
+        }
         domain.check().map_err(|m| err(format!("the mesh's extent: {m}")))?;
         let pts: Vec<DVec2> = raw.points.iter().map(|p| DVec2::new(p[axes[0]], p[axes[1]])).collect();
         let values: Vec<DVec2> = raw.vectors.iter().map(|v| DVec2::new(v[axes[0]], v[axes[1]])).collect();

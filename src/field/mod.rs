@@ -107,6 +107,34 @@ pub trait VectorField: Send + Sync {
     }
 }
 
+/// Mean |divergence| over mean |vorticity| of `field` on a 64 × 64 probe
+/// lattice inside its domain (central differences, 1/256 of the extent):
+/// near 0 for incompressible flows; a flow whose array axes were swapped on
+/// reading shows its shear as divergence (two convection cells on a 2 : 1
+/// domain read transposed: 0.6; a channel's shear: no vorticity at all). `None` where neither is measured (a uniform flow, no samples).
+pub fn divergence_ratio(field: &dyn VectorField) -> Option<f64> {
+    let d = field.domain();
+    let h = DVec2::new(d.width(), d.height()) / 256.0;
+    let (mut div, mut curl) = (0.0, 0.0);
+    for k in 0..64 * 64 {
+        let p = d.min()
+            + DVec2::new(d.width() * ((k % 64) as f64 + 0.5) / 64.0, d.height() * ((k / 64) as f64 + 0.5) / 64.0);
+        let at = |q: DVec2| field.sample(q).filter(|v| v.is_finite());
+        let (Some(xp), Some(xm), Some(yp), Some(ym)) =
+            (at(p + DVec2::X * h.x), at(p - DVec2::X * h.x), at(p + DVec2::Y * h.y), at(p - DVec2::Y * h.y))
+        else {
+            continue;
+        };
+        let (dx, dy) = ((xp - xm) / (2.0 * h.x), (yp - ym) / (2.0 * h.y));
+        div += (dx.x + dy.y).abs();
+        curl += (dx.y - dy.x).abs();
+    }
+    (div + curl > 0.0).then(|| if curl > 0.0 { div / curl } else { f64::INFINITY })
+}
+
+/// Above this [`divergence_ratio`] a file field is reported as looking transposed.
+pub const TRANSPOSED_RATIO: f64 = 0.5;
+
 /// Errors of loading or building a field: each names the file (or key) and the problem.
 #[derive(Debug, thiserror::Error)]
 pub enum FieldError {

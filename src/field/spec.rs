@@ -34,6 +34,9 @@ pub enum FieldSpec {
         domain: Option<Domain>,
         /// `[field] vectors`: the array to read, by name.
         vectors: Option<String>,
+        /// `[field] layout = "xy"`: a `.npy` array indexed `[ix, iy]`.
+        #[serde(skip_serializing_if = "std::ops::Not::not")]
+        transpose: bool,
     },
 }
 
@@ -71,10 +74,11 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
         }
         FieldSpec::Analytic { name, params, domain, .. } => Box::new(Analytic::new(name, params, *domain)?),
         FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain)?),
-        FieldSpec::File { path, slice, time, domain, vectors } => {
+        FieldSpec::File { path, slice, time, domain, vectors, transpose } => {
             let opts = loaders::Options { vectors: vectors.clone(), slice: *slice, time: *time };
             match loaders::load_any(path, &opts)? {
                 loaders::Loaded::Grid(raw) => {
+                    let raw = if *transpose { raw.transposed() } else { raw };
                     let grid = raw.slice(path, *slice, *time)?;
                     match domain {
                         Some(d) => {
@@ -87,6 +91,9 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
                     }
                 }
                 other => {
+                    if *transpose {
+                        return Err(FieldError::file(path, "[field] layout: only for .npy arrays"));
+                    }
                     if domain.is_some() {
                         return Err(FieldError::file(
                             path,

@@ -21,6 +21,20 @@ pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn Vecto
             Error::Input(format!("{}: {m}", job.source.display()))
         }
     })?;
+    if let FieldSpec::File { path, transpose, .. } = spec
+        && let Some(r) = crate::field::divergence_ratio(field.as_ref())
+        && r > crate::field::TRANSPOSED_RATIO
+    {
+        let hint = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
+            format!(
+                "; if it is an incompressible flow, its array may be indexed the other way (set [field] layout = \"{}\")",
+                if *transpose { "yx" } else { "xy" }
+            )
+        } else {
+            String::new()
+        };
+        log::warn!("{}: the field's divergence is {r:.2} times its vorticity{hint}", path.display());
+    }
     match job.subtract {
         None => Ok(field),
         Some(s) => Ok(Box::new(

@@ -45,8 +45,9 @@ fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Stream
     if let Some(path) = &job.lines {
         let text =
             std::fs::read_to_string(path).map_err(|e| Error::Input(format!("{}: cannot read: {e}", path.display())))?;
-        let lines = streamlines::json::from_json(path, &text, job.streamlines.fade, job.streamlines.d_sep, job.seed)
-            .map_err(Error::Input)?;
+        let s = &job.streamlines;
+        let lines =
+            streamlines::json::from_json_in(path, &text, s.fade, s.d_sep, s.unit, job.seed).map_err(Error::Input)?;
         if lines.lines.is_empty() && job.method.is_monte_carlo() {
             return Err(Error::Input(format!(
                 "{}: no lines: {} needs at least one streamline",
@@ -432,7 +433,7 @@ fn render_on_gpu(
                 lines,
                 field,
                 size,
-                d_sep: job.streamlines.d_sep * lines.domain.width(),
+                d_sep: job.streamlines.d_sep_len(&lines.domain),
                 seed: job.seed,
                 settings: MethodSettings { wos: &job.wos, pt: &job.pt, lic: &job.lic },
             };
@@ -592,7 +593,7 @@ fn placement_report_in(
         Some(_) if job.lines.is_none() => Some(field.get()?),
         _ => None,
     };
-    let d_sep = job.streamlines.d_sep * lines.domain.width();
+    let d_sep = job.streamlines.d_sep_len(&lines.domain);
     Ok(streamlines::report::of_streamlines(lines, d_sep, field))
 }
 
@@ -616,6 +617,7 @@ pub fn write_streamlines_with(
     let (lines, times) = streamlines_timed_in(job, &job_field)?;
     let params = serde_json::json!({
         "d_sep": job.streamlines.d_sep,
+        "d_sep_unit": job.streamlines.unit,
         "d_test": job.streamlines.d_test,
         "fade": job.streamlines.fade,
         "separatrices": job.streamlines.separatrices,

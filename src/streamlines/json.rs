@@ -74,6 +74,18 @@ pub fn from_json(
     d_sep_fraction: f64,
     seed: u32,
 ) -> Result<Streamlines, String> {
+    from_json_in(path, text, fade_fraction, d_sep_fraction, super::Unit::Width, seed)
+}
+
+/// [`from_json`] with the fade and d_sep in `unit`.
+pub fn from_json_in(
+    path: &Path,
+    text: &str,
+    fade_fraction: f64,
+    d_sep_fraction: f64,
+    unit: super::Unit,
+    seed: u32,
+) -> Result<Streamlines, String> {
     let err = |m: String| format!("{}: {m}", path.display());
     let file: File = serde_json::from_str(text).map_err(|e| err(format!("line {}: {e}", e.line())))?;
     let [xmin, ymin, xmax, ymax] = file.domain;
@@ -134,10 +146,10 @@ pub fn from_json(
         return Err(err(format!("every line lies outside the domain [{xmin}, {ymin}, {xmax}, {ymax}]")));
     }
     // Generate missing fades with the same rules as placement.
-    let fade_len = fade_fraction * domain.width();
+    let fade_len = unit.length(fade_fraction, &domain);
     let refs: Vec<(&[DVec2], bool)> =
         lines.iter().map(|l| (l.points.as_slice(), l.points.first() == l.points.last())).collect();
-    let ends = fading::end_fade_lengths(&domain, &refs, fade_len, d_sep_fraction * domain.width());
+    let ends = fading::end_fade_lengths(&domain, &refs, fade_len, unit.length(d_sep_fraction, &domain));
     for (l, ends) in lines.iter_mut().zip(ends) {
         if l.fade.is_empty() {
             l.fade = if fade_len > 0.0 { fading::fade_values(&l.points, ends) } else { vec![1.0; l.points.len()] };

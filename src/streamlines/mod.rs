@@ -51,14 +51,31 @@ impl Streamline {
     }
 }
 
+/// What `d_sep` and `fade` are measured in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unit {
+    /// Fractions of the domain's width (`[streamlines] d_sep`, `--d-sep`).
+    #[default]
+    Width,
+    /// Fractions of the domain's shorter side (the default d_sep: a 5.4 : 1
+    /// channel gets as many lines across its height as a square across its side).
+    ShortSide,
+    /// Domain units (`[streamlines] d_sep_length`).
+    Length,
+}
+
 /// User-facing streamline parameters (scene `[streamlines]`), in fractions.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StreamlineParams {
-    /// Separation, as a fraction of the domain width.
+    /// Separation, in `unit` (a fraction of the domain width by default).
     pub d_sep: f64,
+    /// The unit of `d_sep` and `fade`.
+    #[serde(skip_serializing_if = "is_width")]
+    pub unit: Unit,
     /// Stopping distance, as a fraction of d_sep.
     pub d_test: f64,
-    /// Fade distance F, as a fraction of the domain width.
+    /// Fade distance F, in `unit`.
     pub fade: f64,
     pub separatrices: bool,
     /// Gap-filling threshold as a fraction of d_sep (0: off).
@@ -85,6 +102,31 @@ impl Default for StreamlineParams {
             seed: 1,
             step: 0.2,
             seeds: Vec::new(),
+            unit: Unit::Width,
+        }
+    }
+}
+
+fn is_width(u: &Unit) -> bool {
+    *u == Unit::Width
+}
+
+impl Unit {
+    /// `v` in this unit as a length in `domain`.
+    pub fn length(self, v: f64, domain: &Domain) -> f64 {
+        match self {
+            Unit::Width => v * domain.width(),
+            Unit::ShortSide => v * domain.width().min(domain.height()),
+            Unit::Length => v,
+        }
+    }
+
+    /// How reports and errors say it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Unit::Width => "of the domain width",
+            Unit::ShortSide => "of the domain's shorter side",
+            Unit::Length => "in domain units",
         }
     }
 }
@@ -92,8 +134,16 @@ impl Default for StreamlineParams {
 impl StreamlineParams {
     /// Checks ranges; names the key at fault.
     pub fn check(&self) -> Result<(), String> {
-        if !(self.d_sep.is_finite() && self.d_sep >= 1e-4 && self.d_sep <= 0.5) {
-            return Err(format!("d_sep = {}: must be in [0.0001, 0.5] (a fraction of the domain width)", self.d_sep));
+        if self.unit == Unit::Length {
+            if !(self.d_sep.is_finite() && self.d_sep > 0.0) {
+                return Err(format!("d_sep_length = {}: must be a positive length (domain units)", self.d_sep));
+            }
+        } else if !(self.d_sep.is_finite() && self.d_sep >= 1e-4 && self.d_sep <= 0.5) {
+            return Err(format!(
+                "d_sep = {}: must be in [0.0001, 0.5] (a fraction {})",
+                self.d_sep,
+                self.unit.describe()
+            ));
         }
         if !(self.d_test.is_finite() && self.d_test > 0.0 && self.d_test <= 1.0) {
             return Err(format!("d_test = {}: must be in (0, 1] (a fraction of d_sep)", self.d_test));
@@ -116,10 +166,20 @@ impl StreamlineParams {
         Ok(())
     }
 
+    /// d_sep as a length in `domain`.
+    pub fn d_sep_len(&self, domain: &Domain) -> f64 {
+        self.unit.length(self.d_sep, domain)
+    }
+
+    /// The fade distance as a length in `domain`.
+    pub fn fade_len(&self, domain: &Domain) -> f64 {
+        self.unit.length(self.fade, domain)
+    }
+
     /// The placement parameters in domain units for `field`.
     pub fn placement(&self, field: &dyn VectorField) -> PlacementParams {
         let d = field.domain();
-        let d_sep = self.d_sep * d.width();
+        let d_sep = self.d_sep_len(&d);
         PlacementParams {
             d_sep,
             d_test: self.d_test * d_sep,
@@ -142,7 +202,7 @@ impl StreamlineParams {
     /// About how many RK4 steps evenly-spaced lines over `domain` take: their
     /// total length (area / d_sep) over the step.
     pub(crate) fn work_estimate(&self, domain: &crate::field::Domain) -> f64 {
-        let d_sep = self.d_sep * domain.width();
+        let d_sep = self.d_sep_len(domain);
         domain.width() * domain.height() / (d_sep * d_sep / (1.0 / self.step))
     }
 
@@ -152,9 +212,10 @@ impl StreamlineParams {
         let n = self.work_estimate(domain);
         if n.is_nan() || n > MAX_PLACEMENT_STEPS {
             return Err(format!(
-                "d_sep = {} of the domain width on a {:e} x {:e} domain asks for about {n:.1e} integration steps \
+                "d_sep = {} {} on a {:e} x {:e} domain asks for about {n:.1e} integration steps \
                  (at most {MAX_PLACEMENT_STEPS:.0e}): use a larger d_sep, or a domain closer to square",
                 self.d_sep,
+                self.unit.describe(),
                 domain.width(),
                 domain.height()
             ));
@@ -247,7 +308,7 @@ pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Str
             line.reversed = true;
         }
     }
-    let lines = finish(field.domain(), placed, params.fade * field.domain().width(), p.d_sep, params.seed);
+    let lines = finish(field.domain(), placed, params.fade_len(&field.domain()), p.d_sep, params.seed);
     (lines, [topology_s, t.elapsed().as_secs_f64()])
 }
 

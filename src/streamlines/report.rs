@@ -52,6 +52,12 @@ pub struct PlacementReport {
     /// Evenly spaced lines give 1 for both; lines packed at d_test, 0.5.
     pub spacing_p5: f64,
     pub spacing_median: f64,
+    /// Mean |divergence| over mean |vorticity| of the field (absent for lines
+    /// read from a file): near 0 for incompressible flows; above 0.5
+    /// (`field::TRANSPOSED_RATIO`) the report asks whether a solver's array
+    /// was read with its axes swapped.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub divergence_ratio: Option<f64>,
 }
 
 /// One line for the report: its points, whether it is closed, whether it
@@ -259,7 +265,9 @@ pub fn of_streamlines(
     let still =
         |q: DVec2| field.is_some_and(|f| f.sample(q).is_none_or(|v| v.length().is_nan() || v.length() < min_speed));
     let refs = line_refs(lines);
-    report(&lines.domain, &refs, d_sep, &critical, &still)
+    let mut r = report(&lines.domain, &refs, d_sep, &critical, &still);
+    r.divergence_ratio = field.and_then(crate::field::divergence_ratio);
+    r
 }
 
 /// The report's view of a placed set's lines: kinds and closure from the set.
@@ -295,7 +303,14 @@ impl PlacementReport {
             self.tile_cv,
             self.spacing_p5,
             self.spacing_median
-        )
+        ) + &match self.divergence_ratio {
+            Some(r) if r > crate::field::TRANSPOSED_RATIO => format!(
+                "  divergence / vorticity: {r:.3} (if this is an incompressible flow, its axes may be swapped: \
+                 [field] layout = \"xy\" for arrays indexed [ix, iy])\n"
+            ),
+            Some(r) => format!("  divergence / vorticity: {r:.3}\n"),
+            None => String::new(),
+        }
     }
 }
 

@@ -1253,3 +1253,60 @@ fn mutated_files_never_panic() {
     }
     assert!(panics.is_empty(), "loaders panicked on: {panics:?}");
 }
+
+// ---------------------------------------------------------------------------
+// Arrays a solver indexed [ix, iy]: `[field] layout = "xy"`, and the warning
+// sign (divergence / vorticity) when they are read the other way.
+
+#[test]
+fn npy_layout_xy_reads_solver_arrays_and_the_ratio_tells_a_transposed_read() {
+    use flowmc::field::{FieldSpec, divergence_ratio};
+    let dir = tempfile::tempdir().unwrap();
+    // Two convection cells, ψ = sin(πx) sin(πy) on [0, 2] x [0, 1]
+    // (u = -∂ψ/∂y, v = ∂ψ/∂x: divergence-free), stored as a[ix, iy, c]
+    // (41 x 21 x 2), as a solver indexing [ix, iy] writes it.
+    let (nx, ny) = (41usize, 21usize);
+    let pi = std::f64::consts::PI;
+    let mut bytes = npy_header("<f4", false, &format!("({nx}, {ny}, 2)"));
+    for i in 0..nx {
+        for j in 0..ny {
+            let (x, y) = (2.0 * i as f64 / (nx - 1) as f64, j as f64 / (ny - 1) as f64);
+            let u = -(pi * x).sin() * (pi * y).cos();
+            let v = (pi * x).cos() * (pi * y).sin();
+            bytes.extend((u as f32).to_le_bytes());
+            bytes.extend((v as f32).to_le_bytes());
+        }
+    }
+    let p = write(dir.path(), "solver.npy", &bytes);
+    let spec = |transpose| FieldSpec::File {
+        path: p.clone(),
+        slice: None,
+        time: 0,
+        domain: Some(flowmc::field::Domain::new(0.0, 0.0, 2.0, 1.0)),
+        vectors: None,
+        transpose,
+    };
+    let right = flowmc::field::spec::build(&spec(true)).unwrap();
+    assert_eq!(right.resolution(), Some([nx, ny]));
+    let q = glam::DVec2::new(0.5, 0.25);
+    let v = right.sample(q).unwrap();
+    let want = glam::DVec2::new(-(pi * 0.5).sin() * (pi * 0.25).cos(), (pi * 0.5).cos() * (pi * 0.25).sin());
+    assert!((v - want).length() < 2e-2, "{v} vs {want}");
+    let r = divergence_ratio(right.as_ref()).unwrap();
+    assert!(r < 0.05, "divergence / vorticity as meant: {r}");
+    // Read as [j, i] (the default) the same array gives a 21 x 41 field whose
+    // shear reads as divergence.
+    let wrong = flowmc::field::spec::build(&spec(false)).unwrap();
+    assert_eq!(wrong.resolution(), Some([ny, nx]));
+    let r = divergence_ratio(wrong.as_ref()).unwrap();
+    assert!(r > flowmc::field::TRANSPOSED_RATIO, "divergence / vorticity read transposed: {r}");
+    // The key: only "yx" or "xy", only for .npy.
+    let scene = |body: &str| {
+        let s = dir.path().join("s.toml");
+        std::fs::write(&s, body).unwrap();
+        flowmc::scene::load_scene(&s, &Default::default()).err().unwrap_or_default()
+    };
+    assert!(scene("[field]\nfile = \"solver.npy\"\nlayout = \"ij\"\n").contains("layout: expected \"yx\""));
+    assert!(scene("[field]\nfile = \"f.vti\"\nlayout = \"xy\"\n").contains("layout: only for .npy files"));
+    assert_eq!(scene("[field]\nfile = \"solver.npy\"\nlayout = \"xy\"\ndomain = [0, 0, 2, 1]\n"), "");
+}

@@ -15,7 +15,14 @@ fn data(name: &str) -> PathBuf {
 }
 
 fn spec(name: &str, vectors: Option<&str>) -> FieldSpec {
-    FieldSpec::File { path: data(name), slice: None, time: 0, domain: None, vectors: vectors.map(str::to_owned) }
+    FieldSpec::File {
+        path: data(name),
+        slice: None,
+        time: 0,
+        domain: None,
+        vectors: vectors.map(str::to_owned),
+        transpose: false,
+    }
 }
 
 fn build(name: &str) -> Box<dyn VectorField> {
@@ -252,4 +259,39 @@ fn critical_points_on_a_mesh_are_those_of_the_field() {
     for (e, m) in exact.iter().zip(&moved) {
         assert!((e.pos - m.pos).length() < 2.0 / 96.0 && e.kind == m.kind, "{e:?} vs {m:?}");
     }
+}
+
+#[test]
+fn the_default_d_sep_fills_a_channel_as_a_square_and_d_sep_length_is_a_length() {
+    // A uniform flow along a 5 : 1 channel: lines are straight, so their
+    // count across the height is the height over d_sep.
+    let dir = tempfile::tempdir().unwrap();
+    let count = |extra: &str, domain: [f64; 4]| {
+        let s = dir.path().join("c.toml");
+        let body = format!(
+            "[field]\nexpr = [\"1\", \"0.0001 * sin(x)\"]\ndomain = {domain:?}\n{extra}[render]\nmethod = \"lines\"\n"
+        );
+        std::fs::write(&s, body).unwrap();
+        let job = flowmc::scene::load_scene(&s, &Default::default()).unwrap_or_else(|e| panic!("{e}"));
+        (
+            flowmc::job::streamlines_for(&job).unwrap().lines.len(),
+            job.streamlines.d_sep_len(&Domain::new(domain[0], domain[1], domain[2], domain[3])),
+        )
+    };
+    let (square, ds) = count("", [0.0, 0.0, 1.0, 1.0]);
+    let (channel, dc) = count("", [0.0, 0.0, 5.0, 1.0]);
+    assert_eq!(ds, dc, "the default d_sep is a fraction of the shorter side");
+    // As many lines across the channel's height as across the square's side.
+    assert!((channel as f64 - square as f64).abs() <= 0.1 * square as f64, "{channel} vs {square}");
+    // d_sep as a fraction of the width (given) packs 5 times fewer across.
+    let (wide, dw) = count("[streamlines]\nd_sep = 0.02\n", [0.0, 0.0, 5.0, 1.0]);
+    assert!((dw - 0.1).abs() < 1e-12 && wide * 3 < channel, "{wide} vs {channel}");
+    // d_sep_length in domain units.
+    let (_, dl) = count("[streamlines]\nd_sep_length = 0.05\n", [0.0, 0.0, 5.0, 1.0]);
+    assert_eq!(dl, 0.05);
+    let s = dir.path().join("both.toml");
+    std::fs::write(&s, "[field]\nanalytic = \"four_centers\"\n[streamlines]\nd_sep = 0.02\nd_sep_length = 0.05\n")
+        .unwrap();
+    let e = flowmc::scene::load_scene(&s, &Default::default()).err().unwrap();
+    assert!(e.contains("d_sep and d_sep_length: give one"), "{e}");
 }

@@ -32,6 +32,7 @@ fn cfd(file: &str) -> Box<dyn VectorField> {
         time: 0,
         domain: Some(flowmc::field::Domain::new(0.0, 0.0, 20.0, 8.0)),
         vectors: None,
+        transpose: false,
     };
     flowmc::field::spec::build(&spec).unwrap()
 }

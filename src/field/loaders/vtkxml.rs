@@ -660,6 +660,11 @@ fn multiblock(x: &Xml, opts: &Options, depth: usize) -> Result<Loaded, FieldErro
     let volume = files.iter().any(|(p, _)| !is_surface(p));
     let mut all = RawMesh::default();
     for (file, _name) in files.iter().filter(|(p, _)| !volume || !is_surface(p)) {
+        // A block is a regular file: an index naming /dev/zero or a FIFO
+        // must not read forever.
+        if std::fs::metadata(file).is_ok_and(|m| !m.is_file()) {
+            return Err(FieldError::file(file, "not a regular file (a multiblock block must be a file)"));
+        }
         let block = if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("vtm")) {
             with_doc(file, |y| multiblock(y, opts, depth + 1))?
         } else {
