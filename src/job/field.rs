@@ -21,8 +21,22 @@ pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn Vecto
             Error::Input(format!("{}: {m}", job.source.display()))
         }
     })?;
+    match job.subtract {
+        None => Ok(field),
+        Some(s) => Ok(Box::new(
+            crate::field::Subtracted::new(field, s)
+                .map_err(|m| Error::Input(format!("{}: [field] subtract: {m}", job.source.display())))?,
+        )),
+    }
+}
+
+/// Warns when a file field's divergence is large against its vorticity
+/// (a solver's array read with its axes swapped), once its lines are placed
+/// (so that an error about the same input stays the only line printed).
+pub(crate) fn warn_if_transposed(job: &RenderJob, field: &dyn VectorField) {
+    let Some(spec) = &job.field else { return };
     if let FieldSpec::File { path, transpose, .. } = spec
-        && let Some(r) = crate::field::divergence_ratio(field.as_ref())
+        && let Some(r) = crate::field::divergence_ratio(field)
         && r > crate::field::TRANSPOSED_RATIO
     {
         let hint = if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("npy")) {
@@ -34,13 +48,6 @@ pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn Vecto
             String::new()
         };
         log::warn!("{}: the field's divergence is {r:.2} times its vorticity{hint}", path.display());
-    }
-    match job.subtract {
-        None => Ok(field),
-        Some(s) => Ok(Box::new(
-            crate::field::Subtracted::new(field, s)
-                .map_err(|m| Error::Input(format!("{}: [field] subtract: {m}", job.source.display())))?,
-        )),
     }
 }
 

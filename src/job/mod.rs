@@ -78,6 +78,7 @@ fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Stream
     }
     let field_s = t.elapsed().as_secs_f64();
     let (lines, [topology_s, placement_s]) = streamlines::compute_timed(field, &job.streamlines);
+    crate::job::field::warn_if_transposed(job, field);
     Ok((lines, StreamlineTimes { field_s, topology_s, placement_s }))
 }
 
