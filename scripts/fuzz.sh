@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # scripts/fuzz.sh [SECONDS] [TARGET...] — runs flowmc's cargo-fuzz targets
 # (fuzz/fuzz_targets/: the five grid loaders and the mesh readers (.vtu,
-# .vts, .vtr, .vtp, .vtm; legacy meshes through grid_vtk) with topology and placement,
+# .vts, .vtr, .vtp, .vtm; legacy meshes through grid_vtk), NetCDF, with topology and placement,
 # scene TOML, lines.json, the batch manifest), each for SECONDS (default 15;
 # CI runs this), with libFuzzer's 10 s time limit per input, so unbounded work
 # counts as a crash like a panic does. Longer on demand: scripts/fuzz.sh 3600.
@@ -16,7 +16,7 @@ cd "$(dirname "$0")/.."
 seconds=${1:-15}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(grid_vtk grid_vti grid_am grid_npy grid_nrrd mesh_vtu mesh_vts mesh_vtr mesh_vtp mesh_vtm scene lines_json manifest)
+[ ${#targets[@]} -gt 0 ] || targets=(grid_vtk grid_vti grid_am grid_npy grid_nrrd mesh_vtu mesh_vts mesh_vtr mesh_vtp mesh_vtm grid_nc scene lines_json manifest)
 command -v cargo-fuzz >/dev/null 2>&1 || { echo "fuzz.sh: cargo-fuzz is not installed (cargo install cargo-fuzz)" >&2; exit 2; }
 
 seed() { # target, file patterns...
@@ -37,6 +37,7 @@ seed mesh_vts tests/data/mesh/*.vts
 seed mesh_vtr tests/data/mesh/*.vtr tests/corpus/mesh_*.vtr
 seed mesh_vtp tests/data/mesh/*.vtp
 seed mesh_vtm tests/data/mesh/*.vtm tests/corpus/mesh_*.vtm
+seed grid_nc tests/data/netcdf/*.nc tests/corpus/nc_*.nc
 seed scene scenes/*.toml tests/corpus/scene_*.toml tests/data/*.toml
 seed lines_json tests/corpus/lines_*.json tests/data/look/*.json
 seed manifest tests/corpus/manifest_*.toml examples/jobs.toml

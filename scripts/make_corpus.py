@@ -151,6 +151,22 @@ def mesh_cases():
     case("mesh_legacy_truncated.vtk", "", text=leg.format(last=3)[:110])
 
 
+def netcdf_cases():
+    """From the files of scripts/make_netcdf_data.py (written by netCDF4-python)."""
+    data = os.path.join(HERE, "..", "tests", "data", "netcdf")
+    with open(os.path.join(data, "ocean_nc4.nc"), "rb") as f:
+        nc4 = f.read()
+    with open(os.path.join(data, "classic_cdf1.nc"), "rb") as f:
+        cdf = f.read()
+    case("nc_truncated.nc", "", data=nc4[: len(nc4) // 2])
+    case("nc_garbage.nc", "not a readable NetCDF file", data=b"CDF\x01" + bytes(range(256)) * 4)
+    case("nc_classic_truncated.nc", "", data=cdf[: len(cdf) - 100])
+    # The classic file with its variable u renamed a: no velocity pair.
+    renamed = cdf.replace(b"\x00\x00\x00\x01u\x00\x00\x00", b"\x00\x00\x00\x01a\x00\x00\x00", 1)
+    assert renamed != cdf
+    case("nc_no_velocity.nc", "no velocity variables", data=renamed)
+
+
 def main():
     os.makedirs(OUT, exist_ok=True)
     for f in os.listdir(OUT):
@@ -295,6 +311,7 @@ def main():
     case("checkpoint_other_seed.ckpt.json", "seed 7, this job's seed is 1", text=json.dumps(side), args=ck_args, names="out.png.ckpt.json", note="checkpoint")
 
     mesh_cases()
+    netcdf_cases()
 
     # A manifest with bad jobs among good ones: the good job renders.
     case(

@@ -371,12 +371,16 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
                     }
                     "slice" => slice = Some(parse_slice(path, v)?),
                     "vectors" => {
-                        vectors = Some(
-                            v.as_str()
-                                .filter(|s| !s.is_empty())
-                                .ok_or_else(|| e("vectors: expected the name of an array in the file".into()))?
-                                .to_owned(),
-                        );
+                        // A name, or two (NetCDF keeps u and v apart): ["U", "V"] or "U,V".
+                        let names: Option<Vec<&str>> = match v {
+                            toml::Value::String(s) => Some(vec![s.as_str()]),
+                            toml::Value::Array(a) if a.len() == 2 => a.iter().map(|x| x.as_str()).collect(),
+                            _ => None,
+                        };
+                        let names = names.filter(|n| n.iter().all(|s| !s.is_empty())).ok_or_else(|| {
+                            e("vectors: expected the name of an array in the file, or two names [\"U\", \"V\"]".into())
+                        })?;
+                        vectors = Some(names.join(","));
                     }
                     "time" => {
                         time = v

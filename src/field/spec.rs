@@ -101,16 +101,9 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
                         ));
                     }
                     match other {
-                        loaders::Loaded::Rect(r) => r.field(path, *slice, *time)?,
-                        loaders::Loaded::Mesh(m) => {
-                            if *time > 0 {
-                                return Err(FieldError::file(
-                                    path,
-                                    format!("time step {time} out of range: a mesh file holds one time step"),
-                                ));
-                            }
-                            Box::new(Mesh::new(path, m)?)
-                        }
+                        // The loader took the time step (VTK refuses one past 0, NetCDF reads it).
+                        loaders::Loaded::Rect(r) => r.field(path, *slice, 0)?,
+                        loaders::Loaded::Mesh(m) => Box::new(Mesh::new(path, m)?),
                         loaders::Loaded::Grid(_) => unreachable!("handled above"),
                     }
                 }

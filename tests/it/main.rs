@@ -17,6 +17,7 @@ mod lic;
 mod loaders;
 mod mesh;
 mod mitsuba;
+mod netcdf;
 mod placement;
 mod pt;
 mod queries;

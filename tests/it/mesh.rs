@@ -154,24 +154,11 @@ fn cell_data_holes_and_named_arrays() {
 #[test]
 fn a_mesh_renders_from_the_command_line() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("m.toml");
-    std::fs::write(
-        &scene,
-        format!(
-            "[field]\nfile = {:?}\nvectors = \"U\"\n[render]\nmethod = \"lines\"\nsize = [96, 64]\n",
-            data("meshio_mixed_two_arrays.vtu").display().to_string()
-        ),
-    )
-    .unwrap();
-    let out = dir.path().join("m.png");
-    let st = std::process::Command::new(env!("CARGO_BIN_EXE_flowmc"))
-        .args(["render"])
-        .arg(&scene)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let body = format!(
+        "[field]\nfile = {:?}\nvectors = \"U\"\n[render]\nmethod = \"lines\"\nsize = [96, 64]\n",
+        data("meshio_mixed_two_arrays.vtu").display().to_string()
+    );
+    let out = crate::common::render_scene_file(dir.path(), &body);
     let img = image::open(&out).unwrap().to_luma8();
     assert_eq!(img.dimensions(), (96, 64));
     assert!(img.pixels().any(|p| p.0[0] < 128), "no ink");

@@ -13,6 +13,7 @@
 mod amira;
 mod cells;
 mod common;
+mod netcdf;
 pub mod npy;
 mod nrrd;
 mod vti;
@@ -30,7 +31,7 @@ use super::{FieldError, RawGrid, RawMesh, SliceAxis};
 pub(crate) const SUPPORTED: &str = ".vtk, .vti, .am, .npy, .nrrd, .nhdr";
 
 /// The extensions [`load_any`] understands.
-pub(crate) const SUPPORTED_ANY: &str = ".vtk, .vti, .vtr, .vts, .vtu, .vtp, .vtm, .am, .npy, .nrrd, .nhdr";
+pub(crate) const SUPPORTED_ANY: &str = ".vtk, .vti, .vtr, .vts, .vtu, .vtp, .vtm, .nc, .am, .npy, .nrrd, .nhdr";
 
 /// What a `[field] file` table asks of the loader besides the path.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -55,17 +56,57 @@ pub enum Loaded {
 pub fn load_any(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
-        Some("vti" | "vtr" | "vts" | "vtu" | "vtp" | "vtm") => vtkxml::load(path, opts),
+        Some("vti" | "vtr" | "vts" | "vtu" | "vtp" | "vtm") => one_step(path, opts, vtkxml::load(path, opts)?),
+        Some("nc" | "nc4" | "cdf" | "netcdf") => netcdf::load(path, opts),
         Some("vtk" | "am" | "npy" | "nrrd" | "nhdr") if opts.vectors.is_some() && ext.as_deref() != Some("vtk") => Err(
             FieldError::file(path, "[field] vectors: this format holds one unnamed array (vectors is for VTK files)"),
         ),
-        Some("vtk") => vtk::load_any(path, opts),
+        Some("vtk") => one_step(path, opts, vtk::load_any(path, opts)?),
         Some(_) | None => load(path).map(Loaded::Grid).map_err(|e| match e {
             FieldError::File { path, message } => {
                 FieldError::File { path, message: message.replace(SUPPORTED, SUPPORTED_ANY) }
             }
             e => e,
         }),
+    }
+}
+
+/// A 2D rectilinear grid of (u, v) at nodes (xs[i], ys[j]), x fastest; a
+/// decreasing axis is turned around (nodes reordered), a non-monotonic one
+/// refused.
+pub(super) fn grid_rect(path: &Path, xs: Vec<f64>, ys: Vec<f64>, u: &[f64], v: &[f64]) -> Result<RawRect, FieldError> {
+    let data: Vec<f32> = u.iter().zip(v).flat_map(|(&a, &b)| [a as f32, b as f32]).collect();
+    let (nx, ny) = (xs.len(), ys.len());
+    for (name, a) in [("x", &xs), ("y", &ys)] {
+        if let Some(x) = a.iter().find(|x| !x.is_finite()) {
+            return Err(FieldError::file(path, format!("{name} coordinate {x} is not finite")));
+        }
+        if a.windows(2).any(|w| w[1] <= w[0]) && a.windows(2).any(|w| w[1] >= w[0]) {
+            return Err(FieldError::file(path, format!("{name} coordinates are not monotonic")));
+        }
+    }
+    let bbox = [xs[0], ys[0], 0.0, xs[nx - 1], ys[ny - 1], 0.0];
+    let mut grid = RawGrid { dims: [nx, ny, 1, 1], bbox, components: 2, data };
+    common::orient(path, &mut grid)?;
+    let mut axes = [xs, ys, vec![0.0]];
+    for a in axes.iter_mut() {
+        if a.len() > 1 && a[0] > a[a.len() - 1] {
+            a.reverse();
+        }
+    }
+    grid.check(path)?;
+    Ok(RawRect { grid, axes })
+}
+
+/// A VTK mesh or rectilinear grid holds one time step (a series is several
+/// files): `[field] time` beyond 0 is an error (uniform grids check their own).
+fn one_step(path: &Path, opts: &Options, l: Loaded) -> Result<Loaded, FieldError> {
+    match l {
+        Loaded::Mesh(_) | Loaded::Rect(_) if opts.time > 0 => Err(FieldError::file(
+            path,
+            format!("time step {} out of range: a VTK mesh file holds one time step", opts.time),
+        )),
+        l => Ok(l),
     }
 }
 

@@ -128,3 +128,20 @@ pub fn chi_square_p(observed: &[f64], expected: &[f64], n: f64) -> f64 {
     let z = ((chi2 / k).powf(1.0 / 3.0) - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
     0.5 * erfc(z / std::f64::consts::SQRT_2)
 }
+
+/// Writes `body` as a scene in `dir`, renders it with the flowmc binary to a
+/// PNG beside it (the command must succeed) and returns the image's path.
+pub fn render_scene_file(dir: &std::path::Path, body: &str) -> std::path::PathBuf {
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, body).unwrap();
+    let out = dir.join("scene.png");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_flowmc"))
+        .arg("render")
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    out
+}
