@@ -153,7 +153,8 @@ fn every_malformed_input_is_one_line_exit_2_and_leaves_nothing() {
 }
 
 /// The fuzz targets' entry points (fuzz/) on every corpus file, the
-/// bundled samples and the inputs that once hung them (tests/data/hang):
+/// bundled samples, the mesh and NetCDF test files, and the inputs that
+/// once hung or crashed them (tests/data/hang):
 /// no panic (a panic fails this test), and an end.
 #[test]
 fn fuzz_entry_points_take_the_corpus() {
@@ -163,11 +164,17 @@ fn fuzz_entry_points_take_the_corpus() {
     files.extend(std::fs::read_dir(&samples).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_file()));
     let hang = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hang");
     files.extend(std::fs::read_dir(hang).unwrap().map(|e| e.unwrap().path()));
+    for data in ["tests/data/mesh", "tests/data/netcdf"] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(data);
+        files.extend(std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_file()));
+    }
     for f in files {
         let data = std::fs::read(&f).unwrap();
         let name = f.file_name().unwrap().to_string_lossy().into_owned();
         match f.extension().and_then(|e| e.to_str()).unwrap_or("") {
-            ext @ ("vtk" | "vti" | "am" | "npy" | "nrrd") => flowmc::fuzzing::grid_file(&data, ext),
+            ext @ ("vtk" | "vti" | "am" | "npy" | "nrrd" | "vtu" | "vts" | "vtr" | "vtp" | "vtm" | "nc") => {
+                flowmc::fuzzing::grid_file(&data, ext)
+            }
             "json" => flowmc::fuzzing::lines_json(&data),
             "toml" if name.starts_with("manifest") => flowmc::fuzzing::manifest(&data),
             "toml" => {

@@ -77,7 +77,13 @@ pub fn load_any(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
 pub(super) fn grid_rect(path: &Path, xs: Vec<f64>, ys: Vec<f64>, u: &[f64], v: &[f64]) -> Result<RawRect, FieldError> {
     let data: Vec<f32> = u.iter().zip(v).flat_map(|(&a, &b)| [a as f32, b as f32]).collect();
     let (nx, ny) = (xs.len(), ys.len());
+    if u.len() != nx * ny || v.len() != nx * ny {
+        return Err(FieldError::file(path, format!("{} and {} values for a {nx} x {ny} grid", u.len(), v.len())));
+    }
     for (name, a) in [("x", &xs), ("y", &ys)] {
+        if a.len() < 2 {
+            return Err(FieldError::file(path, format!("{} nodes along {name}: at least 2 needed", a.len())));
+        }
         if let Some(x) = a.iter().find(|x| !x.is_finite()) {
             return Err(FieldError::file(path, format!("{name} coordinate {x} is not finite")));
         }

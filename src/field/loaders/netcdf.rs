@@ -88,6 +88,9 @@ pub(super) fn load(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
         return Err(err(format!("variables '{}' and '{}' have different dimensions", u.name(), v.name())));
     }
     let (ny, nx) = (dims[dims.len() - 2].size as usize, dims[dims.len() - 1].size as usize);
+    if nx < 2 || ny < 2 {
+        return Err(err(format!("'{}' is {ny} x {nx} (y, x): at least 2 x 2 nodes needed", u.name())));
+    }
     // Leading dimensions: time takes [field] time, the others index 0.
     let mut sel = Vec::new();
     let mut time_used = false;
