@@ -17,6 +17,9 @@ pub use grid::{Grid, RawGrid, Rectilinear, SliceAxis};
 pub use mesh::{Mesh, RawMesh};
 pub use spec::{FieldSpec, Subtract, Subtracted};
 
+/// The largest coordinate a domain may have: lengths squared stay finite.
+pub const MAX_COORDINATE: f64 = 1e100;
+
 /// An axis-aligned rectangle `[xmin, xmax] × [ymin, ymax]`.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Domain {
@@ -53,6 +56,10 @@ impl Domain {
         }
         if !(self.xmax > self.xmin && self.ymax > self.ymin) {
             return Err(format!("domain {v:?} must have xmin < xmax and ymin < ymax"));
+        }
+        // Squared lengths of such a domain overflow (|v|² beyond 1e308).
+        if v.iter().any(|x| x.abs() > MAX_COORDINATE) {
+            return Err(format!("domain {v:?} has coordinates beyond ±{MAX_COORDINATE:e} (rescale the data)"));
         }
         Ok(())
     }

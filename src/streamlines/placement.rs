@@ -347,7 +347,7 @@ impl Placer<'_> {
         for w in pts.windows(2) {
             let d = w[1] - w[0];
             let len = d.length();
-            if len <= 0.0 {
+            if !(len > 0.0 && len.is_finite()) {
                 continue;
             }
             let n = d.perp() / len;
