@@ -2,7 +2,8 @@
 """Writes tests/data/netcdf/: small NetCDF files as ocean and atmosphere
 tools write them (netCDF4-python 1.7, on libnetcdf), read back by
 tests/it/netcdf.rs. Each carries U = (x + 2y + 0.5 + t, 3x - y) on its
-coordinates (t the time index; other depth levels hold 10 U), which
+coordinates (t the time index; other depth levels hold 10 u, and a v
+that overflows the int16 packing), which
 bilinear interpolation reproduces exactly:
 
 - ocean_nc4.nc: NetCDF-4, zlib; uo/vo with the CF standard names

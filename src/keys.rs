@@ -284,6 +284,7 @@ mod tests {
                 domain: None,
                 vectors: None,
                 transpose: false,
+                level: 0,
             }),
             ..RenderJob::default()
         }

@@ -351,8 +351,22 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
             let mut time = 0usize;
             let mut vectors = None;
             let mut transpose = false;
+            let mut level = 0usize;
             for (k, v) in rest {
                 match k.as_str() {
+                    "level" => {
+                        level = v
+                            .as_integer()
+                            .filter(|i| *i >= 0)
+                            .ok_or_else(|| e("level: expected a level (depth) index >= 0".into()))?
+                            as usize;
+                        let nc = Path::new(file)
+                            .extension()
+                            .is_some_and(|x| ["nc", "nc4", "cdf", "netcdf"].iter().any(|n| x.eq_ignore_ascii_case(n)));
+                        if !nc {
+                            return Err(e("level: only for NetCDF files (a depth or level dimension)".into()));
+                        }
+                    }
                     "layout" => {
                         transpose = match v.as_str() {
                             Some("yx") => false,
@@ -391,12 +405,12 @@ fn parse_field(path: &Path, base: &Path, t: &toml::Table) -> Result<FieldSpec, S
                     }
                     other => {
                         return Err(e(format!(
-                            "unknown key '{other}' for a file field (file, domain, slice, time, vectors, layout)"
+                            "unknown key '{other}' for a file field (file, domain, slice, time, vectors, layout, level)"
                         )));
                     }
                 }
             }
-            Ok(FieldSpec::File { path: base.join(file), slice, time, domain, vectors, transpose })
+            Ok(FieldSpec::File { path: base.join(file), slice, time, domain, vectors, transpose, level })
         }
     }
 }
@@ -595,6 +609,7 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
             domain: None,
             vectors: None,
             transpose: false,
+            level: 0,
         }),
         ..RenderJob::default()
     };

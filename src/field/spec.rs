@@ -37,6 +37,9 @@ pub enum FieldSpec {
         /// `[field] layout = "xy"`: a `.npy` array indexed `[ix, iy]`.
         #[serde(skip_serializing_if = "std::ops::Not::not")]
         transpose: bool,
+        /// `[field] level`: a NetCDF depth (or level) index.
+        #[serde(skip_serializing_if = "is_zero")]
+        level: usize,
     },
 }
 
@@ -48,6 +51,10 @@ impl FieldSpec {
             _ => None,
         }
     }
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// A path as text in keys and reports (a non-UTF-8 name is still a name).
@@ -74,8 +81,8 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
         }
         FieldSpec::Analytic { name, params, domain, .. } => Box::new(Analytic::new(name, params, *domain)?),
         FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain)?),
-        FieldSpec::File { path, slice, time, domain, vectors, transpose } => {
-            let opts = loaders::Options { vectors: vectors.clone(), slice: *slice, time: *time };
+        FieldSpec::File { path, slice, time, domain, vectors, transpose, level } => {
+            let opts = loaders::Options { vectors: vectors.clone(), slice: *slice, time: *time, level: *level };
             match loaders::load_any(path, &opts)? {
                 loaders::Loaded::Grid(raw) => {
                     let raw = if *transpose { raw.transposed() } else { raw };

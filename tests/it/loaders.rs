@@ -1285,6 +1285,7 @@ fn npy_layout_xy_reads_solver_arrays_and_the_ratio_tells_a_transposed_read() {
         domain: Some(flowmc::field::Domain::new(0.0, 0.0, 2.0, 1.0)),
         vectors: None,
         transpose,
+        level: 0,
     };
     let right = flowmc::field::spec::build(&spec(true)).unwrap();
     assert_eq!(right.resolution(), Some([nx, ny]));

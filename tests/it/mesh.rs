@@ -22,6 +22,7 @@ fn spec(name: &str, vectors: Option<&str>) -> FieldSpec {
         domain: None,
         vectors: vectors.map(str::to_owned),
         transpose: false,
+        level: 0,
     }
 }
 

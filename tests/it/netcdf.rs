@@ -16,6 +16,10 @@ fn data(name: &str) -> PathBuf {
 }
 
 fn build(name: &str, time: usize, vectors: Option<&str>) -> Result<Box<dyn VectorField>, String> {
+    build_at(name, time, 0, vectors)
+}
+
+fn build_at(name: &str, time: usize, level: usize, vectors: Option<&str>) -> Result<Box<dyn VectorField>, String> {
     let spec = FieldSpec::File {
         path: data(name),
         slice: None,
@@ -23,6 +27,7 @@ fn build(name: &str, time: usize, vectors: Option<&str>) -> Result<Box<dyn Vecto
         domain: None,
         vectors: vectors.map(str::to_owned),
         transpose: false,
+        level,
     };
     flowmc::field::spec::build(&spec).map_err(|e| e.to_string())
 }
@@ -58,6 +63,15 @@ fn ocean_netcdf4_with_standard_names_packing_fill_values_and_time() {
     }
     let e = build("ocean_nc4.nc", 2, None).err().unwrap();
     assert!(e.contains("time step 2 out of range: 'time' has 2"), "{e}");
+    // Deeper levels hold 10 u (their packed v overflows int16: not compared).
+    let f = build_at("ocean_nc4.nc", 1, 2, None).unwrap();
+    let p = DVec2::new(-9.5, 42.5);
+    let v = f.sample(p).unwrap();
+    assert!((v.x - 10.0 * u(p, 1.0).x).abs() < 1e-3, "{v} vs 10 x {}", u(p, 1.0));
+    let e = build_at("ocean_nc4.nc", 0, 3, None).err().unwrap();
+    assert!(e.contains("level 3 out of range: 'depth' has 3"), "{e}");
+    let e = build_at("classic_cdf1.nc", 0, 1, None).err().unwrap();
+    assert!(e.contains("has no depth or level dimension"), "{e}");
 }
 
 #[test]
@@ -98,8 +112,15 @@ fn netcdf_renders_from_a_scene_and_bad_files_say_why() {
     for (name, b) in [("cut.nc", &bytes[..bytes.len() / 2]), ("junk.nc", &b"CDF\x01 not really"[..])] {
         let p = dir.path().join(name);
         std::fs::write(&p, b).unwrap();
-        let spec =
-            FieldSpec::File { path: p.clone(), slice: None, time: 0, domain: None, vectors: None, transpose: false };
+        let spec = FieldSpec::File {
+            path: p.clone(),
+            slice: None,
+            time: 0,
+            domain: None,
+            vectors: None,
+            transpose: false,
+            level: 0,
+        };
         let e = flowmc::field::spec::build(&spec).err().expect("refused").to_string();
         assert!(e.starts_with(&p.display().to_string()) && !e.contains('\n'), "{e}");
     }

@@ -33,6 +33,7 @@ fn cfd(file: &str) -> Box<dyn VectorField> {
         domain: Some(flowmc::field::Domain::new(0.0, 0.0, 20.0, 8.0)),
         vectors: None,
         transpose: false,
+        level: 0,
     };
     flowmc::field::spec::build(&spec).unwrap()
 }

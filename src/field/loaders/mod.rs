@@ -42,6 +42,9 @@ pub struct Options {
     pub slice: Option<(SliceAxis, f64)>,
     /// `[field] time`.
     pub time: usize,
+    /// `[field] level`: NetCDF, the index along the leading dimensions that
+    /// are not time (depth, level).
+    pub level: usize,
 }
 
 /// What a field file holds.

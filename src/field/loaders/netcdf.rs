@@ -11,7 +11,7 @@
 //! names (u/v, U/V, uo/vo, ugos/vgos, u10/v10, water_u/water_v). Their last
 //! two dimensions are y and x; a leading dimension that is time (named so,
 //! `axis = "T"`, or unlimited) takes `[field] time`, any other (depth, level)
-//! takes index 0 (the surface, in ocean files). Coordinates: the 1D
+//! takes `[field] level` (default 0: the surface, in ocean files). Coordinates: the 1D
 //! coordinate variables of the two dimensions (a rectilinear grid; a
 //! decreasing axis such as latitude from the north is turned around), or the
 //! 2D variables the `coordinates` attribute names (a curvilinear grid, read
@@ -94,6 +94,7 @@ pub(super) fn load(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
     // Leading dimensions: time takes [field] time, the others index 0.
     let mut sel = Vec::new();
     let mut time_used = false;
+    let mut level_used = false;
     for d in &dims[..dims.len() - 2] {
         let coord = find(&d.name);
         let is_time = d.is_unlimited
@@ -106,12 +107,16 @@ pub(super) fn load(path: &Path, opts: &Options) -> Result<Loaded, FieldError> {
             }
             opts.time as u64
         } else {
-            if d.size == 0 {
-                return Err(err(format!("dimension '{}' is empty", d.name)));
+            if opts.level as u64 >= d.size {
+                return Err(err(format!("level {} out of range: '{}' has {}", opts.level, d.name, d.size)));
             }
-            0
+            level_used = true;
+            opts.level as u64
         };
         sel.push(NcSliceInfoElem::Index(k));
+    }
+    if opts.level > 0 && !level_used {
+        return Err(err(format!("level {}: '{}' has no depth or level dimension", opts.level, u.name())));
     }
     if opts.time > 0 && !time_used {
         return Err(err(format!("time step {}: '{}' has no time dimension", opts.time, u.name())));
