@@ -111,6 +111,8 @@ struct WosParams {
 };
 const uint WOS_FLAG_OPAQUE = 1u;   // [wos] transmissive = false
 const uint WOS_FLAG_INDEPENDENT = 2u;   // [wos] sampler = "independent"
+const uint WOS_FLAG_WRAP_X = 4u;   // periodic along x: walks wrap (else the Neumann mirror)
+const uint WOS_FLAG_WRAP_Y = 8u;   // periodic along y
 
 // wos_cache.comp: one dispatch of one stratum pass (mode WOS_CACHE_WALK:
 // every pixel's walk at height h, its balls lent to the pixels within
@@ -130,7 +132,7 @@ struct WosCacheParams {
     uint last;         // 1: this pass ends its round (resolve adds it to the sums)
     vec4 domain;       // xmin, ymin, xmax, ymax; image row 0 at ymax
     vec2 jitter;       // every pixel's point: its corner plus this (in pixels)
-    uint _pad0;
+    uint flags;        // WOS_FLAG_WRAP_X/Y: periodic axes (walks wrap, pixels repeat)
     uint _pad1;
 };
 const uint WOS_CACHE_WALK = 0u;
@@ -168,6 +170,8 @@ struct LicParams {
 const uint LIC_FLAG_HANN = 1u;    // Hann kernel (else box)
 const uint LIC_FLAG_SPEED = 2u;   // modulate by the velocity magnitude
 const uint LIC_FLAG_RAMP = 4u;    // oriented: upstream samples only, weight (k + 1) / (L + 1)
+const uint LIC_FLAG_WRAP_X = 8u;  // periodic along x: streamlines and lookups wrap
+const uint LIC_FLAG_WRAP_Y = 16u; // periodic along y
 
 // One segment of a strip (paper eq. 9–11) for the bvh backend's strip
 // queries (gpu::shared::StripPrism): the vertical extrusion, 0 <= z <= height,

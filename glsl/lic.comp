@@ -8,7 +8,9 @@
 // oriented ramp over the L + 1 upstream ones, src/render/lic.rs). A
 // streamline stops at the image border, where the field is undefined (NaN)
 // and where its speed falls below min_speed (a critical point); the kernel
-// is renormalized over the samples taken.
+// is renormalized over the samples taken. Along a periodic axis
+// (LIC_FLAG_WRAP_X/Y) there is no border: a streamline goes on across it
+// and the field and noise lookups wrap, so the noise tiles seamlessly.
 #version 460
 #include "common.glsl"
 
@@ -26,13 +28,20 @@ layout(buffer_reference, std430, buffer_reference_align = 4) readonly restrict b
 #include "accum.glsl"
 layout(scalar, push_constant) uniform Push { LicParams params; };
 
-// Bilinear lookup at pixel position q (pixel centres at +0.5), clamped at the borders.
+// Texel i: clamped to the image, wrapped along periodic axes.
+ivec2 texel(vec2 i) {
+    vec2 n = vec2(float(params.width), float(params.height));
+    vec2 c = clamp(i, vec2(0.0), n - 1.0), m = mod(i, n);
+    return ivec2((params.flags & LIC_FLAG_WRAP_X) != 0u ? m.x : c.x, (params.flags & LIC_FLAG_WRAP_Y) != 0u ? m.y : c.y);
+}
+
+// Bilinear lookup at pixel position q (pixel centres at +0.5), clamped at
+// the borders (wrapped along periodic axes).
 vec2 field_at(vec2 q) {
     vec2 f = q - 0.5;
     vec2 lo = floor(f);
     vec2 t = f - lo;
-    ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
-    ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
+    ivec2 i0 = texel(lo), i1 = texel(lo + 1.0);
     uint w = params.width;
     FieldArray field = FieldArray(params.field);
     vec2 a = field.v[uint(i0.y) * w + uint(i0.x)], b = field.v[uint(i0.y) * w + uint(i1.x)];
@@ -44,8 +53,7 @@ float noise_at(vec2 q) {
     vec2 f = q - 0.5;
     vec2 lo = floor(f);
     vec2 t = f - lo;
-    ivec2 hi_i = ivec2(params.width - 1u, params.height - 1u);
-    ivec2 i0 = clamp(ivec2(lo), ivec2(0), hi_i), i1 = clamp(ivec2(lo) + 1, ivec2(0), hi_i);
+    ivec2 i0 = texel(lo), i1 = texel(lo + 1.0);
     uint w = params.width;
     NoiseArray noise = NoiseArray(params.noise);
     float a = noise.v[uint(i0.y) * w + uint(i0.x)], b = noise.v[uint(i0.y) * w + uint(i1.x)];
@@ -54,7 +62,9 @@ float noise_at(vec2 q) {
 }
 
 bool inside(vec2 q) {
-    return q.x >= 0.0 && q.y >= 0.0 && q.x <= float(params.width) && q.y <= float(params.height);
+    bool x = (params.flags & LIC_FLAG_WRAP_X) != 0u || (q.x >= 0.0 && q.x <= float(params.width));
+    bool y = (params.flags & LIC_FLAG_WRAP_Y) != 0u || (q.y >= 0.0 && q.y <= float(params.height));
+    return x && y;
 }
 
 // The unit direction at q times `sign`, or (0, 0) where the streamline stops.

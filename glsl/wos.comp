@@ -5,7 +5,9 @@
 // c(x) = ∫ c(x, h) dh (eq. 4): each walk draws its height h once; at h the
 // boundary is the part of every streamline whose linearly interpolated fade
 // exceeds h (eq. 6), gray g_left on its left and g_right on its right; the
-// image border is homogeneous Neumann (eq. 7). Heights at or above the
+// image border is homogeneous Neumann (eq. 7), except along periodic axes,
+// where a walk wraps (the lines' copies across those borders, within the
+// ball radius cap, make the distance queries see across them). Heights at or above the
 // scene's largest fade close nothing (the problem is not posed there), so h
 // is drawn from U[0, max_fade) directly: the mean over the heights where
 // the problem is well posed.
@@ -135,7 +137,7 @@ void main() {
             // onto the far side of a curve would take the wrong side's gray.
             float r = hit.dist - params.shrink;
             p += r * vec2(cos(a), sin(a));
-            p = vec2(fold(p.x, dom.x, dom.z), fold(p.y, dom.y, dom.w));
+            p = into_domain(p, dom, params.flags);
             // The boundary that bounded this ball is within 2r of any point on
             // its circle (and of that point's mirror image across a border).
             cap = hit.seg != NO_HIT ? min(radius, 2.0 * hit.dist) : radius;

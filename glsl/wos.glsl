@@ -14,6 +14,20 @@ float fold(float x, float lo, float hi) {
     return lo + (t > w ? 2.0 * w - t : t);
 }
 
+// Wraps a coordinate into [lo, hi) (a periodic axis).
+float wrap_into(float x, float lo, float hi) {
+    float w = hi - lo;
+    float t = lo + (x - lo) - w * floor((x - lo) / w);
+    return t >= hi ? lo : t;
+}
+
+// The point a step lands on, back in the domain: wrapped along periodic
+// axes (WOS_FLAG_WRAP_X/Y), mirrored at the Neumann borders elsewhere.
+vec2 into_domain(vec2 p, vec4 dom, uint flags) {
+    return vec2((flags & WOS_FLAG_WRAP_X) != 0u ? wrap_into(p.x, dom.x, dom.z) : fold(p.x, dom.x, dom.z),
+                (flags & WOS_FLAG_WRAP_Y) != 0u ? wrap_into(p.y, dom.y, dom.w) : fold(p.y, dom.y, dom.w));
+}
+
 // The gray a walk takes where it ends: the side it stands on.
 float side_gray(SegmentHit hit) {
     if (hit.line >= q_seg.line_count) return 0.0;

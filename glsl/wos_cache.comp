@@ -47,12 +47,14 @@ int lend_stride(float reach_px) {
 }
 
 // The pixel whose mirror image is (i, j) (unfolded indices) and its point
-// there: the image mirrored at its borders, jitter and all.
+// there: the image mirrored at its borders, jitter and all; along periodic
+// axes (WOS_FLAG_WRAP_X/Y) repeated instead.
 vec2 eval_point(ivec2 ij, out uint q) {
     ivec2 n = ivec2(params.width, params.height);
     ivec2 m = ((ij % (2 * n)) + 2 * n) % (2 * n);
-    bvec2 mirrored = greaterThanEqual(m, n);
-    ivec2 f = ivec2(mirrored.x ? 2 * n.x - 1 - m.x : m.x, mirrored.y ? 2 * n.y - 1 - m.y : m.y);
+    bvec2 wraps = bvec2((params.flags & WOS_FLAG_WRAP_X) != 0u, (params.flags & WOS_FLAG_WRAP_Y) != 0u);
+    bvec2 mirrored = bvec2(!wraps.x && m.x >= n.x, !wraps.y && m.y >= n.y);
+    ivec2 f = ivec2(mirrored.x ? 2 * n.x - 1 - m.x : m.x % n.x, mirrored.y ? 2 * n.y - 1 - m.y : m.y % n.y);
     q = uint(f.y) * params.width + uint(f.x);
     vec2 j = params.jitter;
     j = vec2(mirrored.x ? 1.0 - j.x : j.x, mirrored.y ? 1.0 - j.y : j.y);
@@ -114,7 +116,7 @@ void walk_and_lend(uint q, inout uint steps, inout uint limited, inout uint lend
         float r = hit.dist - params.shrink;
         if (nb < MAX_BALLS) balls[nb++] = vec4(p, r, a);
         p += r * vec2(cos(a), sin(a));
-        p = vec2(fold(p.x, dom.x, dom.z), fold(p.y, dom.y, dom.w));
+        p = into_domain(p, dom, params.flags);
         cap = hit.seg != NO_HIT ? min(radius, 2.0 * hit.dist) : radius;
     }
     lend(q, value, 1.0);

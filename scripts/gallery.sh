@@ -22,3 +22,9 @@ cp examples/colour_series/out/gyre_t0.png examples/colour_series/out/gyre_t2_5.p
 lines=(--method lines --arrows --color speed --colormap viridis --line-width-by speed --line-width 2.5 --size 384x384 -q)
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" -o docs/img/spiral_foci.arrows.svg
 "$flowmc" render scenes/spiral_foci.toml "${lines[@]}" --line-ends taper -o docs/img/spiral_foci.arrows.png
+# A periodic turbulence snapshot (pyqg; issue 21): the sheet, and wos and pt tiled 2 x 2 (no seam).
+"$flowmc" compare scenes/turbulence.toml -o docs/img/turbulence_compare.png --panel-size 320x0 --letters --spp 64
+"$flowmc" render scenes/turbulence.toml --method wos --spp 64 --size 160x160 -o /tmp/turbulence_wos.png
+"$flowmc" render scenes/turbulence.toml --method pt --spp 64 --size 160x160 -o /tmp/turbulence_pt.png
+"$flowmc" render scenes/turbulence.toml --method lic --size 160x160 -o /tmp/turbulence_lic.png
+python3 scripts/tile.py docs/img/turbulence_tiled.png 2 2 /tmp/turbulence_wos.png /tmp/turbulence_pt.png /tmp/turbulence_lic.png

@@ -252,6 +252,12 @@ def main():
     case("scene_color_range_nan.toml", "color_range", text=sc + "[render]\ncolor = \"speed\"\ncolor_range = [nan, 1]\n")
     case("scene_bad_seeds.toml", "seeds[0]", text=sc + "[streamlines]\nseeds = [[0.1]]\n")
     case("scene_seeds_outside.toml", "outside the domain", text=sc + "[streamlines]\nseeds = [[100.0, 0.0]]\n")
+    case("scene_bad_periodic.toml", "[field] periodic: expected", text=sc + "periodic = \"yes\"\n")
+    case(
+        "scene_periodic_cut.toml",
+        "does not repeat along x",
+        text='[field]\nexpr = ["sin(x)", "cos(y)"]\ndomain = [0, 0, 5, 6.283185307179586]\nperiodic = [true, false]\n',
+    )
     case("scene_colorbar_no_color.toml", "--color speed|vorticity", text=sc + "[render]\ncolorbar = \"append\"\n")
     case("scene_missing_data.toml", "no_such_grid.npy", text="[field]\nfile = \"no_such_grid.npy\"\n", names="no_such_grid.npy")
     case("scene_nan_expr.toml", "", text="[field]\nexpr = [\"0/0\", \"y\"]\ndomain = [0, 0, 1, 1]\n")

@@ -406,6 +406,7 @@ impl JobEntry {
             seed: int("seed", 0, u32::MAX as i64)?,
             output: Some(self.output.clone()),
             lines: text("lines")?.map(|l| base.join(l)),
+            periodic: None,
             d_sep: num("d_sep")?,
             line_width: num("line_width")?,
             line_ends: choice::<crate::render::lines::LineEnds>("line_ends", text("line_ends")?)?,

@@ -134,7 +134,7 @@ fn wavy_strips(n: usize) -> StripWorkload {
             }
         })
         .collect();
-    let lines = Streamlines { domain: crate::field::Domain::new(0.0, 0.0, 1.0, 1.0), lines };
+    let lines = Streamlines { domain: crate::field::Domain::new(0.0, 0.0, 1.0, 1.0), lines, periodic: [false, false] };
     strips_of(&lines, &PtSettings::default(), d_sep, "wavy lines".into())
 }
 

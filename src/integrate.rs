@@ -8,6 +8,11 @@
 //! exactly by repeating the seed point: no gap, no seam), at `max_length`, or
 //! when the caller's `stop` test says so (placement: too close to another line).
 //!
+//! Along a periodic axis ([`VectorField::periodic`]) there is no border:
+//! the trace goes on across it, its points unwrapped (continuous, so
+//! outside the domain by whole periods; the field wraps them), and a
+//! closed orbit is one that returns to its seed up to whole periods.
+//!
 //! Work is bounded whatever the field: a step of the normalized field moves
 //! at most `step`; one that moves less than [`STALL_FRACTION`] of it turns
 //! back within the step (a sink, a discontinuity, a cell of huge values in a
@@ -111,6 +116,12 @@ pub(crate) fn clip_to_border(d: &Domain, a: DVec2, b: DVec2) -> DVec2 {
     DVec2::new(p.x.clamp(d.xmin, d.xmax), p.y.clamp(d.ymin, d.ymax))
 }
 
+/// The whole periods nearest `offset` along the axes with a period (> 0).
+pub(crate) fn nearest_copy(offset: DVec2, periods: DVec2) -> DVec2 {
+    let k = |o: f64, p: f64| if p > 0.0 { (o / p).round() * p } else { 0.0 };
+    DVec2::new(k(offset.x, periods.x), k(offset.y, periods.y))
+}
+
 /// Traces from `seed` in direction `dir` (+1 forward, -1 backward). `stop(p)`
 /// is asked before each new point is accepted. Returns the points (the seed
 /// first) and why the trace ended.
@@ -121,8 +132,12 @@ pub fn trace(
     params: &TraceParams,
     mut stop: impl FnMut(DVec2) -> bool,
 ) -> (Vec<DVec2>, Stop) {
-    let domain = field.domain();
-    let tol = BORDER_SNAP * domain.width().max(domain.height());
+    let period = field.domain();
+    let periodic = field.periodic();
+    let tol = BORDER_SNAP * period.width().max(period.height());
+    let periods = period.periods(periodic);
+    // What a line may not leave: the domain, open along periodic axes.
+    let domain = period.opened(periodic);
     let mut pts = vec![seed];
     let mut length = 0.0;
     let h = params.step;
@@ -139,7 +154,7 @@ pub fn trace(
             Some(q) => {
                 // Left the domain: end exactly on the border.
                 let b = clip_to_border(&domain, p, q);
-                if (b - p).length() > 1e-12 * domain.width() && !stop(b) {
+                if (b - p).length() > 1e-12 * period.width() && !stop(b) {
                     pts.push(b);
                 }
                 return (pts, Stop::Border);
@@ -151,7 +166,7 @@ pub fn trace(
                     let probe = p + k * h;
                     if !domain.contains(probe) {
                         let b = clip_to_border(&domain, p, probe);
-                        if (b - p).length() > 1e-12 * domain.width() && !stop(b) {
+                        if (b - p).length() > 1e-12 * period.width() && !stop(b) {
                             pts.push(b);
                         }
                         return (pts, Stop::Border);
@@ -162,7 +177,9 @@ pub fn trace(
         };
         if params.detect_loops && length > 4.0 * h {
             // Back at the seed when it lies on this step (within half a step):
-            // end at the seed itself, so the loop closes with no gap or seam.
+            // end at the seed itself, so the loop closes with no gap or seam
+            // (along periodic axes, at the seed's copy nearest `p`).
+            let seed = seed + nearest_copy(p - seed, periods);
             let d = next - p;
             let t = (seed - p).dot(d) / d.length_squared();
             if (0.0..=1.0).contains(&t) && (p + d * t - seed).length() < 0.5 * h {
@@ -251,6 +268,48 @@ mod tests {
         let (pts, stop) = trace(&Uniform, DVec2::new(0.5, 0.5), -1.0, &params, |_| false);
         assert_eq!(stop, Stop::Border);
         assert_eq!(*pts.last().unwrap(), DVec2::new(0.0, 0.5));
+    }
+
+    /// A uniform diagonal flow, repeating over the unit square.
+    struct Diagonal;
+    impl VectorField for Diagonal {
+        fn domain(&self) -> Domain {
+            Domain::new(0.0, 0.0, 1.0, 1.0)
+        }
+        fn sample(&self, p: DVec2) -> Option<DVec2> {
+            Some(DVec2::new(1.0, 0.5) * (1.0 + 0.1 * (std::f64::consts::TAU * p.x).sin()))
+        }
+        fn periodic(&self) -> [bool; 2] {
+            [true, true]
+        }
+    }
+
+    #[test]
+    fn periodic_traces_cross_the_border_and_close_a_period_away() {
+        let params = TraceParams { step: 0.01, max_length: 100.0, min_speed: 1e-9, detect_loops: true };
+        let seed = DVec2::new(0.3, 0.6);
+        let (pts, stop) = trace(&Diagonal, seed, 1.0, &params, |_| false);
+        // Slope 1/2: back at the seed after two periods along x, one along y.
+        assert_eq!(stop, Stop::Closed);
+        assert_eq!(*pts.last().unwrap(), seed + DVec2::new(2.0, 1.0));
+        assert!(pts.windows(2).all(|w| (w[1] - w[0]).length() <= 0.0101), "no jumps at the seam");
+        // Not periodic along y: it ends on the top border instead.
+        struct Half;
+        impl VectorField for Half {
+            fn domain(&self) -> Domain {
+                Domain::new(0.0, 0.0, 1.0, 1.0)
+            }
+            fn sample(&self, p: DVec2) -> Option<DVec2> {
+                (0.0..=1.0).contains(&p.y).then_some(DVec2::new(1.0, 0.5))
+            }
+            fn periodic(&self) -> [bool; 2] {
+                [true, false]
+            }
+        }
+        let (pts, stop) = trace(&Half, seed, 1.0, &params, |_| false);
+        assert_eq!(stop, Stop::Border);
+        let end = *pts.last().unwrap();
+        assert!((end.y - 1.0).abs() < 1e-12 && (end.x - 1.1).abs() < 1e-9, "{end}");
     }
 
     /// A sink with a jump: v points to +x left of x = 0.5 and to -x right

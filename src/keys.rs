@@ -62,6 +62,8 @@ impl Fnv {
 pub struct Geometry<'a> {
     pub field: &'a Option<FieldSpec>,
     pub subtract: &'a Option<Subtract>,
+    #[serde(skip_serializing_if = "not_periodic")]
+    pub periodic: [bool; 2],
     /// The lines file (its bytes are hashed too).
     pub lines: Option<String>,
     pub streamlines: &'a StreamlineParams,
@@ -127,6 +129,7 @@ impl<'a> JobParts<'a> {
             source: _, // where the scene was read from: its content decides
             field,
             subtract,
+            periodic,
             lines,
             streamlines,
             method,
@@ -171,6 +174,7 @@ impl<'a> JobParts<'a> {
             geometry: Geometry {
                 field,
                 subtract,
+                periodic: *periodic,
                 lines: lines.as_ref().map(|p| p.to_string_lossy().into_owned()),
                 streamlines,
                 seed: *seed,
@@ -264,6 +268,11 @@ fn hash_file(h: &mut Fnv, f: &Path) -> Result<(), Error> {
     h.update(&(bytes.len() as u64).to_le_bytes());
     h.update(&bytes);
     Ok(())
+}
+
+/// Keys of scenes without `[field] periodic` stay what they were.
+fn not_periodic(p: &[bool; 2]) -> bool {
+    !p[0] && !p[1]
 }
 
 #[cfg(test)]

@@ -72,6 +72,10 @@ struct JobArgs {
     /// Render these streamlines (a `flowmc streamlines` JSON file) instead of placing new ones.
     #[arg(long, value_name = "FILE")]
     lines: Option<PathBuf>,
+    /// The field repeats along these axes, its domain one period
+    /// (`[field] periodic`): x, y, xy, or none.
+    #[arg(long, value_name = "AXES", value_parser = flowmc::scene::parse_periodic_axes)]
+    periodic: Option<[bool; 2]>,
     /// Streamline separation, as a fraction of the domain width.
     #[arg(long, value_name = "FRACTION")]
     d_sep: Option<f64>,
@@ -131,6 +135,7 @@ impl JobArgs {
             seed: self.seed,
             output,
             lines: self.lines.clone(),
+            periodic: self.periodic,
             d_sep: self.d_sep,
             line_width: self.line_width,
             line_ends: self.line_ends,

@@ -92,6 +92,8 @@ pub struct Overrides {
     pub seed: Option<u32>,
     pub output: Option<PathBuf>,
     pub lines: Option<PathBuf>,
+    /// `--periodic`.
+    pub periodic: Option<[bool; 2]>,
     pub d_sep: Option<f64>,
     pub line_width: Option<f64>,
     pub line_ends: Option<LineEnds>,
@@ -117,6 +119,8 @@ pub struct RenderJob {
     pub field: Option<FieldSpec>,
     /// A constant velocity removed from the field (`[field] subtract`).
     pub subtract: Option<Subtract>,
+    /// Along which axes the field repeats, its domain one period (`[field] periodic`).
+    pub periodic: [bool; 2],
     pub lines: Option<PathBuf>,
     pub streamlines: StreamlineParams,
     pub method: Method,
@@ -165,6 +169,7 @@ impl Default for RenderJob {
             source: PathBuf::new(),
             field: None,
             subtract: None,
+            periodic: [false, false],
             lines: None,
             streamlines: StreamlineParams::default(),
             method: Method::Lines,
@@ -437,6 +442,35 @@ fn parse_slice(path: &Path, v: &toml::Value) -> Result<(SliceAxis, f64), String>
     Ok((axis, at))
 }
 
+/// `--periodic x|y|xy|none`.
+pub fn parse_periodic_axes(s: &str) -> Result<[bool; 2], String> {
+    match s.to_ascii_lowercase().as_str() {
+        "x" => Ok([true, false]),
+        "y" => Ok([false, true]),
+        "xy" | "yx" | "both" => Ok([true, true]),
+        "none" => Ok([false, false]),
+        _ => Err(format!("{s:?}: expected x, y, xy or none")),
+    }
+}
+
+/// `[field] periodic = [bool, bool]` (or one bool for both axes).
+fn parse_periodic(path: &Path, v: &toml::Value) -> Result<[bool; 2], String> {
+    let e = || {
+        format!(
+            "{}: [field] periodic: expected [x, y] as two booleans (e.g. [true, false]) or one boolean",
+            path.display()
+        )
+    };
+    match v {
+        toml::Value::Boolean(b) => Ok([*b, *b]),
+        toml::Value::Array(a) if a.len() == 2 => match (&a[0], &a[1]) {
+            (toml::Value::Boolean(x), toml::Value::Boolean(y)) => Ok([*x, *y]),
+            _ => Err(e()),
+        },
+        _ => Err(e()),
+    }
+}
+
 /// `[field] subtract = [u0, v0] | "mean"`.
 fn parse_subtract(path: &Path, v: &toml::Value) -> Result<Subtract, String> {
     let e = || format!("{}: [field] subtract: expected [u0, v0] or \"mean\"", path.display());
@@ -466,6 +500,10 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         Some(v) => Some(parse_subtract(path, &v)?),
         None => None,
     };
+    let periodic = match field_table.as_mut().and_then(|t| t.remove("periodic")) {
+        Some(v) => parse_periodic(path, &v)?,
+        None => [false, false],
+    };
     let field = field_table.as_ref().map(|t| parse_field(path, &base, t)).transpose()?;
     let lines = scene.lines.as_ref().map(|l| base.join(l));
     let r = &scene.render;
@@ -475,6 +513,7 @@ pub fn load_scene(path: &Path, overrides: &Overrides) -> Result<RenderJob, Strin
         source: path.to_owned(),
         field,
         subtract,
+        periodic,
         lines,
         method: r.method.unwrap_or(d.method),
         line_width_px: r.line_width.unwrap_or(d.line_width_px),
@@ -621,6 +660,9 @@ pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJo
 fn apply(mut job: RenderJob, o: &Overrides, scene: MethodDefaults) -> Result<RenderJob, String> {
     if let Some(m) = o.method {
         job.method = m;
+    }
+    if let Some(p) = o.periodic {
+        job.periodic = p;
     }
     if let Some(s) = o.size {
         job.size = s;

@@ -193,6 +193,10 @@ gpu_struct! {
 pub const WOS_FLAG_OPAQUE: u32 = 1;
 /// `WosParams::flags`: independent numbers instead of Owen-scrambled Sobol' points.
 pub const WOS_FLAG_INDEPENDENT: u32 = 2;
+/// `WosParams::flags`: the domain is periodic along x (walks wrap there).
+pub const WOS_FLAG_WRAP_X: u32 = 4;
+/// `WosParams::flags`: the domain is periodic along y.
+pub const WOS_FLAG_WRAP_Y: u32 = 8;
 
 gpu_struct! {
     /// wos_cache.comp: one dispatch of one stratum pass.
@@ -218,7 +222,8 @@ gpu_struct! {
         pub domain: [f32; 4],
         /// Every pixel's point: its corner plus this, in pixels.
         pub jitter: [f32; 2],
-        pub _pad0: u32,
+        /// [`WOS_FLAG_WRAP_X`], [`WOS_FLAG_WRAP_Y`]: periodic axes.
+        pub flags: u32,
         pub _pad1: u32,
     }
     size = 80;
@@ -399,6 +404,10 @@ pub const LIC_FLAG_HANN: u32 = 1;
 pub const LIC_FLAG_SPEED: u32 = 2;
 /// `LicParams::flags`: the oriented ramp kernel (upstream samples only).
 pub const LIC_FLAG_RAMP: u32 = 4;
+/// `LicParams::flags`: the image is periodic along x (lookups wrap there).
+pub const LIC_FLAG_WRAP_X: u32 = 8;
+/// `LicParams::flags`: the image is periodic along y.
+pub const LIC_FLAG_WRAP_Y: u32 = 16;
 
 gpu_struct! {
     /// query_strips.comp: a batch of rays.

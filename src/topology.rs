@@ -614,7 +614,7 @@ pub fn separatrices(field: &dyn VectorField, points: &[CriticalPoint], params: &
         };
         for (e, forward) in [(e1, true), (-e1, true), (e2, false), (-e2, false)] {
             let seed = cp.pos + e * params.eps;
-            if !domain.contains(seed) {
+            if !domain.opened(field.periodic()).contains(seed) {
                 continue;
             }
             let Some(v) = field.sample(seed) else {

@@ -8,6 +8,7 @@ pub mod field3d;
 pub mod grid;
 pub mod loaders;
 pub mod mesh;
+pub mod periodic;
 pub mod spec;
 
 use glam::DVec2;
@@ -15,6 +16,7 @@ use glam::DVec2;
 pub use analytic::{Analytic, Expr};
 pub use grid::{Grid, RawGrid, Rectilinear, SliceAxis};
 pub use mesh::{Mesh, RawMesh};
+pub use periodic::Periodic;
 pub use spec::{FieldSpec, Subtract, Subtracted};
 
 /// The largest coordinate a domain may have: lengths squared stay finite.
@@ -67,6 +69,34 @@ impl Domain {
     pub fn distance_to_border(&self, p: DVec2) -> f64 {
         (p.x - self.xmin).min(self.xmax - p.x).min(p.y - self.ymin).min(self.ymax - p.y)
     }
+    /// `p` moved by whole periods into `[min, max)` along the `periodic`
+    /// axes (this domain being one period there); other axes unchanged.
+    pub fn wrap(&self, p: DVec2, periodic: [bool; 2]) -> DVec2 {
+        let w = |v: f64, lo: f64, hi: f64| {
+            let t = lo + (v - lo).rem_euclid(hi - lo);
+            // rem_euclid of a tiny negative rounds to the whole period.
+            if t >= hi { lo } else { t }
+        };
+        DVec2::new(
+            if periodic[0] { w(p.x, self.xmin, self.xmax) } else { p.x },
+            if periodic[1] { w(p.y, self.ymin, self.ymax) } else { p.y },
+        )
+    }
+    /// This domain without borders along the `periodic` axes (unbounded
+    /// there): what a line may cross.
+    pub fn opened(&self, periodic: [bool; 2]) -> Domain {
+        let (inf, ninf) = (f64::INFINITY, f64::NEG_INFINITY);
+        Domain {
+            xmin: if periodic[0] { ninf } else { self.xmin },
+            xmax: if periodic[0] { inf } else { self.xmax },
+            ymin: if periodic[1] { ninf } else { self.ymin },
+            ymax: if periodic[1] { inf } else { self.ymax },
+        }
+    }
+    /// The periods along x and y (0 along an axis that is not periodic).
+    pub fn periods(&self, periodic: [bool; 2]) -> DVec2 {
+        DVec2::new(if periodic[0] { self.width() } else { 0.0 }, if periodic[1] { self.height() } else { 0.0 })
+    }
 }
 
 /// A first guess of a zero of the field and the box of the cell it is in.
@@ -99,6 +129,12 @@ pub trait VectorField: Send + Sync {
     fn zero_candidates(&self, offset: DVec2) -> Option<(Vec<ZeroCandidate>, f64)> {
         let _ = offset;
         None
+    }
+    /// Along which axes the field repeats, with the domain as one period
+    /// (`[field] periodic`, periodic.rs): lines and walks cross those
+    /// borders instead of stopping or reflecting there.
+    fn periodic(&self) -> [bool; 2] {
+        [false, false]
     }
     /// Grid resolution (nodes in x, y) for grid fields.
     fn resolution(&self) -> Option<[usize; 2]> {

@@ -74,26 +74,46 @@ pub enum Subtract {
 
 /// Builds the field `spec` describes (without any `subtract`).
 pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
+    build_periodic(spec, [false, false])
+}
+
+/// [`build`], repeating along the `periodic` axes (`[field] periodic`,
+/// periodic.rs): formulas must span whole periods over their domain; grids
+/// get the cell joining their last node to their first; meshes are refused.
+pub fn build_periodic(spec: &FieldSpec, periodic: [bool; 2]) -> Result<Box<dyn VectorField>, FieldError> {
+    let any = periodic[0] || periodic[1];
+    let repeat = |f: Box<dyn VectorField>| -> Result<Box<dyn VectorField>, FieldError> {
+        if !any {
+            return Ok(f);
+        }
+        Ok(Box::new(super::Periodic::analytic(f, periodic).map_err(FieldError::Invalid)?))
+    };
     Ok(match spec {
         FieldSpec::Analytic { name, params, slice, .. } if super::field3d::is_3d(name) => {
             let (axis, at) = slice.unwrap_or((SliceAxis::Z, 0.5));
-            Box::new(super::field3d::Field3::new(name, params)?.slice(axis, at)?)
+            repeat(Box::new(super::field3d::Field3::new(name, params)?.slice(axis, at)?))?
         }
-        FieldSpec::Analytic { name, params, domain, .. } => Box::new(Analytic::new(name, params, *domain)?),
-        FieldSpec::Expr { u, v, domain } => Box::new(Expr::new(u, v, *domain)?),
+        FieldSpec::Analytic { name, params, domain, .. } => repeat(Box::new(Analytic::new(name, params, *domain)?))?,
+        FieldSpec::Expr { u, v, domain } => repeat(Box::new(Expr::new(u, v, *domain)?))?,
         FieldSpec::File { path, slice, time, domain, vectors, transpose, level } => {
             let opts = loaders::Options { vectors: vectors.clone(), slice: *slice, time: *time, level: *level };
             match loaders::load_any(path, &opts)? {
                 loaders::Loaded::Grid(raw) => {
                     let raw = if *transpose { raw.transposed() } else { raw };
                     let grid = raw.slice(path, *slice, *time)?;
+                    let [nx, ny] = grid.resolution().expect("grids have a resolution");
+                    if any {
+                        let g = grid.domain();
+                        let spread = |n: usize, lo: f64, hi: f64| -> Vec<f64> {
+                            (0..n).map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64).collect()
+                        };
+                        let (xs, ys) = (spread(nx, g.xmin, g.xmax), spread(ny, g.ymin, g.ymax));
+                        return super::periodic::lattice(path, xs, ys, grid.nodes().to_vec(), periodic, *domain);
+                    }
                     match domain {
-                        Some(d) => {
-                            let [nx, ny] = grid.resolution().expect("grids have a resolution");
-                            Box::new(
-                                Grid::new(nx, ny, *d, grid.nodes().to_vec()).map_err(|m| FieldError::file(path, m))?,
-                            )
-                        }
+                        Some(d) => Box::new(
+                            Grid::new(nx, ny, *d, grid.nodes().to_vec()).map_err(|m| FieldError::file(path, m))?,
+                        ),
                         None => Box::new(grid),
                     }
                 }
@@ -109,7 +129,18 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
                     }
                     match other {
                         // The loader took the time step (VTK refuses one past 0, NetCDF reads it).
+                        loaders::Loaded::Rect(r) if any => {
+                            let (xs, ys, data) = r.slice(path, *slice, 0)?;
+                            super::periodic::lattice(path, xs, ys, data, periodic, None)?
+                        }
                         loaders::Loaded::Rect(r) => r.field(path, *slice, 0)?,
+                        loaders::Loaded::Mesh(_) if any => {
+                            return Err(FieldError::file(
+                                path,
+                                "[field] periodic: only for grids (uniform, rectilinear) and formulas, not meshes \
+                                 (resample the mesh to a grid, e.g. ParaView's Resample To Image)",
+                            ));
+                        }
                         loaders::Loaded::Mesh(m) => Box::new(Mesh::new(path, m)?),
                         loaders::Loaded::Grid(_) => unreachable!("handled above"),
                     }
@@ -182,5 +213,8 @@ impl VectorField for Subtracted {
     }
     fn topology_cells(&self) -> [usize; 2] {
         self.inner.topology_cells()
+    }
+    fn periodic(&self) -> [bool; 2] {
+        self.inner.periodic()
     }
 }

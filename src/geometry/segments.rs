@@ -61,6 +61,7 @@ mod tests {
         };
         let lines = Streamlines {
             domain: Domain::new(-1.0, -1.0, 1.0, 1.0),
+            periodic: [false, false],
             lines: vec![
                 line(&[(-0.9, -0.9), (-0.8, -0.9), (-0.7, -0.8)], &[0.0, 0.5, 1.0]),
                 line(&[(0.9, 0.9)], &[1.0]),

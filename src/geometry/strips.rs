@@ -236,6 +236,7 @@ mod tests {
     fn one_line(points: &[(f64, f64)], fade: &[f64], height: f64, domain: Domain) -> Streamlines {
         Streamlines {
             domain,
+            periodic: [false, false],
             lines: vec![Streamline {
                 points: points.iter().map(|&(x, y)| DVec2::new(x, y)).collect(),
                 fade: fade.to_vec(),

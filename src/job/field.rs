@@ -13,7 +13,7 @@ use crate::scene::RenderJob;
 /// scene file too (a data file's own errors already name that file, and a
 /// field file given directly is the job's source).
 pub fn build_field_of(job: &RenderJob, spec: &FieldSpec) -> Result<Box<dyn VectorField>, Error> {
-    let field = crate::field::spec::build(spec).map_err(|e| {
+    let field = crate::field::spec::build_periodic(spec, job.periodic).map_err(|e| {
         let m = e.to_string();
         if m.starts_with(&job.source.display().to_string()) {
             Error::Input(m)

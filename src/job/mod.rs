@@ -48,6 +48,12 @@ fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Stream
         let s = &job.streamlines;
         let lines =
             streamlines::json::from_json_in(path, &text, s.fade, s.d_sep, s.unit, job.seed).map_err(Error::Input)?;
+        // `[field] periodic` over a lines file that does not say it.
+        let lines = if job.periodic != [false, false] && lines.periodic == [false, false] {
+            streamlines::periodic::pieces(&lines, job.periodic)
+        } else {
+            lines
+        };
         if lines.lines.is_empty() && job.method.is_monte_carlo() {
             return Err(Error::Input(format!(
                 "{}: no lines: {} needs at least one streamline",
@@ -143,6 +149,18 @@ pub fn check_validation(log: &ValidationLog) -> Result<(), Error> {
     }
 }
 
+/// How far (a fraction of the domain's longer side) the lines method draws
+/// lines across the borders of a periodic domain: a stroke's width and
+/// its arrowheads spill over the seam.
+const DRAWN_MARGIN: f64 = 0.05;
+
+/// The lines the lines method draws: over a periodic domain, with their
+/// copies across its borders.
+fn drawn_lines(lines: &Streamlines) -> std::borrow::Cow<'_, Streamlines> {
+    let d = lines.domain;
+    streamlines::periodic::with_copies(lines, DRAWN_MARGIN * d.width().max(d.height()))
+}
+
 /// The lines method's paint for `job` (colour and width along the lines,
 /// where it asks for them) and the colour range used.
 fn line_paint(
@@ -194,8 +212,9 @@ fn render_vector(job: &RenderJob, options: &RenderOptions, t0: Instant) -> Resul
     if let Some(p) = &bar_path {
         crate::output::check_writable(p)?;
     }
-    let (paint, range) = line_paint(job, &lines, &job_field)?;
-    let d = crate::render::vector::write_vector(&job.output, &lines, size, &job.line_style(&lines.domain), &paint)?;
+    let drawn = drawn_lines(&lines);
+    let (paint, range) = line_paint(job, &drawn, &job_field)?;
+    let d = crate::render::vector::write_vector(&job.output, &drawn, size, &job.line_style(&lines.domain), &paint)?;
     report.render_s = t1.elapsed().as_secs_f64();
     if let Some(range) = range {
         let map = ColorSpec::new(job.color, job.colormap, job.color_range).map;
@@ -315,6 +334,13 @@ pub fn render_raster(
     let size = resolve_size(job.size, &lines.domain);
     report.size = size;
     report.lines = lines.lines.len();
+    if job.method == crate::render::Method::Grid && lines.periodic != [false, false] {
+        return Err(Error::Input(format!(
+            "{}: the grid method does not solve over a periodic domain yet (its solver has Neumann borders): \
+             use wos",
+            job.source.display()
+        )));
+    }
     let (mut raster, encoding) = if job.method == crate::render::Method::Grid {
         on_gpu(options, &mut report, |ctx, report| {
             let t1 = Instant::now();
@@ -334,9 +360,10 @@ pub fn render_raster(
         })?
     } else {
         let t1 = Instant::now();
-        let (paint, range) = line_paint(job, lines, &job_field)?;
+        let drawn = drawn_lines(lines);
+        let (paint, range) = line_paint(job, &drawn, &job_field)?;
         let style = job.line_style(&lines.domain);
-        let r = crate::render::lines::render_lines_painted(lines, size[0], size[1], &style, &paint);
+        let r = crate::render::lines::render_lines_painted(&drawn, size[0], size[1], &style, &paint);
         report.render_s = t1.elapsed().as_secs_f64();
         if let Some(range) = range {
             // The ink is coloured already: no gray times colormap below.
@@ -630,8 +657,9 @@ pub fn write_streamlines_with(
     });
     if matches!(ext.as_str(), "svg" | "pdf") {
         let size = resolve_size(job.size, &lines.domain);
-        let (paint, _) = line_paint(job, &lines, &job_field)?;
-        crate::render::vector::write_vector(out, &lines, size, &job.line_style(&lines.domain), &paint)?;
+        let drawn = drawn_lines(&lines);
+        let (paint, _) = line_paint(job, &drawn, &job_field)?;
+        crate::render::vector::write_vector(out, &drawn, size, &job.line_style(&lines.domain), &paint)?;
         let r = if report { Some(placement_report_in(job, &lines, &job_field)?) } else { None };
         return Ok((lines.lines.len(), times, r));
     }

@@ -1,6 +1,8 @@
 //! CPU reference of glsl/lic.comp (line integral convolution, Cabral &
 //! Leedom 1993) on the same inputs ([`LicInput`]: the field at the pixel
-//! centres and the noise texture), in f64, written for obviousness.
+//! centres and the noise texture), in f64, written for obviousness. Along
+//! periodic axes a position is moved by whole images into the image
+//! before each lookup (lic.comp wraps texel indices instead).
 
 use crate::render::lic::{Kernel, LicInput, LicSettings};
 
@@ -9,8 +11,9 @@ fn bilinear<T: Copy>(input: &LicInput, data: &[T], q: [f64; 2], get: impl Fn(T) 
     let f = [q[0] - 0.5, q[1] - 0.5];
     let lo = [f[0].floor(), f[1].floor()];
     let t = [f[0] - lo[0], f[1] - lo[1]];
-    let ix = |x: f64| (x as i64).clamp(0, w - 1) as usize;
-    let iy = |y: f64| (y as i64).clamp(0, h - 1) as usize;
+    let (px, py) = (input.periodic[0], input.periodic[1]);
+    let ix = |x: f64| if px { (x as i64).rem_euclid(w) as usize } else { (x as i64).clamp(0, w - 1) as usize };
+    let iy = |y: f64| if py { (y as i64).rem_euclid(h) as usize } else { (y as i64).clamp(0, h - 1) as usize };
     let (x0, x1, y0, y1) = (ix(lo[0]), ix(lo[0] + 1.0), iy(lo[1]), iy(lo[1] + 1.0));
     let at = |x: usize, y: usize| get(data[y * w as usize + x]);
     let (a, b, c, d) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
@@ -21,7 +24,8 @@ fn bilinear<T: Copy>(input: &LicInput, data: &[T], q: [f64; 2], get: impl Fn(T) 
 /// The LIC image (row 0 at the top).
 pub fn render(input: &LicInput, settings: &LicSettings) -> Vec<f64> {
     let (w, h) = (input.width as usize, input.height as usize);
-    let inside = |q: [f64; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= w as f64 && q[1] <= h as f64;
+    let [px, py] = input.periodic;
+    let inside = |q: [f64; 2]| (px || (q[0] >= 0.0 && q[0] <= w as f64)) && (py || (q[1] >= 0.0 && q[1] <= h as f64));
     let dir = |q: [f64; 2], sign: f64| -> Option<[f64; 2]> {
         if !inside(q) {
             return None;

@@ -10,7 +10,9 @@
 //! balls of radius min(R, distance to the nearest boundary closed at h),
 //! less a few rounding units (`render::wos::step_shrink`);
 //! the next point uniform on the circle, folded back into the image at its
-//! borders (Neumann); the walk ends within ε of a closed boundary with the
+//! borders (Neumann), or wrapped along periodic axes, where distances are
+//! to the nearest copy of a line a period over (brute force over the nine
+//! shifts, where the GPU files copies of the lines across the borders); the walk ends within ε of a closed boundary with the
 //! gray of the side it stands on; at the step limit it takes the side of
 //! the nearest closed boundary at any distance.
 //!
@@ -21,7 +23,7 @@ use rand::{Rng, SeedableRng};
 
 use super::queries::nearest_segment;
 use crate::gpu::shared::{LineGray, Segment};
-use crate::render::wos::{DEFAULT_RADIUS_D_SEP, WosSettings};
+use crate::render::wos::WosSettings;
 use crate::streamlines::Streamlines;
 
 /// Which estimator to run.
@@ -48,6 +50,18 @@ pub struct ReferenceImage {
     pub limited: u64,
 }
 
+/// `x` moved by whole periods into [lo, hi).
+fn wrap(x: f64, lo: f64, hi: f64) -> f64 {
+    lo + (x - lo).rem_euclid(hi - lo)
+}
+
+/// The next point of a walk, back in the domain: wrapped along `periodic`
+/// axes, mirrored at the other borders.
+pub(crate) fn into_domain(p: [f64; 2], d: &crate::field::Domain, periodic: [bool; 2]) -> [f64; 2] {
+    let f = |v: f64, lo: f64, hi: f64, wraps: bool| if wraps { wrap(v, lo, hi) } else { fold(v, lo, hi) };
+    [f(p[0], d.xmin, d.xmax, periodic[0]), f(p[1], d.ymin, d.ymax, periodic[1])]
+}
+
 fn fold(x: f64, lo: f64, hi: f64) -> f64 {
     let w = hi - lo;
     let t = (x - lo).rem_euclid(2.0 * w);
@@ -64,6 +78,9 @@ pub(crate) struct Problem {
     pub eps: f64,
     pub shrink: f64,
     pub max_fade: f32,
+    /// The periods (0 along an axis that is not periodic).
+    pub periods: [f64; 2],
+    pub periodic: [bool; 2],
 }
 
 impl Problem {
@@ -71,11 +88,30 @@ impl Problem {
         let segs: Vec<Segment> = crate::geometry::segments::boundary(lines);
         let grays: Vec<LineGray> = crate::geometry::segments::line_grays(lines);
         let d = lines.domain;
-        let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * d.width()) as f32 as f64;
+        let radius = crate::render::wos::radius_cap(lines, settings, d_sep) as f32 as f64;
         let eps = (settings.epsilon * d.width()) as f32 as f64;
         let shrink = crate::render::wos::step_shrink(&d, settings.epsilon * d.width()) as f32 as f64;
         let max_fade = segs.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
-        Problem { segs, grays, radius, eps, shrink, max_fade }
+        let p = d.periods(lines.periodic);
+        Problem { segs, grays, radius, eps, shrink, max_fade, periods: [p.x, p.y], periodic: lines.periodic }
+    }
+
+    /// The nearest boundary closed at `height` within `cap` of `p`: over
+    /// every shift of `p` by whole periods (-1, 0, 1 along periodic axes).
+    pub fn nearest(&self, p: [f64; 2], height: f32, cap: Option<f64>) -> Option<super::queries::NearestHit> {
+        let ks = |period: f64| if period > 0.0 { -1..=1 } else { 0..=0 };
+        let mut best: Option<super::queries::NearestHit> = None;
+        for j in ks(self.periods[1]) {
+            for i in ks(self.periods[0]) {
+                let q = [p[0] + i as f64 * self.periods[0], p[1] + j as f64 * self.periods[1]];
+                if let Some(hit) = nearest_segment(&self.segs, q, height, cap)
+                    && best.as_ref().is_none_or(|b| hit.distance < b.distance)
+                {
+                    best = Some(hit);
+                }
+            }
+        }
+        best
     }
 }
 
@@ -90,7 +126,8 @@ pub fn render(
     seed: u64,
     variant: Variant,
 ) -> ReferenceImage {
-    let Problem { segs, grays, radius, eps, shrink, max_fade } = Problem::new(lines, settings, d_sep);
+    let problem = Problem::new(lines, settings, d_sep);
+    let Problem { ref segs, ref grays, radius, eps, shrink, max_fade, periodic, .. } = problem;
     let d = lines.domain;
     let (w, h) = (size[0] as usize, size[1] as usize);
     let gray = |hit: &super::queries::NearestHit| {
@@ -119,21 +156,21 @@ pub fn render(
                 let mut cap = radius;
                 let mut value = 0.0;
                 for step in 1..=settings.max_steps {
-                    let hit = nearest_segment(&segs, p, height, Some(cap));
+                    let hit = problem.nearest(p, height, Some(cap));
                     steps += 1;
                     if let Some(hit) = hit.filter(|x| x.distance <= eps) {
                         value = gray(&hit);
                         break;
                     }
                     if step == settings.max_steps {
-                        value = nearest_segment(&segs, p, height, None).map_or(0.0, |x| gray(&x));
+                        value = problem.nearest(p, height, None).map_or(0.0, |x| gray(&x));
                         limited += 1;
                         break;
                     }
                     let dist = hit.map_or(cap, |x| x.distance);
                     let r = dist - shrink;
                     let a = std::f64::consts::TAU * rng.random::<f64>();
-                    p = [fold(p[0] + r * a.cos(), d.xmin, d.xmax), fold(p[1] + r * a.sin(), d.ymin, d.ymax)];
+                    p = into_domain([p[0] + r * a.cos(), p[1] + r * a.sin()], &d, periodic);
                     cap = if hit.is_some() { radius.min(2.0 * dist) } else { radius };
                 }
                 s1 += value;

@@ -47,7 +47,6 @@
 
 use rand::{Rng, SeedableRng};
 
-use super::queries::nearest_segment;
 use super::wos::{Problem, ReferenceImage};
 use crate::render::wos::WosSettings;
 use crate::streamlines::Streamlines;
@@ -108,12 +107,6 @@ struct Ball {
     y: [f64; 2],
 }
 
-fn fold(x: f64, lo: f64, hi: f64) -> f64 {
-    let w = hi - lo;
-    let t = (x - lo).rem_euclid(2.0 * w);
-    lo + if t > w { 2.0 * w - t } else { t }
-}
-
 /// Renders `lines` at `size` with `rounds` rounds of `cache.strata` walks
 /// per pixel each; `d_sep` in domain units (the default R is twice it).
 #[allow(clippy::too_many_arguments)]
@@ -127,7 +120,8 @@ pub fn render(
     seed: u64,
     variant: Variant,
 ) -> ReferenceImage {
-    let Problem { segs, grays, radius, eps, shrink, max_fade } = Problem::new(lines, settings, d_sep);
+    let problem = Problem::new(lines, settings, d_sep);
+    let Problem { ref segs, ref grays, radius, eps, shrink, max_fade, periodic, .. } = problem;
     let d = lines.domain;
     let (w, h) = (size[0] as usize, size[1] as usize);
     let (pw, ph) = (d.width() / w as f64, d.height() / h as f64);
@@ -151,8 +145,9 @@ pub fn render(
             // The evaluation point of a pixel seen from its mirror image (i, j)
             // (unfolded indices): the folded pixel and the point.
             let point = |i: i64, j: i64| -> (usize, [f64; 2]) {
-                let (fi, mx) = fold_index(i, w as i64);
-                let (fj, my) = fold_index(j, h as i64);
+                // Along periodic axes the image repeats instead.
+                let (fi, mx) = if periodic[0] { (i.rem_euclid(w as i64), false) } else { fold_index(i, w as i64) };
+                let (fj, my) = if periodic[1] { (j.rem_euclid(h as i64), false) } else { fold_index(j, h as i64) };
                 let q = fj as usize * w + fi as usize;
                 let [jx, jy] = shared;
                 let x = d.xmin + (i as f64 + if mx { 1.0 - jx } else { jx }) * pw;
@@ -174,12 +169,12 @@ pub fn render(
                 let mut cap = radius;
                 let mut balls = Vec::new();
                 for step in 1..=settings.max_steps {
-                    let hit = nearest_segment(&segs, p, height, Some(cap));
+                    let hit = problem.nearest(p, height, Some(cap));
                     if let Some(hit) = hit.filter(|x| x.distance <= eps) {
                         return (balls, gray(&hit), step as u64, false);
                     }
                     if step == settings.max_steps {
-                        let v = nearest_segment(&segs, p, height, None).map_or(0.0, |x| gray(&x));
+                        let v = problem.nearest(p, height, None).map_or(0.0, |x| gray(&x));
                         return (balls, v, step as u64, true);
                     }
                     let dist = hit.map_or(cap, |x| x.distance);
@@ -189,7 +184,7 @@ pub fn render(
                     if balls.len() < MAX_BALLS {
                         balls.push(Ball { p, r: rr, y });
                     }
-                    p = [fold(y[0], d.xmin, d.xmax), fold(y[1], d.ymin, d.ymax)];
+                    p = super::wos::into_domain(y, &d, periodic);
                     cap = if hit.is_some() { radius.min(2.0 * dist) } else { radius };
                 }
                 unreachable!("the step limit ends every walk")

@@ -29,7 +29,7 @@ use ash::vk;
 use serde::{Deserialize, Serialize};
 
 use crate::field::VectorField;
-use crate::gpu::shared::{LIC_FLAG_HANN, LIC_FLAG_RAMP, LIC_FLAG_SPEED, LicParams};
+use crate::gpu::shared::{LIC_FLAG_HANN, LIC_FLAG_RAMP, LIC_FLAG_SPEED, LIC_FLAG_WRAP_X, LIC_FLAG_WRAP_Y, LicParams};
 use crate::gpu::{Bind, BindingKind, Buffer, ComputePipeline, Context, GpuError, GpuResult, MemoryKind, Recorder};
 use crate::output::Encoding;
 use crate::render::accumulate::Accumulator;
@@ -115,6 +115,8 @@ pub struct LicInput {
     pub noise: Vec<f32>,
     pub min_speed: f32,
     pub max_speed: f32,
+    /// The field's periodic axes: streamlines and lookups wrap there.
+    pub periodic: [bool; 2],
 }
 
 impl LicInput {
@@ -151,6 +153,7 @@ impl LicInput {
             noise,
             min_speed,
             max_speed: max_pixel_speed.max(f32::MIN_POSITIVE),
+            periodic: field.periodic(),
         }
     }
 
@@ -172,6 +175,12 @@ impl LicInput {
         }
         if settings.speed {
             flags |= LIC_FLAG_SPEED;
+        }
+        if self.periodic[0] {
+            flags |= LIC_FLAG_WRAP_X;
+        }
+        if self.periodic[1] {
+            flags |= LIC_FLAG_WRAP_Y;
         }
         LicParams {
             width: self.width,

@@ -307,6 +307,7 @@ mod tests {
     fn one(points: Vec<DVec2>, fade: Vec<f64>) -> Streamlines {
         Streamlines {
             domain: Domain::new(0.0, 0.0, 1.0, 1.0),
+            periodic: [false, false],
             lines: vec![Streamline {
                 points,
                 fade,

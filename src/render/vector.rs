@@ -406,7 +406,11 @@ mod tests {
                 .collect();
             Streamline { points, fade, g_left: 0.0, g_right: 1.0, height: 0.0, kind: LineKind::Streamline }
         };
-        Streamlines { domain: Domain::new(0.0, 0.0, 2.0, 1.0), lines: vec![line(0.3, 300), line(0.7, 200)] }
+        Streamlines {
+            domain: Domain::new(0.0, 0.0, 2.0, 1.0),
+            lines: vec![line(0.3, 300), line(0.7, 200)],
+            periodic: [false, false],
+        }
     }
 
     #[test]

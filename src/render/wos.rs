@@ -142,6 +142,32 @@ pub fn step_shrink(domain: &crate::field::Domain, epsilon: f64) -> f64 {
     (16.0 * f32::EPSILON as f64 * scale).min(0.5 * epsilon)
 }
 
+/// The ball radius cap R (domain units) for `lines`: `[wos] radius` or
+/// [`DEFAULT_RADIUS_D_SEP`]·d_sep; over a periodic domain at most a quarter
+/// period, the reach of the lines' copies across its borders
+/// ([`periodic_lines`]).
+pub fn radius_cap(lines: &Streamlines, settings: &WosSettings, d_sep: f64) -> f64 {
+    let r = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * lines.domain.width());
+    let p = lines.domain.periods(lines.periodic);
+    let shortest = [p.x, p.y].into_iter().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+    r.min(0.25 * shortest)
+}
+
+/// What a walk's distance queries see: `lines`, and over a periodic domain
+/// their copies across its borders within the radius cap R, so that a
+/// ball of radius up to R about any point of the domain meets every line
+/// it would meet on the unrolled plane; walks then wrap (wos.comp).
+pub fn periodic_lines(lines: &Streamlines, radius: f64) -> std::borrow::Cow<'_, Streamlines> {
+    crate::streamlines::periodic::with_copies(lines, 1.01 * radius)
+}
+
+/// `WosParams::flags` for the periodic axes of `lines`.
+pub fn wrap_flags(lines: &Streamlines) -> u32 {
+    use crate::gpu::shared::{WOS_FLAG_WRAP_X, WOS_FLAG_WRAP_Y};
+    let x = if lines.periodic[0] { WOS_FLAG_WRAP_X } else { 0 };
+    x | if lines.periodic[1] { WOS_FLAG_WRAP_Y } else { 0 }
+}
+
 /// The boundary of `lines` as the WoS queries see it, its segment count
 /// and the ball radius cap R (domain units); an input error where nothing
 /// is closed.
@@ -151,9 +177,11 @@ pub(crate) fn boundary_scene(
     settings: &WosSettings,
     d_sep: f64,
 ) -> Result<(SegmentScene, usize, f32), crate::Error> {
-    let segments = crate::geometry::segments::boundary(lines);
-    let grays = crate::geometry::segments::line_grays(lines);
-    let radius = settings.radius.map_or(DEFAULT_RADIUS_D_SEP * d_sep, |r| r * lines.domain.width()) as f32;
+    let radius = radius_cap(lines, settings, d_sep);
+    let lines = periodic_lines(lines, radius);
+    let segments = crate::geometry::segments::boundary(&lines);
+    let grays = crate::geometry::segments::line_grays(&lines);
+    let radius = radius as f32;
     let closed = segments.iter().any(|s| s.fade_a > 0.0 || s.fade_b > 0.0);
     if segments.is_empty() || (settings.transmissive && !closed) {
         return Err(crate::Error::Input(
@@ -235,7 +263,8 @@ impl WosPass {
             epsilon: epsilon as f32,
             h_max: scene.max_fade,
             flags: if settings.transmissive { 0 } else { WOS_FLAG_OPAQUE }
-                | if settings.sampler == Sampler::Independent { WOS_FLAG_INDEPENDENT } else { 0 },
+                | if settings.sampler == Sampler::Independent { WOS_FLAG_INDEPENDENT } else { 0 }
+                | wrap_flags(lines),
             shrink: shrink as f32,
             domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
             ..Default::default()

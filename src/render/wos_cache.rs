@@ -92,6 +92,7 @@ impl WosCachePass {
             reach: settings.reach as f32,
             strata: settings.strata,
             domain: [d.xmin as f32, d.ymin as f32, d.xmax as f32, d.ymax as f32],
+            flags: crate::render::wos::wrap_flags(lines),
             ..Default::default()
         };
         let figures = WosFigures {

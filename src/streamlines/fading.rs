@@ -30,6 +30,12 @@ pub fn on_border(d: &Domain, p: DVec2) -> bool {
     d.distance_to_border(p) <= 1e-9 * d.width().max(d.height())
 }
 
+/// [`on_border`] of `borders` (a domain opened along periodic axes) at the
+/// tolerance of `domain`.
+fn on_border_of(borders: &Domain, domain: &Domain, p: DVec2) -> bool {
+    borders.distance_to_border(p) <= 1e-9 * domain.width().max(domain.height())
+}
+
 /// Per-point fade values of a polyline. `fade_len = [start, end]`; `None`
 /// means that end is not faded.
 pub fn fade_values(points: &[DVec2], fade_len: [Option<f64>; 2]) -> Vec<f64> {
@@ -64,7 +70,22 @@ pub fn end_fade_lengths(
     fade_len: f64,
     d_sep: f64,
 ) -> Vec<[Option<f64>; 2]> {
-    let ends: Vec<DVec2> = lines.iter().flat_map(|(p, _)| [p[0], p[p.len() - 1]]).collect();
+    end_fade_lengths_in(domain, [false, false], lines, fade_len, d_sep)
+}
+
+/// [`end_fade_lengths`] over a domain that is one period along the
+/// `periodic` axes: lines (unwrapped) cross those borders, so an end there
+/// is an end like any other, and ends are compared moved into the domain.
+pub fn end_fade_lengths_in(
+    domain: &Domain,
+    periodic: [bool; 2],
+    lines: &[(&[DVec2], bool)],
+    fade_len: f64,
+    d_sep: f64,
+) -> Vec<[Option<f64>; 2]> {
+    let ends: Vec<DVec2> =
+        lines.iter().flat_map(|(p, _)| [p[0], p[p.len() - 1]]).map(|e| domain.wrap(e, periodic)).collect();
+    let borders = domain.opened(periodic);
     let radius = 2.0 * d_sep;
     // Bucket the ends so counting neighbours is linear.
     let mut grid = std::collections::HashMap::<(i64, i64), Vec<usize>>::new();
@@ -101,12 +122,12 @@ pub fn end_fade_lengths(
     lines
         .iter()
         .enumerate()
-        .map(|(li, (pts, closed))| {
+        .map(|(li, (_, closed))| {
             if *closed {
                 return [None, None];
             }
             let one = |k: usize, p: DVec2| {
-                if on_border(domain, p) || joined(2 * li + k) {
+                if on_border_of(&borders, domain, p) || joined(2 * li + k) {
                     None
                 } else if clustered(2 * li + k) {
                     Some(reduced)
@@ -114,7 +135,7 @@ pub fn end_fade_lengths(
                     Some(fade_len)
                 }
             };
-            [one(0, pts[0]), one(1, pts[pts.len() - 1])]
+            [one(0, ends[2 * li]), one(1, ends[2 * li + 1])]
         })
         .collect()
 }

@@ -9,6 +9,14 @@
 //! a rejected line are dropped without rebuilding; and kiddo's float trees
 //! fail when more items than a bucket share one coordinate, which straight
 //! streamlines (all points at one y) produce.
+//!
+//! Over a periodic domain ([`SegmentIndex::periodic`]) distances are taken
+//! across the periodic borders: each segment is filed moved by whole
+//! periods into the domain, with copies a period away wherever they come
+//! within the index's margin of the domain; a query point is moved into the
+//! domain the same way, and what a query hands back (the segments its
+//! filter sees, the nearest point) is moved back into the caller's frame.
+//! Queries must then keep their radius within the margin.
 
 use glam::DVec2;
 
@@ -22,6 +30,16 @@ pub struct Segment {
     pub b: DVec2,
     pub line: u32,
     pub s: f64,
+}
+
+/// `s` moved by `shift` back into a caller's frame (from the domain's).
+#[inline]
+fn moved(s: &Segment, shift: DVec2) -> std::borrow::Cow<'_, Segment> {
+    if shift == DVec2::ZERO {
+        std::borrow::Cow::Borrowed(s)
+    } else {
+        std::borrow::Cow::Owned(Segment { a: s.a - shift, b: s.b - shift, ..*s })
+    }
 }
 
 /// The point of segment `a`–`b` nearest `p`.
@@ -39,6 +57,12 @@ pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
 
 pub struct SegmentIndex {
     origin: DVec2,
+    /// The domain and its periods (0 along an axis that is not periodic).
+    domain: Domain,
+    periodic: [bool; 2],
+    periods: DVec2,
+    /// Copies of segments are filed within this distance outside the domain.
+    margin: f64,
     cell: f64,
     nx: usize,
     ny: usize,
@@ -53,7 +77,44 @@ impl SegmentIndex {
         let cell = cell.max(domain.width().max(domain.height()) / 2048.0);
         let nx = ((domain.width() / cell).ceil() as usize).max(1);
         let ny = ((domain.height() / cell).ceil() as usize).max(1);
-        SegmentIndex { origin: domain.min(), cell, nx, ny, cells: vec![Vec::new(); nx * ny], segments: Vec::new() }
+        SegmentIndex {
+            origin: domain.min(),
+            domain,
+            periodic: [false, false],
+            periods: DVec2::ZERO,
+            margin: 0.0,
+            cell,
+            nx,
+            ny,
+            cells: vec![Vec::new(); nx * ny],
+            segments: Vec::new(),
+        }
+    }
+
+    /// [`Self::new`] over a domain that is one period along the `periodic`
+    /// axes: queries of radius up to `margin` see across those borders.
+    pub fn periodic(domain: Domain, cell: f64, periodic: [bool; 2], margin: f64) -> SegmentIndex {
+        let mut index = SegmentIndex::new(domain, cell);
+        if periodic[0] || periodic[1] {
+            index.periodic = periodic;
+            index.periods = domain.periods(periodic);
+            index.margin = margin;
+        }
+        index
+    }
+
+    fn is_periodic(&self) -> bool {
+        self.periods != DVec2::ZERO
+    }
+
+    /// `p` in the domain's frame, and what was added to move it there.
+    #[inline]
+    fn frame(&self, p: DVec2) -> (DVec2, DVec2) {
+        if !self.is_periodic() {
+            return (p, DVec2::ZERO);
+        }
+        let q = self.domain.wrap(p, self.periodic);
+        (q, q - p)
     }
 
     fn cell_of(&self, p: DVec2) -> (isize, isize) {
@@ -74,8 +135,36 @@ impl SegmentIndex {
         (i0..i1 + 1, j0..j1 + 1)
     }
 
-    /// Adds a segment; returns its id.
+    /// Adds a segment (and, over a periodic domain, its copies a period
+    /// away that come within the margin); returns its id.
     pub fn insert(&mut self, seg: Segment) -> u32 {
+        if !self.is_periodic() {
+            return self.file(seg);
+        }
+        let (_, shift) = self.frame(seg.a);
+        let at = |seg: &Segment, d: DVec2| Segment { a: seg.a + d, b: seg.b + d, ..*seg };
+        let seg = at(&seg, shift);
+        let id = self.file(seg);
+        let (lo, hi) = (self.domain.min() - self.margin, self.domain.max() + self.margin);
+        let reach = |p: f64, len: f64| if p > 0.0 { ((self.margin + len) / p).ceil() as i64 + 1 } else { 0 };
+        let extent = (seg.b - seg.a).abs();
+        let (kx, ky) = (reach(self.periods.x, extent.x), reach(self.periods.y, extent.y));
+        for j in -ky..=ky {
+            for i in -kx..=kx {
+                if i == 0 && j == 0 {
+                    continue;
+                }
+                let copy = at(&seg, DVec2::new(i as f64 * self.periods.x, j as f64 * self.periods.y));
+                if copy.a.max(copy.b).cmpge(lo).all() && copy.a.min(copy.b).cmple(hi).all() {
+                    self.file(copy);
+                }
+            }
+        }
+        id
+    }
+
+    /// Files one segment in its buckets; returns its id.
+    fn file(&mut self, seg: Segment) -> u32 {
         let id = self.segments.len() as u32;
         let (cols, rows) = self.buckets(&seg);
         for j in rows {
@@ -121,6 +210,7 @@ impl SegmentIndex {
         r: f64,
         mut keep: impl FnMut(&Segment) -> bool,
     ) -> Option<(f64, DVec2)> {
+        let (p, shift) = self.frame(p);
         let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
         let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
         let mut best = r;
@@ -130,14 +220,14 @@ impl SegmentIndex {
                 for &id in &self.cells[j * self.nx + i] {
                     let s = &self.segments[id as usize];
                     let d = point_segment_distance(p, s.a, s.b);
-                    if d < best && keep(s) {
+                    if d < best && keep(&moved(s, shift)) {
                         best = d;
                         found = Some(s);
                     }
                 }
             }
         }
-        found.map(|s| (best, closest_point(p, s.a, s.b)))
+        found.map(|s| (best, closest_point(p, s.a, s.b) - shift))
     }
 
     /// Whether any live segment accepted by `keep` is closer than `r` to `p`
@@ -145,6 +235,7 @@ impl SegmentIndex {
     /// repeats `nearest_within`'s on purpose: a shared iterator (flat_map
     /// over buckets) measured 27% more instructions for a whole placement.
     pub fn any_within(&self, p: DVec2, r: f64, mut keep: impl FnMut(&Segment) -> bool) -> bool {
+        let (p, shift) = self.frame(p);
         let (i0, j0) = self.clamp(self.cell_of(p - DVec2::splat(r)));
         let (i1, j1) = self.clamp(self.cell_of(p + DVec2::splat(r)));
         let r2 = r * r;
@@ -155,7 +246,7 @@ impl SegmentIndex {
                     let d = s.b - s.a;
                     let l2 = d.length_squared();
                     let t = if l2 > 0.0 { ((p - s.a).dot(d) / l2).clamp(0.0, 1.0) } else { 0.0 };
-                    if (s.a + d * t - p).length_squared() < r2 && keep(s) {
+                    if (s.a + d * t - p).length_squared() < r2 && keep(&moved(s, shift)) {
                         return true;
                     }
                 }
@@ -275,6 +366,43 @@ mod tests {
                 .map(|s| point_segment_distance(p, s.a, s.b))
                 .fold(f64::INFINITY, f64::min);
             assert!((idx.nearest(p).unwrap() - all).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn periodic_queries_see_across_the_borders() {
+        // Periodic along x only: distances are to the nearest copy a period over.
+        let dom = Domain::new(0.0, 0.0, 2.0, 1.0);
+        let mut idx = SegmentIndex::periodic(dom, 0.05, [true, false], 0.3);
+        let rnd = |i: u32, k: u32| crate::rng::rand4(11, i, k, 0);
+        let mut segs = Vec::new();
+        for i in 0..500u32 {
+            let r = rnd(i, 0);
+            // Unwrapped: anywhere in three periods.
+            let a = DVec2::new(-2.0 + 6.0 * r[0] as f64, r[1] as f64);
+            let b = a + DVec2::new(r[2] as f64 - 0.5, r[3] as f64 - 0.5) * 0.05;
+            let seg = Segment { a, b, line: i, s: 0.0 };
+            idx.insert(seg);
+            segs.push(seg);
+        }
+        for q in 0..1000u32 {
+            let r = rnd(q, 1);
+            let p = DVec2::new(-2.0 + 6.0 * r[0] as f64, r[1] as f64);
+            let radius = 0.01 + 0.29 * r[2] as f64;
+            let brute = segs
+                .iter()
+                .flat_map(|s| (-4..=4).map(move |k| point_segment_distance(p + DVec2::X * (2.0 * k as f64), s.a, s.b)))
+                .fold(f64::INFINITY, f64::min);
+            let got = idx.nearest_point_within(p, radius, |_| true);
+            assert_eq!(idx.any_within(p, radius, |_| true), got.is_some(), "{p}");
+            match got {
+                Some((d, near)) => {
+                    assert!((d - brute).abs() < 1e-12, "{p}: {d} vs {brute}");
+                    // The point comes back in the caller's frame.
+                    assert!(((near - p).length() - d).abs() < 1e-9, "{p}: {near}");
+                }
+                None => assert!(brute >= radius, "{p}: missed {brute} < {radius}"),
+            }
         }
     }
 

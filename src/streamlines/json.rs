@@ -4,7 +4,10 @@
 //! "kind":"streamline"|"separatrix"}], "params":{...}}`.
 //! Reading it back renders exactly those lines; a missing `fade`, `g_left`,
 //! `g_right` or `height` is generated from the seed (fade by the rules of
-//! fading.rs with the given fade distance).
+//! fading.rs with the given fade distance). `"periodic":[x, y]` (written
+//! only where true) says the domain is one period along those axes: lines
+//! crossing those borders are cut there on reading (periodic.rs), and
+//! renderers see across them.
 
 use std::path::Path;
 
@@ -39,8 +42,14 @@ fn default_kind() -> LineKind {
 struct File {
     domain: [f64; 4],
     lines: Vec<FileLine>,
+    #[serde(default, skip_serializing_if = "not_periodic")]
+    periodic: [bool; 2],
     #[serde(default)]
     params: serde_json::Value,
+}
+
+fn not_periodic(p: &[bool; 2]) -> bool {
+    !p[0] && !p[1]
 }
 
 /// The JSON text of `lines`, with `params` recorded as given.
@@ -60,6 +69,7 @@ pub fn to_json(lines: &Streamlines, params: serde_json::Value) -> String {
                 kind: l.kind,
             })
             .collect(),
+        periodic: lines.periodic,
         params,
     };
     serde_json::to_string(&file).expect("plain data serializes")
@@ -155,7 +165,8 @@ pub fn from_json_in(
             l.fade = if fade_len > 0.0 { fading::fade_values(&l.points, ends) } else { vec![1.0; l.points.len()] };
         }
     }
-    Ok(Streamlines { domain, lines })
+    let lines = Streamlines { domain, lines, periodic: [false, false] };
+    Ok(if not_periodic(&file.periodic) { lines } else { super::periodic::pieces(&lines, file.periodic) })
 }
 
 #[cfg(test)]
@@ -187,7 +198,7 @@ mod tests {
             height: 0.05,
             kind: LineKind::Separatrix,
         };
-        let s = Streamlines { domain: d, lines: vec![l] };
+        let s = Streamlines { domain: d, lines: vec![l], periodic: [false, false] };
         let text = to_json(&s, serde_json::json!({"d_sep": 0.02}));
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert_eq!(v["domain"], serde_json::json!([-1.0, -1.0, 1.0, 1.0]));

@@ -11,6 +11,7 @@
 pub mod fading;
 pub mod index;
 pub mod json;
+pub mod periodic;
 pub mod placement;
 pub mod report;
 pub mod vtp;
@@ -248,6 +249,10 @@ pub fn min_speed(field: &dyn VectorField) -> f64 {
 pub struct Streamlines {
     pub domain: Domain,
     pub lines: Vec<Streamline>,
+    /// Along which axes the domain is one period of the flow: lines are cut
+    /// into pieces at those borders (periodic.rs), each piece inside the
+    /// domain, and renderers add their copies a period away.
+    pub periodic: [bool; 2],
 }
 
 /// The attributes (g_left, g_right, height) of line `index` under `seed`.
@@ -258,8 +263,22 @@ pub fn attributes(seed: u32, index: usize) -> (f64, f64, f64) {
 
 /// Fades and attributes for placed lines.
 pub fn finish(domain: Domain, placed: Vec<PlacedLine>, fade_len: f64, d_sep: f64, seed: u32) -> Streamlines {
+    finish_in(domain, [false, false], placed, fade_len, d_sep, seed)
+}
+
+/// [`finish`] over a domain that is one period along the `periodic` axes:
+/// the lines (unwrapped, as placed) are faded whole, then cut into pieces
+/// inside the domain at those borders.
+pub fn finish_in(
+    domain: Domain,
+    periodic: [bool; 2],
+    placed: Vec<PlacedLine>,
+    fade_len: f64,
+    d_sep: f64,
+    seed: u32,
+) -> Streamlines {
     let refs: Vec<(&[DVec2], bool)> = placed.iter().map(|l| (l.points.as_slice(), l.closed)).collect();
-    let ends = fading::end_fade_lengths(&domain, &refs, fade_len, d_sep);
+    let ends = fading::end_fade_lengths_in(&domain, periodic, &refs, fade_len, d_sep);
     let lines = placed
         .into_iter()
         .zip(ends)
@@ -279,7 +298,8 @@ pub fn finish(domain: Domain, placed: Vec<PlacedLine>, fade_len: f64, d_sep: f64
             }
         })
         .collect();
-    Streamlines { domain, lines }
+    let lines = Streamlines { domain, lines, periodic: [false, false] };
+    if periodic[0] || periodic[1] { periodic::pieces(&lines, periodic) } else { lines }
 }
 
 /// Separatrices (when asked for), evenly-spaced placement, fading, attributes.
@@ -308,7 +328,8 @@ pub fn compute_timed(field: &dyn VectorField, params: &StreamlineParams) -> (Str
             line.reversed = true;
         }
     }
-    let lines = finish(field.domain(), placed, params.fade_len(&field.domain()), p.d_sep, params.seed);
+    let d = field.domain();
+    let lines = finish_in(d, field.periodic(), placed, params.fade_len(&d), p.d_sep, params.seed);
     (lines, [topology_s, t.elapsed().as_secs_f64()])
 }
 
@@ -327,7 +348,7 @@ pub(crate) fn separatrix_curves(field: &dyn VectorField, p: &PlacementParams) ->
     // A homoclinic (or heteroclinic) orbit is traced twice, once as an
     // unstable and once as a stable separatrix: keep one copy.
     let tol = 0.25 * p.d_test;
-    let mut index = index::SegmentIndex::new(field.domain(), p.d_sep);
+    let mut index = index::SegmentIndex::periodic(field.domain(), p.d_sep, field.periodic(), p.d_sep);
     let mut kept = Vec::new();
     for (k, (c, forward)) in curves.into_iter().enumerate() {
         let covered = c.iter().filter(|q| index.nearest_within(**q, tol, |_| true).is_some()).count();

@@ -98,6 +98,11 @@ const FILL_PROBES_PER_D_SEP: f64 = 4.0;
 /// 3.2 s, 39 s under the fuzzer's instrumentation).
 const FILL_SEARCH: f64 = 8.0;
 
+/// Over a periodic domain the index sees this far (in d_sep) across its
+/// borders: beyond every query radius of the placement (the gap fill's
+/// search and its hole-centre steps).
+pub(crate) const INDEX_MARGIN: f64 = FILL_SEARCH + 2.0;
+
 /// Whether own segment `seg` (within d_test of `q`, which lies at arclength
 /// `s` along the same line) is a far part of the line rather than its
 /// neighbour along the curve: more than `window` of arclength away, or
@@ -137,7 +142,8 @@ impl Placer<'_> {
     /// Whether a line can pass through `q`: inside the domain, the field
     /// defined and faster than the critical speed there.
     fn live(&self, q: DVec2) -> bool {
-        self.field.domain().contains(q) && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
+        self.field.domain().opened(self.field.periodic()).contains(q)
+            && integrate::direction(self.field, q, 1.0, self.p.min_speed).is_some()
     }
 
     /// Adds separatrix `sep` (traced from its saddle, `sep[0]`) under the
@@ -242,6 +248,8 @@ impl Placer<'_> {
     /// it if at least `min_length` long.
     fn trace_line(&mut self, seed: DVec2, trim: Option<f64>, min_length: f64, grow: bool) -> Option<usize> {
         let id = self.lines.len() as u32;
+        // A seed across a periodic border starts its line in the domain.
+        let seed = self.field.domain().wrap(seed, self.field.periodic());
         let (fwd, fstop) = self.trace_half(id, seed, 1.0, self.p.max_length / 2.0);
         let (mut pts, bstop, at_seed) = if fstop == Stop::Closed {
             (fwd, Stop::Closed, 0)
@@ -527,7 +535,8 @@ pub fn place_with_seeds(
     seeds: &[DVec2],
 ) -> Vec<PlacedLine> {
     let domain = field.domain();
-    let mut placer = Placer { field, p: *params, index: SegmentIndex::new(domain, params.d_sep), lines: Vec::new() };
+    let index = SegmentIndex::periodic(domain, params.d_sep, field.periodic(), INDEX_MARGIN * params.d_sep);
+    let mut placer = Placer { field, p: *params, index, lines: Vec::new() };
     let mut queue = VecDeque::new();
     for sep in separatrices {
         if sep.len() < 2 {
@@ -545,6 +554,7 @@ pub fn place_with_seeds(
         queue.push_back(id as usize);
     }
     for &seed in seeds {
+        let seed = domain.wrap(seed, field.periodic());
         if domain.contains(seed)
             && placer.seed_ok(seed, params.d_test)
             && let Some(new) = placer.trace_line(seed, None, 0.0, false)
@@ -588,7 +598,20 @@ pub fn gap_stats(
     spacing: f64,
     skip: impl Fn(DVec2) -> bool,
 ) -> (f64, f64, f64) {
-    let mut index = SegmentIndex::new(*domain, spacing.max(domain.width() / 1024.0) * 4.0);
+    gap_stats_in(domain, [false, false], lines, spacing, skip)
+}
+
+/// [`gap_stats`] over a domain that is one period along the `periodic`
+/// axes: distances are taken across those borders.
+pub fn gap_stats_in(
+    domain: &crate::field::Domain,
+    periodic: [bool; 2],
+    lines: &[Vec<DVec2>],
+    spacing: f64,
+    skip: impl Fn(DVec2) -> bool,
+) -> (f64, f64, f64) {
+    let cell = spacing.max(domain.width() / 1024.0) * 4.0;
+    let mut index = SegmentIndex::periodic(*domain, cell, periodic, 0.5 * domain.width().max(domain.height()));
     for (li, l) in lines.iter().enumerate() {
         for w in l.windows(2) {
             index.insert(Segment { a: w[0], b: w[1], line: li as u32, s: 0.0 });

@@ -115,12 +115,13 @@ fn spacing_samples(index: &SegmentIndex, lines: &[Line<'_>], d_sep: f64, keep: &
 /// set where `keep` holds (a region), sorted.
 pub fn spacings(lines: &super::Streamlines, d_sep: f64, keep: &dyn Fn(DVec2) -> bool) -> Vec<f64> {
     let refs = line_refs(lines);
-    spacing_samples(&index_of(&lines.domain, &refs, d_sep), &refs, d_sep, keep)
+    spacing_samples(&index_of(&lines.domain, [false, false], &refs, d_sep), &refs, d_sep, keep)
 }
 
-/// The segments of `lines`, each with its arclength from the line's start.
-fn index_of(domain: &Domain, lines: &[Line<'_>], d_sep: f64) -> SegmentIndex {
-    let mut index = SegmentIndex::new(*domain, d_sep);
+/// The segments of `lines`, each with its arclength from the line's start
+/// (over a domain periodic along `periodic`, seen across those borders).
+fn index_of(domain: &Domain, periodic: [bool; 2], lines: &[Line<'_>], d_sep: f64) -> SegmentIndex {
+    let mut index = SegmentIndex::periodic(*domain, d_sep, periodic, 4.0 * d_sep);
     for (li, l) in lines.iter().enumerate() {
         let mut s = 0.0;
         for w in l.points.windows(2) {
@@ -141,12 +142,25 @@ pub fn report(
     critical: &[DVec2],
     still: &dyn Fn(DVec2) -> bool,
 ) -> PlacementReport {
+    report_in(domain, [false, false], lines, d_sep, critical, still)
+}
+
+/// [`report`] over a domain that is one period along the `periodic` axes
+/// (`lines` unwrapped, as placed: distances across those borders).
+pub fn report_in(
+    domain: &Domain,
+    periodic: [bool; 2],
+    lines: &[Line<'_>],
+    d_sep: f64,
+    critical: &[DVec2],
+    still: &dyn Fn(DVec2) -> bool,
+) -> PlacementReport {
     let mut r = PlacementReport { lines: lines.len(), ..Default::default() };
     if lines.is_empty() || d_sep.is_nan() || d_sep <= 0.0 {
         return r;
     }
     r.separatrices = lines.iter().filter(|l| l.separatrix).count();
-    let index = index_of(domain, lines, d_sep);
+    let index = index_of(domain, periodic, lines, d_sep);
     // (A fold from +0: an empty f64 sum is −0.)
     let total = lines.iter().fold(0.0, |a, l| a + length(l.points));
     let sep_total = lines.iter().filter(|l| l.separatrix).fold(0.0, |a, l| a + length(l.points));
@@ -204,7 +218,7 @@ pub fn report(
     let (sx, sy) = (domain.width() / nx as f64, domain.height() / ny as f64);
     let (mut n, mut sum, mut max) = (0usize, 0.0, 0.0f64);
     let tile_of = |q: DVec2| {
-        let m = q - domain.min();
+        let m = domain.wrap(q, periodic) - domain.min();
         let i = ((m.x / domain.width() * TILES as f64).max(0.0) as usize).min(TILES - 1);
         let j = ((m.y / domain.height() * TILES as f64).max(0.0) as usize).min(TILES - 1);
         j * TILES + i
@@ -221,7 +235,12 @@ pub fn report(
             if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) {
                 continue;
             }
-            let d = index.nearest(q).unwrap_or(f64::INFINITY) / d_sep;
+            // Across periodic borders the index sees as far as its margin.
+            let d = if periodic == [false, false] {
+                index.nearest(q).unwrap_or(f64::INFINITY)
+            } else {
+                index.nearest_point_capped(q, 4.0 * d_sep).map_or(4.0 * d_sep, |(d, _)| d)
+            } / d_sep;
             n += 1;
             sum += d;
             if d > max {
@@ -264,8 +283,16 @@ pub fn of_streamlines(
     let min_speed = field.map_or(0.0, super::min_speed);
     let still =
         |q: DVec2| field.is_some_and(|f| f.sample(q).is_none_or(|v| v.length().is_nan() || v.length() < min_speed));
+    // Pieces cut at periodic borders are measured as the lines they are.
+    let joined;
+    let lines = if lines.periodic != [false, false] {
+        joined = super::periodic::rejoin(lines);
+        &joined
+    } else {
+        lines
+    };
     let refs = line_refs(lines);
-    let mut r = report(&lines.domain, &refs, d_sep, &critical, &still);
+    let mut r = report_in(&lines.domain, lines.periodic, &refs, d_sep, &critical, &still);
     r.divergence_ratio = field.and_then(crate::field::divergence_ratio);
     r
 }

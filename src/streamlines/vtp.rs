@@ -123,6 +123,7 @@ mod tests {
         };
         let lines = Streamlines {
             domain: Domain::new(-1.0, -2.0, 1.0, 2.0),
+            periodic: [false, false],
             lines: vec![
                 line(&[(0.1, 0.2), (0.3, 0.4), (1.0 / 3.0, -0.5)], LineKind::Streamline),
                 line(&[(-0.9, 1.9), (-0.8, 1.8)], LineKind::Separatrix),

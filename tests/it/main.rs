@@ -18,6 +18,7 @@ mod loaders;
 mod mesh;
 mod mitsuba;
 mod netcdf;
+mod periodic;
 mod placement;
 mod pt;
 mod queries;

@@ -430,7 +430,7 @@ fn test_lines() -> Streamlines {
             kind: LineKind::Streamline,
         });
     }
-    Streamlines { domain: Domain { xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0 }, lines }
+    Streamlines { domain: Domain { xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0 }, lines, periodic: [false, false] }
 }
 
 #[test]

@@ -319,7 +319,7 @@ fn strip_lines() -> Streamlines {
         let height = 0.02 + 0.08 * rand4(8, k, 0, 0)[0] as f64;
         lines.push(Streamline { points, fade, g_left: 0.0, g_right: 1.0, height, kind: LineKind::Streamline });
     }
-    Streamlines { domain: Domain { xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0 }, lines }
+    Streamlines { domain: Domain { xmin: -1.0, xmax: 1.0, ymin: -1.0, ymax: 1.0 }, lines, periodic: [false, false] }
 }
 
 /// Rays `(origin, tmin, direction, tmax)` as pt traces them: straight down

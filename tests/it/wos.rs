@@ -137,8 +137,11 @@ fn gpu_matches_the_cpu_reference_within_noise_and_wrong_variants_fail() {
 fn full_height_line_gives_exact_halves() {
     // x = 0 from bottom to top: left (x < 0) is 1, right is 0; Neumann
     // borders elsewhere, so every walk ends on its own side of the line.
-    let lines =
-        Streamlines { domain: square(), lines: vec![line(&straight((0.0, -1.0), (0.0, 1.0), 40), None, 1.0, 0.0)] };
+    let lines = Streamlines {
+        domain: square(),
+        lines: vec![line(&straight((0.0, -1.0), (0.0, 1.0), 40), None, 1.0, 0.0)],
+        periodic: [false, false],
+    };
     // Exact for the cached estimator too: a ball never crosses the line,
     // and its lent sums are Σ wK·V over Σ wK with one V.
     for req in [BackendRequest::Bvh, BackendRequest::Rq] {
@@ -161,6 +164,7 @@ fn two_parallel_lines_give_a_linear_ramp_and_constants_outside() {
     // x = 0.5 (upwards) with 1 inside (left), 0.7 outside (right).
     let lines = Streamlines {
         domain: square(),
+        periodic: [false, false],
         lines: vec![
             line(&straight((-0.5, -1.0), (-0.5, 1.0), 40), None, 0.3, 0.0),
             line(&straight((0.5, -1.0), (0.5, 1.0), 40), None, 1.0, 0.7),
@@ -201,6 +205,7 @@ fn the_same_gray_everywhere_gives_that_constant() {
     let lines = spiral_lines();
     let lines = Streamlines {
         domain: lines.domain,
+        periodic: [false, false],
         lines: lines.lines.into_iter().map(|l| Streamline { g_left: 0.37, g_right: 0.37, ..l }).collect(),
     };
     let gpu = Gpu::new(BackendRequest::Bvh);
@@ -219,7 +224,7 @@ fn a_closed_circle_holds_its_inside_gray_exactly() {
     let n = 200;
     let pts: Vec<(f64, f64)> =
         (0..=n).map(|k| std::f64::consts::TAU * k as f64 / n as f64).map(|a| (0.6 * a.cos(), 0.6 * a.sin())).collect();
-    let lines = Streamlines { domain: square(), lines: vec![line(&pts, None, 0.8, 0.2)] };
+    let lines = Streamlines { domain: square(), lines: vec![line(&pts, None, 0.8, 0.2)], periodic: [false, false] };
     let gpu = Gpu::new(BackendRequest::Bvh);
     for (settings, spp) in estimators(sparse(), 32) {
         let img = gpu_render(&gpu, &lines, [24, 24], &settings, 0.05, spp, 4, |_| {});
@@ -253,7 +258,8 @@ fn a_line_fading_out_inside_the_image_lets_colour_through_smoothly() {
             3.0 * r * r - 2.0 * r * r * r
         })
         .collect();
-    let lines = Streamlines { domain: square(), lines: vec![line(&pts, Some(&fade), 1.0, 0.0)] };
+    let lines =
+        Streamlines { domain: square(), lines: vec![line(&pts, Some(&fade), 1.0, 0.0)], periodic: [false, false] };
     let gpu = Gpu::new(BackendRequest::Bvh);
     let n = 32usize;
     for (settings, spp) in estimators(sparse(), 512) {
@@ -466,7 +472,7 @@ fn halving_the_default_epsilon_on_the_default_scene_stays_within_noise() {
 
 /// The .npy of the finite-difference reference (float32, C order), read by
 /// the crate's own .npy reader.
-fn read_npy_f32(path: &std::path::Path) -> (Vec<usize>, Vec<f32>) {
+pub(crate) fn read_npy_f32(path: &std::path::Path) -> (Vec<usize>, Vec<f32>) {
     let a = flowmc::field::loaders::npy::read_array(path).unwrap_or_else(|e| panic!("{e}"));
     assert!(!a.fortran, "{}: C order expected", path.display());
     (a.shape, a.data)

@@ -637,7 +637,7 @@ mod tests {
     }
 
     fn square(lines: Vec<Streamline>) -> Streamlines {
-        Streamlines { domain: Domain::new(-1.0, -1.0, 1.0, 1.0), lines }
+        Streamlines { domain: Domain::new(-1.0, -1.0, 1.0, 1.0), lines, periodic: [false, false] }
     }
 
     #[test]

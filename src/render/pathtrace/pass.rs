@@ -21,12 +21,21 @@ use crate::render::method::MethodStats;
 use crate::render::runner::{Batch, Pass, RunReport};
 use crate::streamlines::{MAX_HEIGHT, Streamlines};
 
+/// How far (a fraction of the domain's longer side) strips are copied
+/// across the borders of a periodic domain: rays from the ground that far
+/// beyond a border reach the tallest strips' height (0.05 of the side) at
+/// elevations down to 18°, so shadows and occlusion cross the seam.
+pub const PERIODIC_MARGIN: f64 = 0.15;
+
 /// The strip scene of `lines` with `settings`: heights mapped onto the
-/// `[pt] height` range, half-width in the rescaled frame.
+/// `[pt] height` range, half-width in the rescaled frame; over a periodic
+/// domain with the strips' copies across its borders.
 pub fn strip_mesh(lines: &Streamlines, settings: &PtSettings, d_sep: f64) -> StripMesh {
     let frame = Frame::of(&lines.domain);
     let [lo, hi] = settings.height;
-    let mut mapped = lines.clone();
+    let d = lines.domain;
+    let margin = PERIODIC_MARGIN * d.width().max(d.height());
+    let mut mapped = crate::streamlines::periodic::with_copies(lines, margin).into_owned();
     for l in &mut mapped.lines {
         l.height = lo + (hi - lo) * (l.height / MAX_HEIGHT).clamp(0.0, 1.0);
     }
