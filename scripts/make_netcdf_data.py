@@ -13,7 +13,11 @@ bilinear interpolation reproduces exactly:
 - classic_cdf1.nc: NetCDF-3 classic; u/v(y, x) with coordinate variables
   x, y and no attributes;
 - curvilinear_nc4c.nc: NETCDF4_CLASSIC; u/v(j, i) on 2D lon/lat (a rotated,
-  sheared grid) named by the `coordinates` attribute.
+  sheared grid) named by the `coordinates` attribute;
+- global_winds_nc4.nc: NetCDF-4; u10/v10 (eastward/northward_wind) on a
+  global grid, longitudes 0..357.5 every 2.5 (each once: periodic in x),
+  stretched latitudes (a rectilinear grid); a flow periodic in longitude
+  (not of the form above).
 
     python3 -m venv /tmp/pyv && /tmp/pyv/bin/pip install netCDF4 numpy
     /tmp/pyv/bin/python scripts/make_netcdf_data.py
@@ -93,10 +97,34 @@ def curvilinear():
             var.coordinates = "nav_lon nav_lat"
 
 
+def global_winds():
+    lon = np.arange(0.0, 360.0, 2.5)
+    lat = 75.0 * np.sin(np.linspace(-1.2, 1.2, 33)) / np.sin(1.2)
+    with netCDF4.Dataset(os.path.join(OUT, "global_winds_nc4.nc"), "w", format="NETCDF4") as d:
+        d.createDimension("lat", len(lat))
+        d.createDimension("lon", len(lon))
+        d.createVariable("lon", "f8", ("lon",))[:] = lon
+        d.createVariable("lat", "f8", ("lat",))[:] = lat
+        L, P = np.meshgrid(np.radians(lon), np.radians(lat))
+        # Jets and waves: three cells a circle, a drift eastward.
+        u = 8.0 * np.cos(2 * P) + 5.0 * np.sin(3 * L) * np.cos(3 * P) + 2.0
+        v = 6.0 * np.cos(3 * L) * np.sin(2 * P) + 1.5 * np.sin(L)
+        for name, val, std in [("u10", u, "eastward_wind"), ("v10", v, "northward_wind")]:
+            var = d.createVariable(name, "f4", ("lat", "lon"), zlib=True)
+            var[:] = val
+            var.standard_name = std
+            var.units = "m s-1"
+
+
 if __name__ == "__main__":
     os.makedirs(OUT, exist_ok=True)
+    import sys
+    if sys.argv[1:] == ["global_winds"]:
+        global_winds()
+        sys.exit(0)
     ocean()
     classic()
     curvilinear()
+    global_winds()
     for f in sorted(os.listdir(OUT)):
         print(f, os.path.getsize(os.path.join(OUT, f)))

@@ -30,9 +30,12 @@ use super::{Domain, FieldError, Rectilinear, VectorField, ZeroCandidate};
 
 /// A grid whose change across a periodic border is more than this many
 /// times its RMS change between neighbouring nodes does not cover whole
-/// periods. A whole period of 2D turbulence measures 0.6–1.6 (the seam is
-/// one more pair of neighbours); a channel cut from a wake, hundreds.
-pub const SEAM_RATIO: f64 = 4.0;
+/// periods. Measured: the pyqg turbulence snapshot 0.47 (x) and 0.65 (y),
+/// at 1/8 of its resolution 0.61 and 0.57; the global winds of
+/// tests/data/netcdf along longitude 0.92; the same winds across
+/// latitude (not periodic: v changes sign) 3.3; the snapshot cut to 7/8,
+/// 3/4 and 1/2 of its period 7.9, 14.0 and 14.2.
+pub const SEAM_RATIO: f64 = 2.0;
 
 /// For fields given by formulas, sampled on [`ANALYTIC_LATTICE`] nodes a
 /// period: their two borders must agree to this fraction of the RMS change

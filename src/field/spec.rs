@@ -137,8 +137,9 @@ pub fn build_periodic(spec: &FieldSpec, periodic: [bool; 2]) -> Result<Box<dyn V
                         loaders::Loaded::Mesh(_) if any => {
                             return Err(FieldError::file(
                                 path,
-                                "[field] periodic: only for grids (uniform, rectilinear) and formulas, not meshes \
-                                 (resample the mesh to a grid, e.g. ParaView's Resample To Image)",
+                                "[field] periodic: only for grids (uniform, rectilinear) and formulas; this file is \
+                                 read as a mesh (cells, a curvilinear grid, or a grid with masked values): resample \
+                                 it to a grid (e.g. ParaView's Resample To Image)",
                             ));
                         }
                         loaders::Loaded::Mesh(m) => Box::new(Mesh::new(path, m)?),

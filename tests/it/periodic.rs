@@ -173,6 +173,39 @@ fn lic_wraps_its_lookups_like_its_reference() {
     assert!(border(&img, &flat) > 0.05, "the wrap changes the border columns");
 }
 
+#[test]
+fn a_global_netcdf_grid_is_periodic_in_longitude_only() {
+    // Longitudes 0..357.5 every 2.5, each once; stretched latitudes.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/netcdf/global_winds_nc4.nc");
+    let spec = flowmc::field::FieldSpec::File {
+        path: path.clone(),
+        slice: None,
+        time: 0,
+        domain: None,
+        vectors: None,
+        transpose: false,
+        level: 0,
+    };
+    let f = flowmc::field::spec::build_periodic(&spec, [true, false]).unwrap();
+    let d = f.domain();
+    assert_eq!((d.xmin, d.xmax), (0.0, 360.0));
+    // The seam cell: halfway between lon 357.5 and lon 0 (= 360).
+    let y = 10.0;
+    let (a, b, m) = (
+        f.sample(DVec2::new(357.5, y)).unwrap(),
+        f.sample(DVec2::new(0.0, y)).unwrap(),
+        f.sample(DVec2::new(358.75, y)).unwrap(),
+    );
+    assert!((m - 0.5 * (a + b)).length() < 1e-9 * a.length().max(1.0), "{a} {b} {m}");
+    assert_eq!(f.sample(DVec2::new(-1.25, y)), f.sample(DVec2::new(358.75, y)));
+    let lines = flowmc::streamlines::compute(f.as_ref(), &StreamlineParams::default());
+    let (ends, matched) = continued(&lines);
+    assert!(ends >= 10 && matched == ends, "{ends} ends on the seam, {matched} continued");
+    // Across latitude it does not repeat (v changes sign from pole to pole).
+    let e = flowmc::field::spec::build_periodic(&spec, [false, true]).err().unwrap().to_string();
+    assert!(e.contains("does not repeat along y"), "{e}");
+}
+
 fn flowmc(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_flowmc")).args(args).output().unwrap()
 }
