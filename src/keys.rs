@@ -285,18 +285,7 @@ mod tests {
         let data = dir.join("f.npy");
         std::fs::write(&data, b"grid bytes").unwrap();
         std::fs::write(dir.join("l.json"), b"lines bytes").unwrap();
-        RenderJob {
-            field: Some(FieldSpec::File {
-                path: data,
-                slice: None,
-                time: 0,
-                domain: None,
-                vectors: None,
-                transpose: false,
-                level: 0,
-            }),
-            ..RenderJob::default()
-        }
+        RenderJob { field: Some(FieldSpec::of_file(data)), ..RenderJob::default() }
     }
 
     /// A named change of a job.

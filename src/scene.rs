@@ -639,19 +639,7 @@ fn parse_seeds(path: &Path, base: &Path, v: &toml::Value) -> Result<Vec<[f64; 2]
 /// A job for a field file given directly (`flowmc render data.vtk`): defaults
 /// for everything else.
 pub fn job_for_field_file(path: &Path, overrides: &Overrides) -> Result<RenderJob, String> {
-    let job = RenderJob {
-        source: path.to_owned(),
-        field: Some(FieldSpec::File {
-            path: path.to_owned(),
-            slice: None,
-            time: 0,
-            domain: None,
-            vectors: None,
-            transpose: false,
-            level: 0,
-        }),
-        ..RenderJob::default()
-    };
+    let job = RenderJob { source: path.to_owned(), field: Some(FieldSpec::of_file(path)), ..RenderJob::default() };
     apply(job, overrides, MethodDefaults::default())
 }
 

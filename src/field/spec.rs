@@ -44,6 +44,21 @@ pub enum FieldSpec {
 }
 
 impl FieldSpec {
+    /// The field of data file `path` with every `[field]` key at its
+    /// default (what `flowmc render FILE` reads); set others with `..`
+    /// on a match, or through the scene.
+    pub fn of_file(path: impl Into<PathBuf>) -> FieldSpec {
+        FieldSpec::File {
+            path: path.into(),
+            slice: None,
+            time: 0,
+            domain: None,
+            vectors: None,
+            transpose: false,
+            level: 0,
+        }
+    }
+
     /// The data file the field is read from, if any.
     pub fn file(&self) -> Option<&std::path::Path> {
         match self {

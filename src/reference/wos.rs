@@ -78,8 +78,9 @@ pub(crate) struct Problem {
     pub eps: f64,
     pub shrink: f64,
     pub max_fade: f32,
-    /// The periods (0 along an axis that is not periodic).
+    /// The periods (0 along an axis that is not periodic), from `lo`.
     pub periods: [f64; 2],
+    pub lo: [f64; 2],
     pub periodic: [bool; 2],
 }
 
@@ -93,16 +94,38 @@ impl Problem {
         let shrink = crate::render::wos::step_shrink(&d, settings.epsilon * d.width()) as f32 as f64;
         let max_fade = segs.iter().map(|s| s.fade_a.max(s.fade_b)).fold(0.0f32, f32::max);
         let p = d.periods(lines.periodic);
-        Problem { segs, grays, radius, eps, shrink, max_fade, periods: [p.x, p.y], periodic: lines.periodic }
+        Problem {
+            segs,
+            grays,
+            radius,
+            eps,
+            shrink,
+            max_fade,
+            periods: [p.x, p.y],
+            lo: [d.xmin, d.ymin],
+            periodic: lines.periodic,
+        }
     }
 
     /// The nearest boundary closed at `height` within `cap` of `p`: over
-    /// every shift of `p` by whole periods (-1, 0, 1 along periodic axes).
+    /// every shift of `p` by whole periods (-1, 0, 1 along periodic axes;
+    /// with a cap, only towards a border closer than it).
     pub fn nearest(&self, p: [f64; 2], height: f32, cap: Option<f64>) -> Option<super::queries::NearestHit> {
-        let ks = |period: f64| if period > 0.0 { -1..=1 } else { 0..=0 };
+        let ks = |axis: usize| -> std::ops::RangeInclusive<i32> {
+            let period = self.periods[axis];
+            if period <= 0.0 {
+                return 0..=0;
+            }
+            let Some(c) = cap else { return -1..=1 };
+            let (lo, hi) = (self.lo[axis], self.lo[axis] + period);
+            // A shift by +period moves p beyond the upper border: needed when p is near the lower one.
+            let up = if p[axis] - lo < c { 1 } else { 0 };
+            let down = if hi - p[axis] < c { -1 } else { 0 };
+            down..=up
+        };
         let mut best: Option<super::queries::NearestHit> = None;
-        for j in ks(self.periods[1]) {
-            for i in ks(self.periods[0]) {
+        for j in ks(1) {
+            for i in ks(0) {
                 let q = [p[0] + i as f64 * self.periods[0], p[1] + j as f64 * self.periods[1]];
                 if let Some(hit) = nearest_segment(&self.segs, q, height, cap)
                     && best.as_ref().is_none_or(|b| hit.distance < b.distance)

@@ -112,15 +112,7 @@ fn netcdf_renders_from_a_scene_and_bad_files_say_why() {
     for (name, b) in [("cut.nc", &bytes[..bytes.len() / 2]), ("junk.nc", &b"CDF\x01 not really"[..])] {
         let p = dir.path().join(name);
         std::fs::write(&p, b).unwrap();
-        let spec = FieldSpec::File {
-            path: p.clone(),
-            slice: None,
-            time: 0,
-            domain: None,
-            vectors: None,
-            transpose: false,
-            level: 0,
-        };
+        let spec = FieldSpec::of_file(&p);
         let e = flowmc::field::spec::build(&spec).err().expect("refused").to_string();
         assert!(e.starts_with(&p.display().to_string()) && !e.contains('\n'), "{e}");
     }

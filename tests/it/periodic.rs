@@ -177,15 +177,7 @@ fn lic_wraps_its_lookups_like_its_reference() {
 fn a_global_netcdf_grid_is_periodic_in_longitude_only() {
     // Longitudes 0..357.5 every 2.5, each once; stretched latitudes.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/netcdf/global_winds_nc4.nc");
-    let spec = flowmc::field::FieldSpec::File {
-        path: path.clone(),
-        slice: None,
-        time: 0,
-        domain: None,
-        vectors: None,
-        transpose: false,
-        level: 0,
-    };
+    let spec = flowmc::field::FieldSpec::of_file(path);
     let f = flowmc::field::spec::build_periodic(&spec, [true, false]).unwrap();
     let d = f.domain();
     assert_eq!((d.xmin, d.xmax), (0.0, 360.0));
