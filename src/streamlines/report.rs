@@ -223,6 +223,13 @@ pub fn report_in(
         let j = ((m.y / domain.height() * TILES as f64).max(0.0) as usize).min(TILES - 1);
         j * TILES + i
     };
+    // Distance over the domain: across periodic borders, to the nearest copy.
+    let periods = domain.periods(periodic);
+    let apart = |a: DVec2, b: DVec2| {
+        let d = (a - b).abs();
+        let across = |v: f64, p: f64| if p > 0.0 { v.min((p - v).abs()) } else { v };
+        DVec2::new(across(d.x, periods.x), across(d.y, periods.y)).length()
+    };
     // Tiles with a probe where a line can pass.
     let mut flowing = vec![false; TILES * TILES];
     for j in 0..ny {
@@ -232,7 +239,7 @@ pub fn report_in(
                 continue;
             }
             flowing[tile_of(q)] = true;
-            if critical.iter().any(|c| (*c - q).length() < 1.5 * d_sep) {
+            if critical.iter().any(|c| apart(*c, q) < 1.5 * d_sep) {
                 continue;
             }
             // Across periodic borders the index sees as far as its margin.
