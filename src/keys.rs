@@ -62,7 +62,7 @@ impl Fnv {
 pub struct Geometry<'a> {
     pub field: &'a Option<FieldSpec>,
     pub subtract: &'a Option<Subtract>,
-    #[serde(skip_serializing_if = "not_periodic")]
+    #[serde(skip_serializing_if = "crate::field::not_periodic")]
     pub periodic: [bool; 2],
     /// The lines file (its bytes are hashed too).
     pub lines: Option<String>,
@@ -268,11 +268,6 @@ fn hash_file(h: &mut Fnv, f: &Path) -> Result<(), Error> {
     h.update(&(bytes.len() as u64).to_le_bytes());
     h.update(&bytes);
     Ok(())
-}
-
-/// Keys of scenes without `[field] periodic` stay what they were.
-fn not_periodic(p: &[bool; 2]) -> bool {
-    !p[0] && !p[1]
 }
 
 #[cfg(test)]

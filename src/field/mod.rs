@@ -19,6 +19,17 @@ pub use mesh::{Mesh, RawMesh};
 pub use periodic::Periodic;
 pub use spec::{FieldSpec, Subtract, Subtracted};
 
+/// Whether `[field] periodic` axes `p` repeat along either axis.
+pub fn is_periodic(p: &[bool; 2]) -> bool {
+    p[0] || p[1]
+}
+
+/// Neither axis repeats (serde's `skip_serializing_if` for `periodic`
+/// keys: files and keys without it stay as they were).
+pub fn not_periodic(p: &[bool; 2]) -> bool {
+    !is_periodic(p)
+}
+
 /// The largest coordinate a domain may have: lengths squared stay finite.
 pub const MAX_COORDINATE: f64 = 1e100;
 

@@ -96,7 +96,7 @@ pub fn build(spec: &FieldSpec) -> Result<Box<dyn VectorField>, FieldError> {
 /// periodic.rs): formulas must span whole periods over their domain; grids
 /// get the cell joining their last node to their first; meshes are refused.
 pub fn build_periodic(spec: &FieldSpec, periodic: [bool; 2]) -> Result<Box<dyn VectorField>, FieldError> {
-    let any = periodic[0] || periodic[1];
+    let any = super::is_periodic(&periodic);
     let repeat = |f: Box<dyn VectorField>| -> Result<Box<dyn VectorField>, FieldError> {
         if !any {
             return Ok(f);

@@ -49,7 +49,7 @@ fn streamlines_timed_in(job: &RenderJob, field: &JobField<'_>) -> Result<(Stream
         let lines =
             streamlines::json::from_json_in(path, &text, s.fade, s.d_sep, s.unit, job.seed).map_err(Error::Input)?;
         // `[field] periodic` over a lines file that does not say it.
-        let lines = if job.periodic != [false, false] && lines.periodic == [false, false] {
+        let lines = if crate::field::is_periodic(&job.periodic) && crate::field::not_periodic(&lines.periodic) {
             streamlines::periodic::pieces(&lines, job.periodic)
         } else {
             lines
@@ -334,7 +334,7 @@ pub fn render_raster(
     let size = resolve_size(job.size, &lines.domain);
     report.size = size;
     report.lines = lines.lines.len();
-    if job.method == crate::render::Method::Grid && lines.periodic != [false, false] {
+    if job.method == crate::render::Method::Grid && crate::field::is_periodic(&lines.periodic) {
         return Err(Error::Input(format!(
             "{}: the grid method does not solve over a periodic domain yet (its solver has Neumann borders): \
              use wos",

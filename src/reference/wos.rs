@@ -50,16 +50,14 @@ pub struct ReferenceImage {
     pub limited: u64,
 }
 
-/// `x` moved by whole periods into [lo, hi).
-fn wrap(x: f64, lo: f64, hi: f64) -> f64 {
-    lo + (x - lo).rem_euclid(hi - lo)
-}
-
 /// The next point of a walk, back in the domain: wrapped along `periodic`
 /// axes, mirrored at the other borders.
 pub(crate) fn into_domain(p: [f64; 2], d: &crate::field::Domain, periodic: [bool; 2]) -> [f64; 2] {
-    let f = |v: f64, lo: f64, hi: f64, wraps: bool| if wraps { wrap(v, lo, hi) } else { fold(v, lo, hi) };
-    [f(p[0], d.xmin, d.xmax, periodic[0]), f(p[1], d.ymin, d.ymax, periodic[1])]
+    let w = d.wrap(glam::DVec2::new(p[0], p[1]), periodic);
+    [
+        if periodic[0] { w.x } else { fold(p[0], d.xmin, d.xmax) },
+        if periodic[1] { w.y } else { fold(p[1], d.ymin, d.ymax) },
+    ]
 }
 
 fn fold(x: f64, lo: f64, hi: f64) -> f64 {

@@ -95,7 +95,7 @@ impl SegmentIndex {
     /// axes: queries of radius up to `margin` see across those borders.
     pub fn periodic(domain: Domain, cell: f64, periodic: [bool; 2], margin: f64) -> SegmentIndex {
         let mut index = SegmentIndex::new(domain, cell);
-        if periodic[0] || periodic[1] {
+        if crate::field::is_periodic(&periodic) {
             index.periodic = periodic;
             index.periods = domain.periods(periodic);
             index.margin = margin;

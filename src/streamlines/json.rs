@@ -42,14 +42,10 @@ fn default_kind() -> LineKind {
 struct File {
     domain: [f64; 4],
     lines: Vec<FileLine>,
-    #[serde(default, skip_serializing_if = "not_periodic")]
+    #[serde(default, skip_serializing_if = "crate::field::not_periodic")]
     periodic: [bool; 2],
     #[serde(default)]
     params: serde_json::Value,
-}
-
-fn not_periodic(p: &[bool; 2]) -> bool {
-    !p[0] && !p[1]
 }
 
 /// The JSON text of `lines`, with `params` recorded as given.
@@ -166,7 +162,7 @@ pub fn from_json_in(
         }
     }
     let lines = Streamlines { domain, lines, periodic: [false, false] };
-    Ok(if not_periodic(&file.periodic) { lines } else { super::periodic::pieces(&lines, file.periodic) })
+    Ok(if crate::field::not_periodic(&file.periodic) { lines } else { super::periodic::pieces(&lines, file.periodic) })
 }
 
 #[cfg(test)]

@@ -299,7 +299,7 @@ pub fn finish_in(
         })
         .collect();
     let lines = Streamlines { domain, lines, periodic: [false, false] };
-    if periodic[0] || periodic[1] { periodic::pieces(&lines, periodic) } else { lines }
+    if crate::field::is_periodic(&periodic) { periodic::pieces(&lines, periodic) } else { lines }
 }
 
 /// Separatrices (when asked for), evenly-spaced placement, fading, attributes.

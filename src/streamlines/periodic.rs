@@ -151,7 +151,7 @@ fn same_line(a: &Streamline, b: &Streamline) -> bool {
 /// height). Unchanged where nothing is periodic.
 pub fn with_copies(lines: &Streamlines, margin: f64) -> Cow<'_, Streamlines> {
     let periodic = lines.periodic;
-    if !(periodic[0] || periodic[1]) {
+    if crate::field::not_periodic(&periodic) {
         return Cow::Borrowed(lines);
     }
     let d = lines.domain;

@@ -243,7 +243,7 @@ pub fn report_in(
                 continue;
             }
             // Across periodic borders the index sees as far as its margin.
-            let d = if periodic == [false, false] {
+            let d = if crate::field::not_periodic(&periodic) {
                 index.nearest(q).unwrap_or(f64::INFINITY)
             } else {
                 index.nearest_point_capped(q, 4.0 * d_sep).map_or(4.0 * d_sep, |(d, _)| d)
@@ -292,7 +292,7 @@ pub fn of_streamlines(
         |q: DVec2| field.is_some_and(|f| f.sample(q).is_none_or(|v| v.length().is_nan() || v.length() < min_speed));
     // Pieces cut at periodic borders are measured as the lines they are.
     let joined;
-    let lines = if lines.periodic != [false, false] {
+    let lines = if crate::field::is_periodic(&lines.periodic) {
         joined = super::periodic::rejoin(lines);
         &joined
     } else {
